@@ -1,0 +1,17 @@
+# The `awm` executable: argument parsing and one file per command; the work
+# happens in the libraries.
+foreach(cfg quickstart smoke paper)
+  string(TOUPPER ${cfg} CFG)
+  file(READ ${PROJECT_SOURCE_DIR}/configs/${cfg}.yaml AWM_${CFG}_YAML)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/${cfg}.yaml)
+endforeach()
+configure_file(embedded_configs.h.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.h @ONLY)
+
+add_executable(awm
+  main.cpp
+  awm_config.cpp
+  bench_command.cpp
+  dataset_command.cpp
+  generate_command.cpp)
+target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(awm PRIVATE awm_rollout)

@@ -1,0 +1,17 @@
+// One function per `awm` command; each returns the process exit code.
+#pragma once
+
+#include <string>
+
+#include "cli/awm_config.h"
+
+namespace awm {
+
+/// `awm generate`: every configured split to <output_dir>/<split>.h5.
+int run_generate(const AwmConfig& cfg);
+/// `awm dataset info FILE`.
+int run_dataset_info(const std::string& path);
+/// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.
+int run_bench(const AwmConfig& cfg, int num_scenes);
+
+}  // namespace awm

@@ -1,0 +1,76 @@
+// awm: the command-line entry point. Parses arguments, resolves the config
+// (defaults < YAML < --set) and hands over to one command.
+#include <cstdio>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "cli/commands.h"
+#include "rollout/config.h"
+
+namespace {
+
+struct ConfigArgs {
+  std::string file;
+  std::vector<std::string> overrides;
+};
+
+void add_config_options(CLI::App* cmd, ConfigArgs* args) {
+  cmd->add_option("--config", args->file,
+                  "YAML config file, or @quickstart / @smoke / @paper for an embedded one "
+                  "(default: @quickstart)");
+  cmd->add_option("--set", args->overrides, "override a key: --set generate.num_train=100")
+      ->take_all()
+      ->allow_extra_args(false);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"AWM: self-play fine-tuning of motion planners against an adversarial world model"};
+  app.require_subcommand(1);
+  app.set_help_all_flag("--help-all", "help for every command");
+
+  ConfigArgs config_args, generate_args, bench_args;
+  bool docs = false;
+  CLI::App* config_cmd = app.add_subcommand("config", "print the resolved config as YAML");
+  add_config_options(config_cmd, &config_args);
+  config_cmd->add_flag("--docs", docs, "print the Markdown reference of every key instead");
+
+  CLI::App* generate_cmd = app.add_subcommand("generate", "generate the synthetic scenario suite (HDF5)");
+  add_config_options(generate_cmd, &generate_args);
+
+  CLI::App* dataset_cmd = app.add_subcommand("dataset", "inspect scenario datasets");
+  dataset_cmd->require_subcommand(1);
+  std::string info_path;
+  CLI::App* info_cmd = dataset_cmd->add_subcommand("info", "counts per split and type, agents, durations");
+  info_cmd->add_option("file", info_path, "dataset file (.h5)")->required();
+
+  int bench_scenes = 540;
+  CLI::App* bench_cmd = app.add_subcommand("bench", "generation and dataset-read throughput");
+  add_config_options(bench_cmd, &bench_args);
+  bench_cmd->add_option("--scenes", bench_scenes, "scenes to generate and read")->check(CLI::PositiveNumber);
+
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    if (*config_cmd) {
+      const awm::AwmConfig cfg = awm::load_config(config_args.file, config_args.overrides);
+      if (docs)
+        std::fputs(awm::config::markdown_reference(awm::config::describe(awm::AwmConfig{}),
+                                                   "Configuration reference").c_str(), stdout);
+      else
+        std::fputs(awm::config::to_yaml(cfg).c_str(), stdout);
+      return 0;
+    }
+    if (*generate_cmd) return awm::run_generate(awm::load_config(generate_args.file, generate_args.overrides));
+    if (*info_cmd) return awm::run_dataset_info(info_path);
+    if (*bench_cmd) return awm::run_bench(awm::load_config(bench_args.file, bench_args.overrides), bench_scenes);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

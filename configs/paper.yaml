@@ -1,0 +1,12 @@
+# Paper scale: nuPlan-sized evaluation splits (Val14 ~ 80 scenes per type)
+# and a large training set. Expect tens of GB on disk.
+run:
+  name: paper
+generate:
+  output_dir: data/paper
+  seed: 20261213
+  num_train: 100000
+  val14_per_type: 80
+  test14_random_per_type: 20
+  test14_hard_pool_per_type: 100
+  interplan_per_template: 10

@@ -1,0 +1,12 @@
+# Quickstart: a few thousand training scenes and every evaluation split,
+# generated in well under a minute on 2 cores.
+run:
+  name: quickstart
+generate:
+  output_dir: data/quickstart
+  seed: 20261213
+  num_train: 3000
+  val14_per_type: 20
+  test14_random_per_type: 20
+  test14_hard_pool_per_type: 100
+  interplan_per_template: 10

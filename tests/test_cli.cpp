@@ -1,0 +1,127 @@
+// End-to-end tests of the `awm` executable on the smoke config.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code;
+  std::string output;
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(AWM_CLI_PATH) + " " + args + " 2>&1";
+  Result r{-1, ""};
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, pipe)) > 0) r.output.append(buf, n);
+  const int status = pclose(pipe);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::path(::testing::TempDir()) / ("awm_cli_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string smoke() const { return std::string("--config ") + AWM_SOURCE_DIR + "/configs/smoke.yaml"; }
+  fs::path dir_;
+};
+
+TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
+  const std::string out = (dir_ / "data").string(), runs = (dir_ / "runs").string();
+  const Result r = run("generate " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs);
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const char* split : {"train", "val14", "test14-random", "test14-hard-pool", "interplan"})
+    EXPECT_TRUE(fs::exists(fs::path(out) / (std::string(split) + ".h5"))) << split;
+  EXPECT_NE(r.output.find("scenes/s"), std::string::npos);
+  EXPECT_NE(r.output.find("dual_pedestrian_chain"), std::string::npos);
+  // The run directory: resolved config (with the override), log, metrics.
+  const fs::path run_dir = fs::path(runs) / "smoke";
+  const std::string config = slurp(run_dir / "config.yaml");
+  EXPECT_NE(config.find("output_dir: " + out), std::string::npos) << config;
+  EXPECT_NE(slurp(run_dir / "log.txt").find("total:"), std::string::npos);
+  EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"generate_split\""), std::string::npos);
+
+  const Result info = run("dataset info " + (fs::path(out) / "val14.h5").string());
+  ASSERT_EQ(info.code, 0) << info.output;
+  EXPECT_NE(info.output.find("val14"), std::string::npos) << info.output;
+  EXPECT_NE(info.output.find("stopping_with_lead"), std::string::npos) << info.output;
+
+  // Same config, same seed: byte-identical files.
+  const std::string out2 = (dir_ / "data2").string();
+  ASSERT_EQ(run("generate " + smoke() + " --set generate.output_dir=" + out2 + " --set run.root=" + runs +
+                " --set generate.splits=[val14]").code, 0);
+  EXPECT_EQ(slurp(fs::path(out) / "val14.h5"), slurp(fs::path(out2) / "val14.h5"));
+}
+
+TEST_F(Cli, ConfigPrecedenceAndResolvedOutput) {
+  const Result r = run("config " + smoke() + " --set generate.num_train=5");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("num_train: 5"), std::string::npos) << r.output;   // --set beats the file
+  EXPECT_NE(r.output.find("seed: 7"), std::string::npos) << r.output;        // the file beats defaults
+  EXPECT_NE(r.output.find("max_agents: 60"), std::string::npos) << r.output; // defaults fill the rest
+  const Result embedded = run("config --config @smoke");
+  EXPECT_EQ(embedded.code, 0);
+  EXPECT_NE(embedded.output.find("output_dir: data/smoke"), std::string::npos);
+}
+
+TEST_F(Cli, ConfigErrorsNameTheProblem) {
+  Result r = run("config " + smoke() + " --set generate.num_trian=5");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("unknown key 'generate.num_trian' (did you mean 'generate.num_train'?)"), std::string::npos)
+      << r.output;
+  r = run("config " + smoke() + " --set generate.num_train=many");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("key 'generate.num_train' has value 'many', expected int"), std::string::npos) << r.output;
+  r = run("config --config /nonexistent/awm.yaml");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("/nonexistent/awm.yaml"), std::string::npos) << r.output;
+  const fs::path bad = dir_ / "bad.yaml";
+  std::ofstream(bad) << "generate:\n  splits: [train\n";
+  r = run("config --config " + bad.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find(bad.string()), std::string::npos) << r.output;
+  r = run("generate " + smoke() + " --set generate.min_agents=0 --set run.root=" + (dir_ / "runs").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("generate.min_agents"), std::string::npos) << r.output;
+}
+
+TEST_F(Cli, DatasetInfoOnBadFiles) {
+  Result r = run("dataset info " + (dir_ / "missing.h5").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("missing.h5"), std::string::npos) << r.output;
+  const fs::path junk = dir_ / "junk.h5";
+  std::ofstream(junk) << "not an hdf5 file";
+  r = run("dataset info " + junk.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("junk.h5"), std::string::npos) << r.output;
+}
+
+TEST_F(Cli, ConfigReferenceInDocsIsUpToDate) {
+  const Result r = run("config --docs");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output, slurp(fs::path(AWM_SOURCE_DIR) / "docs" / "config.md"))
+      << "docs/config.md is stale: regenerate it with `awm config --docs > docs/config.md`";
+}
+
+}  // namespace
