@@ -1,6 +1,7 @@
 #include "rollout/dataset.h"
 
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <hdf5.h>
 #include <unistd.h>
 
@@ -11,8 +12,6 @@
 #include <filesystem>
 #include <limits>
 #include <utility>
-
-#include <fmt/format.h>
 
 namespace awm {
 
@@ -174,7 +173,8 @@ void check_points(const std::vector<Vec2f>& pts, const std::string& where, const
   if (floats_finite(pts.data(), 2 * pts.size())) return;
   for (size_t i = 0; i < pts.size(); ++i)
     if (!std::isfinite(pts[i].x) || !std::isfinite(pts[i].y))
-      fail(where, fmt::format("{} {}: {}point {} is not finite ({}, {})", kind, index, part, i, pts[i].x, pts[i].y));
+      fail(where,
+           fmt::format("{} {}: {}point {} is not finite ({}, {})", kind, index, part, i, pts[i].x, pts[i].y));
 }
 
 // `states_checked` / `points_checked`: the caller already knows that all
@@ -189,7 +189,8 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
   if (s.num_steps != T) fail(where, fmt::format("num_steps {} differs from the file's {}", s.num_steps, T));
   if (s.history_steps < 0 || s.history_steps > s.num_steps)
     fail(where, fmt::format("history_steps {} outside [0, num_steps = {}]", s.history_steps, s.num_steps));
-  if (!std::isfinite(s.dt) || s.dt <= 0.f) fail(where, fmt::format("dt {} is not a positive finite number", s.dt));
+  if (!std::isfinite(s.dt) || s.dt <= 0.f)
+    fail(where, fmt::format("dt {} is not a positive finite number", s.dt));
   if (!std::isfinite(s.goal.x) || !std::isfinite(s.goal.y))
     fail(where, fmt::format("goal ({}, {}) is not finite", s.goal.x, s.goal.y));
   if (s.agents.empty()) fail(where, "has no agents (agent 0 must be the ego)");
@@ -200,7 +201,8 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
     if (code >= kNumAgentTypes)
       fail(where, fmt::format("agent {}: type code {} out of range [0, {})", a, code, kNumAgentTypes));
     if (!std::isfinite(ag.length) || !std::isfinite(ag.width) || ag.length < 0.f || ag.width < 0.f)
-      fail(where, fmt::format("agent {}: box {} x {} is not a finite non-negative size", a, ag.length, ag.width));
+      fail(where,
+           fmt::format("agent {}: box {} x {} is not a finite non-negative size", a, ag.length, ag.width));
     if (ag.states.size() != static_cast<size_t>(T) || ag.valid.size() != static_cast<size_t>(T))
       fail(where, fmt::format("agent {}: has {} states and {} valid flags, expected num_steps = {}", a,
                               ag.states.size(), ag.valid.size(), T));
@@ -212,15 +214,17 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
       if (ag.valid[t] > 1)
         fail(where, fmt::format("agent {}: valid flag {} at step {} (must be 0 or 1)", a, ag.valid[t], t));
       if (ag.valid[t] && !state_finite(x))
-        fail(where, fmt::format("agent {}: state at step {} is not finite (x={}, y={}, heading={}, vx={}, vy={})", a,
-                                t, x.x, x.y, x.heading, x.vx, x.vy));
+        fail(where,
+             fmt::format("agent {}: state at step {} is not finite (x={}, y={}, heading={}, vx={}, vy={})", a,
+                         t, x.x, x.y, x.heading, x.vx, x.vy));
     }
   }
 
   const int n = static_cast<int>(s.map.lanes.size());
   auto check_link = [&](int32_t v, int lo, size_t lane, const char* what) {
     if (v < lo || v >= n)
-      fail(where, fmt::format("lane {}: {} {} out of range [{}, {}) (the scene has {} lanes)", lane, what, v, lo, n, n));
+      fail(where, fmt::format("lane {}: {} {} out of range [{}, {}) (the scene has {} lanes)", lane, what, v,
+                              lo, n, n));
   };
   for (size_t l = 0; l < s.map.lanes.size(); ++l) {
     const Lane& lane = s.map.lanes[l];
@@ -230,7 +234,8 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
       check_points(lane.right_boundary, where, "lane", l, "right boundary ");
     }
     if (!std::isfinite(lane.width) || !std::isfinite(lane.speed_limit))
-      fail(where, fmt::format("lane {}: width {} / speed limit {} not finite", l, lane.width, lane.speed_limit));
+      fail(where,
+           fmt::format("lane {}: width {} / speed limit {} not finite", l, lane.width, lane.speed_limit));
     check_link(lane.left, -1, l, "left neighbour");
     check_link(lane.right, -1, l, "right neighbour");
     if (lane.lane_group < -1) fail(where, fmt::format("lane {}: lane_group {} < -1", l, lane.lane_group));
@@ -281,7 +286,8 @@ void write_string_attr(hid_t obj, const char* name, const std::vector<std::strin
   for (const auto& v : values) max_len = std::max(max_len, v.size());
   TypeH type = fixed_string_type(max_len);
   std::vector<char> buf(values.size() * (max_len + 1), '\0');
-  for (size_t i = 0; i < values.size(); ++i) std::memcpy(&buf[i * (max_len + 1)], values[i].data(), values[i].size());
+  for (size_t i = 0; i < values.size(); ++i)
+    std::memcpy(&buf[i * (max_len + 1)], values[i].data(), values[i].size());
   const hsize_t n = values.size();
   SpaceH space(scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &n, nullptr));
   AttrH attr(H5Acreate2(obj, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT));
@@ -311,7 +317,8 @@ class ColumnWriter {
     if (!space.valid() || H5Pset_layout(dcpl.get(), H5D_CONTIGUOUS) < 0 ||
         H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER) < 0)
       throw DatasetError(fmt::format("creating dataset '{}' failed{}", name_, hdf5_detail()));
-    ds_ = DatasetH(H5Dcreate2(parent, name.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
+    ds_ = DatasetH(
+        H5Dcreate2(parent, name.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
     if (!ds_.valid()) throw DatasetError(fmt::format("creating dataset '{}' failed{}", name_, hdf5_detail()));
   }
 
@@ -332,7 +339,8 @@ class ColumnWriter {
   void finish() {
     flush();
     if (written_ != dims_[0])
-      throw DatasetError(fmt::format("internal error: dataset '{}' got {} rows, expected {}", name_, written_, dims_[0]));
+      throw DatasetError(
+          fmt::format("internal error: dataset '{}' got {} rows, expected {}", name_, written_, dims_[0]));
     if (!ds_.close()) throw DatasetError(fmt::format("closing dataset '{}' failed{}", name_, hdf5_detail()));
   }
 
@@ -350,7 +358,8 @@ class ColumnWriter {
       SpaceH file_space(H5Dget_space(ds_.get()));
       SpaceH mem_space(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
       if (!file_space.valid() || !mem_space.valid() ||
-          H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr) < 0 ||
+          H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                              nullptr) < 0 ||
           H5Dwrite(ds_.get(), mem_type_, mem_space.get(), file_space.get(), H5P_DEFAULT, buf_.data()) < 0)
         throw DatasetError(fmt::format("writing dataset '{}' failed{}", name_, hdf5_detail()));
     }
@@ -415,31 +424,40 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
   write_scalar_attr<int32_t>(f, "format_version", kDatasetFormatVersion);
   write_scalar_attr<uint64_t>(f, "num_scenes", S);
   write_scalar_attr<int32_t>(f, "num_steps", T);
-  write_string_attr(f, "scenario_types", name_table<ScenarioType>(kNumScenarioTypes, scenario_type_name), false);
+  write_string_attr(f, "scenario_types", name_table<ScenarioType>(kNumScenarioTypes, scenario_type_name),
+                    false);
   write_string_attr(f, "splits", name_table<Split>(kNumSplits, split_name), false);
   write_string_attr(f, "agent_types", name_table<AgentType>(kNumAgentTypes, agent_type_name), false);
-  write_string_attr(f, "traffic_light_statuses",
-                    std::vector<std::string>(kTrafficLightStatusNames,
-                                             kTrafficLightStatusNames + kNumTrafficLightStatuses),
-                    false);
+  write_string_attr(
+      f, "traffic_light_statuses",
+      std::vector<std::string>(kTrafficLightStatusNames, kTrafficLightStatusNames + kNumTrafficLightStatuses),
+      false);
 
   // Per scene, then CSR offsets into the child tables.
   {
     GroupH g = make_group(f, "scenes");
     const hid_t h = g.get();
-    write_column<uint64_t>(h, "seed", {S}, [&](ColumnWriter& c) { for (const Scene& s : scenes) c.push(s.seed); });
+    write_column<uint64_t>(h, "seed", {S}, [&](ColumnWriter& c) {
+      for (const Scene& s : scenes) c.push(s.seed);
+    });
     write_column<uint8_t>(h, "type", {S}, [&](ColumnWriter& c) {
       for (const Scene& s : scenes) c.push(static_cast<uint8_t>(s.type));
     });
     write_column<uint8_t>(h, "split", {S}, [&](ColumnWriter& c) {
       for (const Scene& s : scenes) c.push(static_cast<uint8_t>(s.split));
     });
-    write_column<int32_t>(h, "num_steps", {S}, [&](ColumnWriter& c) { for (const Scene& s : scenes) c.push(s.num_steps); });
+    write_column<int32_t>(h, "num_steps", {S}, [&](ColumnWriter& c) {
+      for (const Scene& s : scenes) c.push(s.num_steps);
+    });
     write_column<int32_t>(h, "history_steps", {S}, [&](ColumnWriter& c) {
       for (const Scene& s : scenes) c.push(s.history_steps);
     });
-    write_column<float>(h, "dt", {S}, [&](ColumnWriter& c) { for (const Scene& s : scenes) c.push(s.dt); });
-    write_column<float>(h, "goal", {S, 2}, [&](ColumnWriter& c) { for (const Scene& s : scenes) c.push(s.goal); });
+    write_column<float>(h, "dt", {S}, [&](ColumnWriter& c) {
+      for (const Scene& s : scenes) c.push(s.dt);
+    });
+    write_column<float>(h, "goal", {S, 2}, [&](ColumnWriter& c) {
+      for (const Scene& s : scenes) c.push(s.goal);
+    });
     auto offsets = [&](const char* name, auto count) {
       write_column<int64_t>(h, name, {S + 1}, [&](ColumnWriter& c) {
         int64_t o = 0;
@@ -464,11 +482,14 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
           for (const Agent& a : s.agents) fn(c, a);
       };
     };
-    write_column<uint8_t>(h, "type", {A}, each([](ColumnWriter& c, const Agent& a) { c.push(static_cast<uint8_t>(a.type)); }));
+    write_column<uint8_t>(
+        h, "type", {A}, each([](ColumnWriter& c, const Agent& a) { c.push(static_cast<uint8_t>(a.type)); }));
     write_column<float>(h, "length", {A}, each([](ColumnWriter& c, const Agent& a) { c.push(a.length); }));
     write_column<float>(h, "width", {A}, each([](ColumnWriter& c, const Agent& a) { c.push(a.width); }));
-    write_column<float>(h, "states", {A, HT, 5}, each([](ColumnWriter& c, const Agent& a) { c.append(a.states.data(), 1); }));
-    write_column<uint8_t>(h, "valid", {A, HT}, each([](ColumnWriter& c, const Agent& a) { c.append(a.valid.data(), 1); }));
+    write_column<float>(h, "states", {A, HT, 5},
+                        each([](ColumnWriter& c, const Agent& a) { c.append(a.states.data(), 1); }));
+    write_column<uint8_t>(h, "valid", {A, HT},
+                          each([](ColumnWriter& c, const Agent& a) { c.append(a.valid.data(), 1); }));
   }
 
   {
@@ -481,13 +502,15 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
       };
     };
     write_column<float>(h, "width", {N}, each([](ColumnWriter& c, const Lane& l) { c.push(l.width); }));
-    write_column<float>(h, "speed_limit", {N}, each([](ColumnWriter& c, const Lane& l) { c.push(l.speed_limit); }));
+    write_column<float>(h, "speed_limit", {N},
+                        each([](ColumnWriter& c, const Lane& l) { c.push(l.speed_limit); }));
     write_column<int32_t>(h, "left", {N}, each([](ColumnWriter& c, const Lane& l) { c.push(l.left); }));
     write_column<int32_t>(h, "right", {N}, each([](ColumnWriter& c, const Lane& l) { c.push(l.right); }));
-    write_column<int32_t>(h, "lane_group", {N}, each([](ColumnWriter& c, const Lane& l) { c.push(l.lane_group); }));
+    write_column<int32_t>(h, "lane_group", {N},
+                          each([](ColumnWriter& c, const Lane& l) { c.push(l.lane_group); }));
     write_column<uint8_t>(h, "is_connector", {N}, each([](ColumnWriter& c, const Lane& l) {
-      c.push(static_cast<uint8_t>(l.is_connector ? 1 : 0));
-    }));
+                            c.push(static_cast<uint8_t>(l.is_connector ? 1 : 0));
+                          }));
     // A variable-length member of every lane: offsets [N+1] and values.
     auto ragged = [&](const char* off_name, const char* values_name, auto member, auto value_type,
                       std::vector<hsize_t> inner) {
@@ -507,11 +530,16 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
           for (const Lane& l : s.map.lanes) c.append(member(l).data(), member(l).size());
       });
     };
-    ragged("centerline_offsets", "centerline", [](const Lane& l) -> const auto& { return l.centerline; }, 0.f, {2});
-    ragged("left_offsets", "left_boundary", [](const Lane& l) -> const auto& { return l.left_boundary; }, 0.f, {2});
-    ragged("right_offsets", "right_boundary", [](const Lane& l) -> const auto& { return l.right_boundary; }, 0.f, {2});
-    ragged("succ_offsets", "successors", [](const Lane& l) -> const auto& { return l.successors; }, int32_t(0), {});
-    ragged("pred_offsets", "predecessors", [](const Lane& l) -> const auto& { return l.predecessors; }, int32_t(0), {});
+    ragged("centerline_offsets", "centerline", [](const Lane& l) -> const auto& { return l.centerline; }, 0.f,
+           {2});
+    ragged("left_offsets", "left_boundary", [](const Lane& l) -> const auto& { return l.left_boundary; }, 0.f,
+           {2});
+    ragged("right_offsets", "right_boundary", [](const Lane& l) -> const auto& { return l.right_boundary; },
+           0.f, {2});
+    ragged("succ_offsets", "successors", [](const Lane& l) -> const auto& { return l.successors; },
+           int32_t(0), {});
+    ragged("pred_offsets", "predecessors", [](const Lane& l) -> const auto& { return l.predecessors; },
+           int32_t(0), {});
   }
 
   // Polygon tables: offsets [K+1] into points [P, 2].
@@ -522,7 +550,8 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
     write_column<int64_t>(g.get(), "point_offsets", {K + 1}, [&](ColumnWriter& c) {
       int64_t o = 0;
       c.push(o);
-      for_each_polygon([&](const std::vector<Vec2f>& poly) { c.push(o += static_cast<int64_t>(poly.size())); });
+      for_each_polygon(
+          [&](const std::vector<Vec2f>& poly) { c.push(o += static_cast<int64_t>(poly.size())); });
     });
     write_column<float>(g.get(), "points", {P, 2}, [&](ColumnWriter& c) {
       for_each_polygon([&](const std::vector<Vec2f>& poly) { c.append(poly.data(), poly.size()); });
@@ -560,7 +589,8 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
 
 void fsync_file(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) throw DatasetError(fmt::format("cannot reopen '{}' to sync it: {}", path, std::strerror(errno)));
+  if (fd < 0)
+    throw DatasetError(fmt::format("cannot reopen '{}' to sync it: {}", path, std::strerror(errno)));
   const int r = ::fsync(fd);
   const int e = errno;
   ::close(fd);
@@ -571,14 +601,47 @@ void fsync_file(const std::string& path) {
 // Reading: the required datasets and their shapes.
 
 enum Ds : int {
-  kScSeed, kScType, kScSplit, kScNumSteps, kScHistory, kScDt, kScGoal,
-  kScAgentOff, kScLaneOff, kScCrosswalkOff, kScDrivableOff, kScRouteOff, kScLightOff,
-  kAgType, kAgLength, kAgWidth, kAgStates, kAgValid,
-  kLnWidth, kLnSpeed, kLnLeft, kLnRight, kLnGroup, kLnConnector,
-  kLnCenterOff, kLnCenter, kLnLeftOff, kLnLeftB, kLnRightOff, kLnRightB,
-  kLnSuccOff, kLnSucc, kLnPredOff, kLnPred,
-  kCwOff, kCwPoints, kDrvOff, kDrvPoints,
-  kRouteLane, kLightLane, kLightStatus,
+  kScSeed,
+  kScType,
+  kScSplit,
+  kScNumSteps,
+  kScHistory,
+  kScDt,
+  kScGoal,
+  kScAgentOff,
+  kScLaneOff,
+  kScCrosswalkOff,
+  kScDrivableOff,
+  kScRouteOff,
+  kScLightOff,
+  kAgType,
+  kAgLength,
+  kAgWidth,
+  kAgStates,
+  kAgValid,
+  kLnWidth,
+  kLnSpeed,
+  kLnLeft,
+  kLnRight,
+  kLnGroup,
+  kLnConnector,
+  kLnCenterOff,
+  kLnCenter,
+  kLnLeftOff,
+  kLnLeftB,
+  kLnRightOff,
+  kLnRightB,
+  kLnSuccOff,
+  kLnSucc,
+  kLnPredOff,
+  kLnPred,
+  kCwOff,
+  kCwPoints,
+  kDrvOff,
+  kDrvPoints,
+  kRouteLane,
+  kLightLane,
+  kLightStatus,
   kNumDs
 };
 
@@ -657,14 +720,22 @@ const SceneOffsets kChildOffsets[] = {
 
 const char* class_name(H5T_class_t c) {
   switch (c) {
-    case H5T_INTEGER: return "integer";
-    case H5T_FLOAT: return "float";
-    case H5T_STRING: return "string";
-    case H5T_COMPOUND: return "compound";
-    case H5T_ENUM: return "enum";
-    case H5T_ARRAY: return "array";
-    case H5T_VLEN: return "vlen";
-    default: return "other";
+    case H5T_INTEGER:
+      return "integer";
+    case H5T_FLOAT:
+      return "float";
+    case H5T_STRING:
+      return "string";
+    case H5T_COMPOUND:
+      return "compound";
+    case H5T_ENUM:
+      return "enum";
+    case H5T_ARRAY:
+      return "array";
+    case H5T_VLEN:
+      return "vlen";
+    default:
+      return "other";
   }
 }
 
@@ -679,8 +750,9 @@ void write_dataset(const std::string& path, const std::vector<Scene>& scenes) {
   if (T < 0) fail(where, fmt::format("{}: negative num_steps {}", scene_label(0, scenes[0].seed), T));
   for (size_t i = 0; i < scenes.size(); ++i) {
     if (scenes[i].num_steps != T)
-      fail(where, fmt::format("scenes differ in num_steps (scene 0 has {}, {} has {}); a file holds one num_steps",
-                              T, scene_label(i, scenes[i].seed), scenes[i].num_steps));
+      fail(where,
+           fmt::format("scenes differ in num_steps (scene 0 has {}, {} has {}); a file holds one num_steps",
+                       T, scene_label(i, scenes[i].seed), scenes[i].num_steps));
     validate_scene(scenes[i], T, where + ": " + scene_label(i, scenes[i].seed));
   }
 
@@ -771,7 +843,8 @@ struct DatasetReader::Impl {
     SpaceH file_space(H5Dget_space(ds[d].get()));
     SpaceH mem_space(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
     if (!file_space.valid() || !mem_space.valid() ||
-        H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr) < 0 ||
+        H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr) <
+            0 ||
         H5Dread(ds[d].get(), mem_type, mem_space.get(), file_space.get(), H5P_DEFAULT, out) < 0)
       error(fmt::format("reading rows [{}, {}) of '{}' failed{}", begin, end, kSpecs[d].path, hdf5_detail()));
   }
@@ -828,7 +901,8 @@ struct DatasetReader::Impl {
     AttrH a = open_attr(name);
     TypeH type(H5Aget_type(a.get()));
     SpaceH space(H5Aget_space(a.get()));
-    if (H5Tget_class(type.get()) != H5T_STRING) error(fmt::format("root attribute '{}' must be a string", name));
+    if (H5Tget_class(type.get()) != H5T_STRING)
+      error(fmt::format("root attribute '{}' must be a string", name));
     const hssize_t n = H5Sget_simple_extent_npoints(space.get());
     if (n < 0) error(fmt::format("cannot read root attribute '{}'{}", name, hdf5_detail()));
     std::vector<std::string> out;
@@ -857,8 +931,9 @@ struct DatasetReader::Impl {
   void check_name_table(const char* attr, const std::vector<std::string>& expected) const {
     const std::vector<std::string> names = read_string_attr(attr);
     if (names.size() > expected.size())
-      error(fmt::format("root attribute '{}' lists {} names, this build knows {}; the file is from a newer AWM", attr,
-                        names.size(), expected.size()));
+      error(
+          fmt::format("root attribute '{}' lists {} names, this build knows {}; the file is from a newer AWM",
+                      attr, names.size(), expected.size()));
     for (size_t i = 0; i < names.size(); ++i)
       if (names[i] != expected[i])
         error(fmt::format("root attribute '{}': code {} is '{}' in the file but '{}' in this build", attr, i,
@@ -876,25 +951,39 @@ struct DatasetReader::Impl {
       TypeH type(H5Dget_type(ds[d].get()));
       const H5T_class_t cls = H5Tget_class(type.get());
       if (cls != sp.cls)
-        error(fmt::format("dataset '{}' has dtype class {}, expected {}", sp.path, class_name(cls), class_name(sp.cls)));
+        error(fmt::format("dataset '{}' has dtype class {}, expected {}", sp.path, class_name(cls),
+                          class_name(sp.cls)));
       SpaceH space(H5Dget_space(ds[d].get()));
       const int rank = H5Sget_simple_extent_ndims(space.get());
       if (rank < 0) error(fmt::format("cannot read the shape of '{}'{}", sp.path, hdf5_detail()));
       dims[d].assign(static_cast<size_t>(rank), 0);
       if (rank > 0) H5Sget_simple_extent_dims(space.get(), dims[d].data(), nullptr);
       if (rank != sp.rank)
-        error(fmt::format("dataset '{}' has rank {} (shape {}), expected rank {}", sp.path, rank, shape_str(dims[d]),
-                          sp.rank));
+        error(fmt::format("dataset '{}' has rank {} (shape {}), expected rank {}", sp.path, rank,
+                          shape_str(dims[d]), sp.rank));
     }
   }
 
   void check_shapes() {
     auto len = [&](Ds d) -> int64_t { return static_cast<int64_t>(dims[d][0]); };
-    if (len(kCwOff) < 1) error("dataset '/crosswalks/point_offsets' is empty, expected at least the leading 0");
-    if (len(kDrvOff) < 1) error("dataset '/drivable/point_offsets' is empty, expected at least the leading 0");
+    if (len(kCwOff) < 1)
+      error("dataset '/crosswalks/point_offsets' is empty, expected at least the leading 0");
+    if (len(kDrvOff) < 1)
+      error("dataset '/drivable/point_offsets' is empty, expected at least the leading 0");
     const int64_t S64 = len(kScSeed), N64 = len(kLnWidth);
-    int64_t value[] = {S64, S64 + 1, len(kAgType), static_cast<int64_t>(dims[kAgStates][1]), N64, N64 + 1,
-                       len(kCwOff), len(kDrvOff), len(kRouteLane), len(kLightLane), -1, 2, 5};
+    int64_t value[] = {S64,
+                       S64 + 1,
+                       len(kAgType),
+                       static_cast<int64_t>(dims[kAgStates][1]),
+                       N64,
+                       N64 + 1,
+                       len(kCwOff),
+                       len(kDrvOff),
+                       len(kRouteLane),
+                       len(kLightLane),
+                       -1,
+                       2,
+                       5};
     const char* name[] = {"S", "S+1", "A", "T", "N", "N+1", "C+1", "D+1", "R", "L", "*", "", ""};
     for (int d = 0; d < kNumDs; ++d) {
       const Spec& sp = kSpecs[d];
@@ -916,14 +1005,15 @@ struct DatasetReader::Impl {
 
   void check_offsets(const std::vector<int64_t>& off, Ds d, Ds child, bool child_is_offsets) const {
     const int64_t n = static_cast<int64_t>(dims[child][0]) - (child_is_offsets ? 1 : 0);
-    if (off.front() != 0) error(fmt::format("offsets '{}' start at {}, expected 0", kSpecs[d].path, off.front()));
+    if (off.front() != 0)
+      error(fmt::format("offsets '{}' start at {}, expected 0", kSpecs[d].path, off.front()));
     for (size_t i = 1; i < off.size(); ++i)
       if (off[i] < off[i - 1])
         error(fmt::format("offsets '{}' are not monotone: entry {} is {} after {}", kSpecs[d].path, i, off[i],
                           off[i - 1]));
     if (off.back() != n)
-      error(fmt::format("offsets '{}' end at {} but '{}' {} {} rows", kSpecs[d].path, off.back(), kSpecs[child].path,
-                        child_is_offsets ? "indexes" : "has", n));
+      error(fmt::format("offsets '{}' end at {} but '{}' {} {} rows", kSpecs[d].path, off.back(),
+                        kSpecs[child].path, child_is_offsets ? "indexes" : "has", n));
   }
 
   void open(const std::string& p) {
@@ -958,7 +1048,8 @@ struct DatasetReader::Impl {
     const int64_t num_scenes = read_int_attr("num_scenes"), steps = read_int_attr("num_steps");
     if (num_scenes != static_cast<int64_t>(S))
       error(fmt::format("root attribute num_scenes = {} but '/scenes/seed' has {} rows", num_scenes, S));
-    if (steps != T) error(fmt::format("root attribute num_steps = {} but '/agents/states' has T = {}", steps, T));
+    if (steps != T)
+      error(fmt::format("root attribute num_steps = {} but '/agents/states' has T = {}", steps, T));
 
     seed = read_vec<uint64_t>(kScSeed, 0, S);
     type = read_vec<uint8_t>(kScType, 0, S);
@@ -969,7 +1060,8 @@ struct DatasetReader::Impl {
     read_points(kScGoal, 0, S, goal);
     for (size_t k = 0; k < std::size(kSceneOffsets); ++k) {
       offsets[k] = read_vec<int64_t>(kSceneOffsets[k].offsets, 0, S + 1);
-      check_offsets(offsets[k], kSceneOffsets[k].offsets, kSceneOffsets[k].child, kSceneOffsets[k].child_is_offsets);
+      check_offsets(offsets[k], kSceneOffsets[k].offsets, kSceneOffsets[k].child,
+                    kSceneOffsets[k].child_is_offsets);
     }
     // Lower-level offsets: both ends here, monotonicity per range on access
     // (reading them all would cost O(file) at open).
@@ -978,7 +1070,8 @@ struct DatasetReader::Impl {
       const int64_t first = read_vec<int64_t>(co.offsets, 0, 1)[0];
       const int64_t last = read_vec<int64_t>(co.offsets, n - 1, n)[0];
       const int64_t values = static_cast<int64_t>(dims[co.child][0]);
-      if (first != 0) error(fmt::format("offsets '{}' start at {}, expected 0", kSpecs[co.offsets].path, first));
+      if (first != 0)
+        error(fmt::format("offsets '{}' start at {}, expected 0", kSpecs[co.offsets].path, first));
       if (last != values)
         error(fmt::format("offsets '{}' end at {} but '{}' has {} rows", kSpecs[co.offsets].path, last,
                           kSpecs[co.child].path, values));
@@ -994,18 +1087,23 @@ struct DatasetReader::Impl {
   // parent table to its scene for the message.
   std::vector<int64_t> read_child_offsets(Ds d, Ds child, int64_t begin, int64_t end,
                                           const std::vector<int64_t>& scene_rows, size_t first_scene) const {
-    std::vector<int64_t> off = read_vec<int64_t>(d, static_cast<hsize_t>(begin), static_cast<hsize_t>(end + 1));
+    std::vector<int64_t> off =
+        read_vec<int64_t>(d, static_cast<hsize_t>(begin), static_cast<hsize_t>(end + 1));
     const int64_t n = static_cast<int64_t>(dims[child][0]);
     for (size_t k = 0; k < off.size(); ++k) {
       const bool bad = off[k] < 0 || off[k] > n || (k > 0 && off[k] < off[k - 1]);
       if (!bad) continue;
       const int64_t row = begin + static_cast<int64_t>(k > 0 ? k - 1 : 0);
-      size_t s = static_cast<size_t>(std::upper_bound(scene_rows.begin() + static_cast<std::ptrdiff_t>(first_scene),
-                                                      scene_rows.end(), row) - scene_rows.begin()) - 1;
+      size_t s =
+          static_cast<size_t>(std::upper_bound(scene_rows.begin() + static_cast<std::ptrdiff_t>(first_scene),
+                                               scene_rows.end(), row) -
+                              scene_rows.begin()) -
+          1;
       s = std::min(s, S - 1);
-      throw DatasetError(scene_where(s) + fmt::format(": offsets '{}' are inconsistent at entry {} (value {}, '{}' has {} rows)",
-                                                      kSpecs[d].path, begin + static_cast<int64_t>(k), off[k],
-                                                      kSpecs[child].path, n));
+      throw DatasetError(
+          scene_where(s) +
+          fmt::format(": offsets '{}' are inconsistent at entry {} (value {}, '{}' has {} rows)",
+                      kSpecs[d].path, begin + static_cast<int64_t>(k), off[k], kSpecs[child].path, n));
     }
     return off;
   }
@@ -1078,11 +1176,10 @@ struct DatasetReader::Impl {
 
     // Flat pre-scans; on any hit, each affected scene is checked in detail
     // (non-finite values are allowed in invalid states).
-    const bool points_checked = floats_finite(center.data(), 2 * center.size()) &&
-                                floats_finite(left_b.data(), 2 * left_b.size()) &&
-                                floats_finite(right_b.data(), 2 * right_b.size()) &&
-                                floats_finite(cw_pts.data(), 2 * cw_pts.size()) &&
-                                floats_finite(dv_pts.data(), 2 * dv_pts.size());
+    const bool points_checked =
+        floats_finite(center.data(), 2 * center.size()) && floats_finite(left_b.data(), 2 * left_b.size()) &&
+        floats_finite(right_b.data(), 2 * right_b.size()) &&
+        floats_finite(cw_pts.data(), 2 * cw_pts.size()) && floats_finite(dv_pts.data(), 2 * dv_pts.size());
 
     // Decode (only the state blocks still touch libhdf5 below).
     auto slice = [](const auto& v, int64_t from, int64_t to, auto& dst) {
@@ -1118,8 +1215,8 @@ struct DatasetReader::Impl {
       for (int64_t l = lb; l < le; ++l) {
         Lane& lane = s.map.lanes[static_cast<size_t>(l - lb)];
         if (ln_conn[l] > 1)
-          throw DatasetError(scene_where(i) + fmt::format(": lane {}: is_connector code {} (must be 0 or 1)", l - lb,
-                                                          ln_conn[l]));
+          throw DatasetError(scene_where(i) + fmt::format(": lane {}: is_connector code {} (must be 0 or 1)",
+                                                          l - lb, ln_conn[l]));
         slice(center, co[l] - co[0], co[l + 1] - co[0], lane.centerline);
         slice(left_b, lo[l] - lo[0], lo[l + 1] - lo[0], lane.left_boundary);
         slice(right_b, ro[l] - ro[0], ro[l + 1] - ro[0], lane.right_boundary);
@@ -1136,7 +1233,8 @@ struct DatasetReader::Impl {
       const int64_t cb = crosswalk_off()[i] - c0, ce = crosswalk_off()[i + 1] - c0;
       s.map.crosswalks.resize(static_cast<size_t>(ce - cb));
       for (int64_t c = cb; c < ce; ++c)
-        slice(cw_pts, cwo[c] - cwo[0], cwo[c + 1] - cwo[0], s.map.crosswalks[static_cast<size_t>(c - cb)].polygon);
+        slice(cw_pts, cwo[c] - cwo[0], cwo[c + 1] - cwo[0],
+              s.map.crosswalks[static_cast<size_t>(c - cb)].polygon);
       const int64_t db = drivable_off()[i] - d0, de = drivable_off()[i + 1] - d0;
       s.map.drivable_area.resize(static_cast<size_t>(de - db));
       for (int64_t d = db; d < de; ++d)
@@ -1197,7 +1295,8 @@ Split DatasetReader::split(size_t index) const {
   impl_->check_index(index);
   const int code = impl_->split[index];
   if (code >= kNumSplits)
-    throw DatasetError(impl_->scene_where(index) + fmt::format(": split code {} out of range [0, {})", code, kNumSplits));
+    throw DatasetError(impl_->scene_where(index) +
+                       fmt::format(": split code {} out of range [0, {})", code, kNumSplits));
   return static_cast<Split>(code);
 }
 
@@ -1269,25 +1368,28 @@ DatasetSummary summarize(const DatasetReader& reader) {
 }
 
 std::string format_summary(const DatasetSummary& s) {
-  auto pct = [](uint64_t n, uint64_t total) { return total ? 100.0 * static_cast<double>(n) / static_cast<double>(total) : 0.0; };
+  auto pct = [](uint64_t n, uint64_t total) {
+    return total ? 100.0 * static_cast<double>(n) / static_cast<double>(total) : 0.0;
+  };
   std::string out;
   out += fmt::format("{:<16}{}\n", "dataset", s.path);
   out += fmt::format("{:<16}{}\n", "scenes", s.num_scenes);
-  out += fmt::format("{:<16}{} per scene, duration {:.1f} s .. {:.1f} s\n", "steps", s.num_steps, s.min_duration_s,
-                     s.max_duration_s);
-  out += fmt::format("{:<16}{} total, {:.1f} per scene (max {})\n", "agents", s.num_agents, s.mean_agents_per_scene,
-                     s.max_agents_per_scene);
+  out += fmt::format("{:<16}{} per scene, duration {:.1f} s .. {:.1f} s\n", "steps", s.num_steps,
+                     s.min_duration_s, s.max_duration_s);
+  out += fmt::format("{:<16}{} total, {:.1f} per scene (max {})\n", "agents", s.num_agents,
+                     s.mean_agents_per_scene, s.max_agents_per_scene);
   out += fmt::format("{:<16}{} total, {:.1f} per scene\n", "lanes", s.num_lanes, s.mean_lanes_per_scene);
 
   size_t width = 13;
   for (int t = 0; t < kNumScenarioTypes; ++t)
-    if (s.scenes_per_type[t]) width = std::max(width, std::strlen(scenario_type_name(static_cast<ScenarioType>(t))));
+    if (s.scenes_per_type[t])
+      width = std::max(width, std::strlen(scenario_type_name(static_cast<ScenarioType>(t))));
   width += 2;
 
   out += fmt::format("\n{:<{}}{:>10}{:>9}\n", "split", width, "scenes", "share");
   for (int i = 0; i < kNumSplits; ++i)
-    out += fmt::format("{:<{}}{:>10}{:>8.1f}%\n", split_name(static_cast<Split>(i)), width, s.scenes_per_split[i],
-                       pct(s.scenes_per_split[i], s.num_scenes));
+    out += fmt::format("{:<{}}{:>10}{:>8.1f}%\n", split_name(static_cast<Split>(i)), width,
+                       s.scenes_per_split[i], pct(s.scenes_per_split[i], s.num_scenes));
   out += fmt::format("\n{:<{}}{:>10}{:>9}\n", "scenario type", width, "scenes", "share");
   int listed = 0;
   for (int t = 0; t < kNumScenarioTypes; ++t) {
@@ -1296,10 +1398,11 @@ std::string format_summary(const DatasetSummary& s) {
     out += fmt::format("{:<{}}{:>10}{:>8.1f}%\n", scenario_type_name(static_cast<ScenarioType>(t)), width,
                        s.scenes_per_type[t], pct(s.scenes_per_type[t], s.num_scenes));
   }
-  if (listed < kNumScenarioTypes) out += fmt::format("({} other types: 0 scenes)\n", kNumScenarioTypes - listed);
-  out += fmt::format("\n{:<{}}{:>10}{:>9}", "agent type", width, "agents", "share");
+  if (listed < kNumScenarioTypes)
+    out += fmt::format("({} other types: 0 scenes)\n", kNumScenarioTypes - listed);
+  out += fmt::format("\n{:<{}}{:>10}{:>9}\n", "agent type", width, "agents", "share");
   for (int a = 0; a < kNumAgentTypes; ++a)
-    out += fmt::format("\n{:<{}}{:>10}{:>8.1f}%", agent_type_name(static_cast<AgentType>(a)), width,
+    out += fmt::format("{:<{}}{:>10}{:>8.1f}%\n", agent_type_name(static_cast<AgentType>(a)), width,
                        s.agents_per_type[a], pct(s.agents_per_type[a], s.num_agents));
   return out;
 }

@@ -100,18 +100,18 @@ struct DatasetSummary {
   int num_steps = 0;
   std::array<uint64_t, kNumSplits> scenes_per_split{};
   std::array<uint64_t, kNumScenarioTypes> scenes_per_type{};
-  uint64_t num_agents = 0;          ///< over all scenes
+  uint64_t num_agents = 0;  ///< over all scenes
   double mean_agents_per_scene = 0.0;
   int max_agents_per_scene = 0;
   std::array<uint64_t, kNumAgentTypes> agents_per_type{};
   uint64_t num_lanes = 0;
   double mean_lanes_per_scene = 0.0;
-  double min_duration_s = 0.0;      ///< num_steps * dt, over scenes
+  double min_duration_s = 0.0;  ///< num_steps * dt, over scenes
   double max_duration_s = 0.0;
 };
 
 DatasetSummary summarize(const DatasetReader& reader);
-/// Aligned multi-line text table (no trailing newline).
+/// Aligned multi-line text table, newline-terminated.
 std::string format_summary(const DatasetSummary& summary);
 
 }  // namespace awm

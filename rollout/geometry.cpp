@@ -51,6 +51,12 @@ Polyline::Polyline(std::vector<Vec2> points) : points_(std::move(points)) {
     if (i > 0) acc += (points_[i] - points_[i - 1]).norm();
     s_[i] = acc;
   }
+  // Degenerate segments take the direction of the nearest one before them.
+  seg_heading_.resize(points_.size() > 1 ? points_.size() - 1 : 0);
+  for (size_t i = 0; i < seg_heading_.size(); ++i) {
+    const Vec2 d = points_[i + 1] - points_[i];
+    seg_heading_[i] = d.squared_norm() > 0.0 || i == 0 ? d.angle() : seg_heading_[i - 1];
+  }
 }
 
 int Polyline::segment_at(double s) const {
@@ -71,11 +77,7 @@ Vec2 Polyline::point_at(double s) const {
   return points_[i] + (points_[i + 1] - points_[i]) * t;
 }
 
-double Polyline::segment_heading(int i) const {
-  // Skip degenerate segments so the heading is always defined.
-  while (i > 0 && (points_[i + 1] - points_[i]).squared_norm() == 0.0) --i;
-  return (points_[i + 1] - points_[i]).angle();
-}
+double Polyline::segment_heading(int i) const { return seg_heading_[i]; }
 
 double Polyline::heading_at(double s) const {
   const int n = static_cast<int>(points_.size());

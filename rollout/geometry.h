@@ -33,7 +33,7 @@ struct Vec2 {
   double dot(const Vec2& o) const { return x * o.x + y * o.y; }
   /// z-component of the 3-D cross product; > 0 when `o` is to the left.
   double cross(const Vec2& o) const { return x * o.y - y * o.x; }
-  double norm() const { return std::hypot(x, y); }
+  double norm() const { return std::sqrt(x * x + y * y); }
   double squared_norm() const { return x * x + y * y; }
   Vec2 normalized() const;
   /// Rotated by +90 degrees (the left normal of a direction).
@@ -114,6 +114,7 @@ class Polyline {
   int segment_at(double s) const;
   std::vector<Vec2> points_;
   std::vector<double> s_;
+  std::vector<double> seg_heading_;  ///< direction of each segment, [size() - 1]
 };
 
 /// A rectangle of `length` x `width` centred at `center`, rotated by `heading`.
@@ -126,7 +127,7 @@ struct OrientedBox {
   /// Corners counter-clockwise from front-left: FL, RL, RR, FR.
   void corners(Vec2 out[4]) const;
   /// Radius of the circumscribed circle.
-  double radius() const { return 0.5 * std::hypot(length, width); }
+  double radius() const { return 0.5 * std::sqrt(length * length + width * width); }
 };
 
 /// Separating-axis test: true when the boxes share interior or boundary.

@@ -720,7 +720,7 @@ void crop(Scene& scene, double radius, double map_radius) {
       if (a.valid[t]) {
         const AgentState& s = a.states[t];
         const AgentState& e = ego.states[t];
-        keep = ego.valid[t] && std::hypot(s.x - e.x, s.y - e.y) < radius;
+        keep = ego.valid[t] && (Vec2(s.x, s.y) - Vec2(e.x, e.y)).squared_norm() < radius * radius;
       }
     if (keep) kept.push_back(a);
   }
@@ -793,6 +793,39 @@ void crop(Scene& scene, double radius, double map_radius) {
 
 }  // namespace
 
+bool first_collision(const Scene& scene, int* agent_a, int* agent_b, int* step) {
+  const int n = static_cast<int>(scene.agents.size());
+  std::vector<OrientedBox> boxes;
+  std::vector<int> ids;
+  for (int t = 0; t < scene.num_steps; ++t) {
+    boxes.clear();
+    ids.clear();
+    for (int i = 0; i < n; ++i)
+      if (scene.agents[i].valid[t]) {
+        boxes.push_back(scene.agents[i].box_at(t));
+        ids.push_back(i);
+      }
+    for (size_t p = 0; p < ids.size(); ++p) {
+      const AgentType ta = scene.agents[ids[p]].type;
+      const bool soft_a = ta == AgentType::kPedestrian || ta == AgentType::kStatic;
+      const double ra = boxes[p].radius();
+      for (size_t q = p + 1; q < ids.size(); ++q) {
+        const AgentType tb = scene.agents[ids[q]].type;
+        if (soft_a && (tb == AgentType::kPedestrian || tb == AgentType::kStatic)) continue;
+        const double r = ra + boxes[q].radius();
+        if ((boxes[p].center - boxes[q].center).squared_norm() > r * r) continue;
+        if (boxes_overlap(boxes[p], boxes[q])) {
+          *agent_a = ids[p];
+          *agent_b = ids[q];
+          *step = t;
+          return true;
+        }
+      }
+    }
+  }
+  return false;
+}
+
 int agents_near_ego(const Scene& scene, int step, double radius) {
   const Agent& ego = scene.agents[0];
   if (!ego.valid[step]) return 0;
@@ -800,8 +833,8 @@ int agents_near_ego(const Scene& scene, int step, double radius) {
   for (size_t i = 1; i < scene.agents.size(); ++i) {
     const Agent& a = scene.agents[i];
     if (!a.valid[step]) continue;
-    const double d = std::hypot(a.states[step].x - ego.states[step].x, a.states[step].y - ego.states[step].y);
-    count += d < radius;
+    const Vec2 d(a.states[step].x - ego.states[step].x, a.states[step].y - ego.states[step].y);
+    count += d.squared_norm() < radius * radius;
   }
   return count;
 }
@@ -915,25 +948,13 @@ Scene generate_scene(const GeneratorConfig& cfg, Split split, ScenarioType type,
       ok = false;
     }
     // Collision-free logs: re-check on the stored (cropped, float) scene.
-    if (ok) {
-      const int na = static_cast<int>(scene.agents.size());
-      for (int t = 0; t < scene.num_steps && ok; ++t)
-        for (int i = 0; i < na && ok; ++i) {
-          const Agent& a = scene.agents[i];
-          if (!a.valid[t] || a.type == AgentType::kPedestrian || a.type == AgentType::kStatic) continue;
-          const OrientedBox ba = a.box_at(t);
-          for (int j = 0; j < na && ok; ++j) {
-            const Agent& b = scene.agents[j];
-            if (j == i || !b.valid[t] || (j < i && b.type != AgentType::kPedestrian && b.type != AgentType::kStatic)) continue;
-            if (boxes_overlap(ba, b.box_at(t))) {
-              ok = false;
-              local.last_rejection = "agents " + std::to_string(i) + " (" + agent_type_name(a.type) + ") and " +
-                                     std::to_string(j) + " (" + agent_type_name(b.type) + ") overlap at step " +
-                                     std::to_string(t);
-            }
-          }
-        }
-      if (!ok) ++local.rejected_collision;
+    int ci, cj, ct;
+    if (ok && first_collision(scene, &ci, &cj, &ct)) {
+      ok = false;
+      ++local.rejected_collision;
+      local.last_rejection = "agents " + std::to_string(ci) + " (" + agent_type_name(scene.agents[ci].type) +
+                             ") and " + std::to_string(cj) + " (" + agent_type_name(scene.agents[cj].type) +
+                             ") overlap at step " + std::to_string(ct);
     }
     if (ok && !ego_in_drivable_area(scene)) {
       ++local.rejected_offroad;

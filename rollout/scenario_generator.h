@@ -93,6 +93,10 @@ std::vector<Scene> generate_split(const GeneratorConfig& cfg, Split split,
 /// Validates a config; throws std::invalid_argument naming the key.
 void validate(const GeneratorConfig& cfg);
 
+/// First pair of agents whose boxes overlap (pedestrian-pedestrian and
+/// pedestrian-static contacts excepted); false when the log is collision-free.
+bool first_collision(const Scene& scene, int* agent_a, int* agent_b, int* step);
+
 /// Agents other than the ego, valid at `step` and within `radius` of the ego.
 int agents_near_ego(const Scene& scene, int step, double radius);
 /// True when every corner of the ego box stays in the drivable area, with

@@ -42,7 +42,7 @@ struct AgentState {
     return x == o.x && y == o.y && heading == o.heading && vx == o.vx && vy == o.vy;
   }
   Pose2 pose() const { return {x, y, heading}; }
-  double speed() const { return std::hypot(double(vx), double(vy)); }
+  double speed() const { return std::sqrt(double(vx) * vx + double(vy) * vy); }
 };
 
 /// A lane or (is_connector) a lane connector through an intersection. Links

@@ -290,7 +290,8 @@ void TrafficSim::build_occupancy() {
 
 double TrafficSim::idm(const DriverProfile& p, double v, double v0, const Obstacle& lead) const {
   v0 = std::max(v0, 0.1);
-  double acc = p.max_accel * (1.0 - std::pow(v / v0, 4));
+  const double r2 = (v / v0) * (v / v0);
+  double acc = p.max_accel * (1.0 - r2 * r2);
   if (lead.gap < kInf) {
     const double s_star = p.min_gap + std::max(0.0, v * p.headway + v * (v - lead.v) / (2.0 * std::sqrt(p.max_accel * p.comfort_decel)));
     const double gap = std::max(lead.gap, 0.1);
@@ -319,13 +320,21 @@ double TrafficSim::desired_speed(const Vehicle& veh) const {
       // Lateral acceleration, yaw rate and yaw acceleration v^2 dkappa/ds
       // (nuPlan bounds 4.89 m/s^2, 0.95 rad/s, 1.93 rad/s^2).
       const double dk = curvature_rate_[l][i];
-      const double vc2 = std::min({p.max_lat_accel / kap[i], std::pow(0.8 / kap[i], 2),
+      const double vc2 = std::min({p.max_lat_accel / kap[i], (0.8 / kap[i]) * (0.8 / kap[i]),
                                    dk > 1e-6 ? 1.3 / dk : kInf});
       v0 = std::min(v0, std::sqrt(vc2 + 2.0 * p.comfort_decel * std::max(0.0, dist - 3.0)));
     }
     offset += lane_length(l);
   }
   return v0;
+}
+
+double TrafficSim::cached_desired_speed(Vehicle& veh) const {
+  if (step_ - veh.v0_step >= 5) {
+    veh.v0 = desired_speed(veh);
+    veh.v0_step = step_;
+  }
+  return veh.v0;
 }
 
 bool TrafficSim::conflict_threat(const Vehicle& veh, int other_lane, double s_other, double t_clear,
@@ -513,7 +522,7 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
   }
 
   const Obstacle lead = find_leader(veh);
-  const double a_idm = idm(p, veh.v, desired_speed(veh), lead);
+  const double a_idm = idm(p, veh.v, cached_desired_speed(veh), lead);
   veh.last_idm = a_idm;
   const double a_cmd = std::clamp(a_idm, -p.max_decel, p.max_accel);
   const bool emergency = a_cmd < -p.comfort_decel - 1.0;
@@ -693,26 +702,6 @@ std::vector<TrafficLight> TrafficSim::traffic_lights() const {
   for (size_t l = 0; l < light_log_.size(); ++l)
     if (!light_log_[l].empty()) out.push_back({static_cast<int32_t>(l), light_log_[l]});
   return out;
-}
-
-bool TrafficSim::any_collision(bool ego_only) const {
-  const int n = static_cast<int>(agents_.size());
-  for (int t = 0; t < num_steps_; ++t) {
-    for (int i = 0; i < (ego_only ? std::min(1, n) : n); ++i) {
-      const Agent& a = agents_[i];
-      if (!a.valid[t]) continue;
-      const OrientedBox ba = a.box_at(t);
-      for (int j = i + 1; j < n; ++j) {
-        const Agent& b = agents_[j];
-        if (!b.valid[t]) continue;
-        const bool a_vru = a.type == AgentType::kPedestrian || a.type == AgentType::kStatic;
-        const bool b_vru = b.type == AgentType::kPedestrian || b.type == AgentType::kStatic;
-        if (a_vru && b_vru) continue;
-        if (boxes_overlap(ba, b.box_at(t))) return true;
-      }
-    }
-  }
-  return false;
 }
 
 }  // namespace awm

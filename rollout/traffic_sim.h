@@ -97,8 +97,6 @@ class TrafficSim {
   std::vector<int32_t> ego_route() const;
   /// Traffic-light states of every signalised connector.
   std::vector<TrafficLight> traffic_lights() const;
-  /// Any pair of (non-pedestrian-pedestrian) agents overlapping at any step.
-  bool any_collision(bool ego_only) const;
 
  private:
   struct Occupant {
@@ -121,6 +119,8 @@ class TrafficSim {
     bool wall_at_path_end = false;
     bool active = true;
     double last_idm = 0.0;
+    double v0 = 0.0;          ///< desired speed, refreshed every 0.5 s
+    int v0_step = -1000;
     std::vector<double> cost_to_go;  ///< metres to the destination per lane (plan)
     Rng rng;
   };
@@ -150,6 +150,7 @@ class TrafficSim {
   int index_of(const Vehicle& veh) const { return static_cast<int>(&veh - vehicles_.data()); }
   Obstacle find_leader(const Vehicle& veh) const;
   double desired_speed(const Vehicle& veh) const;
+  double cached_desired_speed(Vehicle& veh) const;
   double idm(const DriverProfile& p, double v, double v0, const Obstacle& lead) const;
   void update_nudge(Vehicle& veh) const;
   void consider_lane_change(Vehicle& veh);

@@ -1,7 +1,5 @@
 // HDF5 scene datasets: round trip, determinism, atomic writes, and every
 // reader error path on deliberately corrupted files.
-#include "rollout/dataset.h"
-
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <unistd.h>
@@ -14,6 +12,8 @@
 #include <iterator>
 #include <limits>
 #include <thread>
+
+#include "rollout/dataset.h"
 
 namespace awm {
 namespace {
@@ -33,7 +33,8 @@ std::vector<Vec2f> square(float cx, float cy, float h) {
 }
 
 // A small hand-built scene; counts vary per call so the offsets matter.
-Scene make_scene(uint64_t seed, int num_agents, int num_lanes, int num_crosswalks, bool with_light, int T = kT) {
+Scene make_scene(uint64_t seed, int num_agents, int num_lanes, int num_crosswalks, bool with_light,
+                 int T = kT) {
   Scene s;
   s.seed = seed;
   s.type = static_cast<ScenarioType>(seed % kNumScenarioTypes);
@@ -80,7 +81,8 @@ Scene make_scene(uint64_t seed, int num_agents, int num_lanes, int num_crosswalk
     TrafficLight tl;
     tl.lane = num_lanes - 1;
     for (int t = 0; t < T; ++t)
-      tl.status.push_back(static_cast<uint8_t>(t < 6 ? TrafficLightStatus::kRed : TrafficLightStatus::kGreen));
+      tl.status.push_back(
+          static_cast<uint8_t>(t < 6 ? TrafficLightStatus::kRed : TrafficLightStatus::kGreen));
     s.traffic_lights.push_back(tl);
     tl.lane = 0;
     tl.status.assign(T, static_cast<uint8_t>(TrafficLightStatus::kYellow));
@@ -137,7 +139,8 @@ void set_int_attr(const std::string& path, const char* name, int32_t value) {
 }
 
 template <class T>
-void write_element(const std::string& path, const char* name, std::vector<hsize_t> coord, T value, hid_t mem_type) {
+void write_element(const std::string& path, const char* name, std::vector<hsize_t> coord, T value,
+                   hid_t mem_type) {
   const hid_t f = open_rw(path);
   const hid_t ds = H5Dopen2(f, name, H5P_DEFAULT);
   ASSERT_GE(ds, 0) << name;
@@ -173,9 +176,9 @@ class DatasetTest : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = (fs::path(::testing::TempDir()) /
-            ("awm_dataset_" + std::to_string(::getpid()) + "_" + info->name()))
-               .string();
+    dir_ =
+        (fs::path(::testing::TempDir()) / ("awm_dataset_" + std::to_string(::getpid()) + "_" + info->name()))
+            .string();
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     scenes_ = make_scenes();
@@ -245,7 +248,8 @@ TEST_F(DatasetTest, AtomicWriteLeavesNoTempFileAndCreatesParents) {
   const std::string path = file("sub/dir/scenes.h5");
   write_dataset(path, scenes_);
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path())) names.push_back(e.path().filename());
+  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path()))
+    names.push_back(e.path().filename());
   EXPECT_EQ(names, std::vector<std::string>{"scenes.h5"});
 }
 
@@ -391,7 +395,8 @@ TEST_F(DatasetTest, NanInValidState) {
 
 TEST_F(DatasetTest, NanInMapPoint) {
   const std::string path = written();
-  write_element<float>(path, "/drivable/points", {1, 0}, std::numeric_limits<float>::infinity(), H5T_NATIVE_FLOAT);
+  write_element<float>(path, "/drivable/points", {1, 0}, std::numeric_limits<float>::infinity(),
+                       H5T_NATIVE_FLOAT);
   const std::string msg = error_of([&] { DatasetReader(path).read(0); });
   EXPECT_HAS(msg, path);
   EXPECT_HAS(msg, "scene 0 (seed 11)");
