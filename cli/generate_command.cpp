@@ -83,6 +83,7 @@ int run_generate(const AwmConfig& cfg) {
                      {"rejected_collision", double(stats.rejected_collision)},
                      {"rejected_agent_count", double(stats.rejected_agent_count)},
                      {"rejected_offroad", double(stats.rejected_offroad)},
+                     {"rejected_type", double(stats.rejected_type)},
                      {"expert_comfortable_share", r.comfortable},
                      {"agents_near_ego_mean", r.agents_mean},
                      {"agents_near_ego_max", double(r.agents_max)}},

@@ -9,6 +9,7 @@ awm_add_library(awm_rollout
     map_builder.cpp
     progress.cpp
     run_directory.cpp
+    scenario_checks.cpp
     scene.cpp
     scenario_generator.cpp
     traffic_sim.cpp

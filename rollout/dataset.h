@@ -73,7 +73,9 @@ class DatasetReader {
 
   /// Scene `index` in [0, size()), decoded and validated.
   Scene read(size_t index) const;
-  /// Scenes [begin, end), read with one hyperslab H5Dread per array.
+  /// Scenes [begin, end), read with one contiguous hyperslab H5Dread per
+  /// array (agent states / valid flags in blocks of <= 4 MiB, so that they
+  /// are decoded while in cache). Batches of 16-256 scenes are fastest.
   std::vector<Scene> read_range(size_t begin, size_t end) const;
 
   // Per-scene metadata from the in-memory index (no decoding). Each throws

@@ -11,16 +11,24 @@ double SignalPlan::cycle() const {
   return c;
 }
 
-TrafficLightStatus SignalPlan::status(int phase, double t) const {
+double SignalPlan::phase_start(int k) const {
+  double start = 0.0;
+  for (int j = 0; j < k; ++j) start += green[j] + yellow + all_red;
+  return start;
+}
+
+TrafficLightStatus SignalPlan::status(uint32_t phases, double t) const {
   const double c = cycle();
   double tau = std::fmod(t + offset, c);
   if (tau < 0) tau += c;
-  double start = 0.0;
-  for (int k = 0; k < phase; ++k) start += green[k] + yellow + all_red;
-  const double rel = tau - start;
-  if (rel >= 0.0 && rel < green[phase]) return TrafficLightStatus::kGreen;
-  if (rel >= green[phase] && rel < green[phase] + yellow) return TrafficLightStatus::kYellow;
-  return TrafficLightStatus::kRed;
+  const int n = static_cast<int>(green.size());
+  int k = n - 1;
+  while (k > 0 && tau < phase_start(k)) --k;
+  const double rel = tau - phase_start(k);
+  const bool in_k = (phases >> k) & 1u, in_next = (phases >> ((k + 1) % n)) & 1u;
+  if (!in_k) return TrafficLightStatus::kRed;
+  if (rel < green[k] || in_next) return TrafficLightStatus::kGreen;
+  return rel < green[k] + yellow ? TrafficLightStatus::kYellow : TrafficLightStatus::kRed;
 }
 
 namespace {

@@ -32,9 +32,10 @@ struct LaneConflict {
   bool a_yields = true;
 };
 
-/// A traffic signal cycle for one intersection: each phase lists the
-/// connectors it lets through, with green and yellow durations; an all-red
-/// clearance separates phases.
+/// A traffic signal cycle for one intersection. Each phase lists the
+/// connectors it lets through and lasts green + yellow + all-red seconds; a
+/// connector that is also in the next phase stays green through the change
+/// (e.g. a protected left arrow followed by a permissive green).
 struct SignalPlan {
   std::vector<std::vector<int>> phase_lanes;
   std::vector<double> green;
@@ -43,7 +44,10 @@ struct SignalPlan {
   double offset = 0.0;  ///< seconds into the cycle at t = 0
 
   double cycle() const;
-  TrafficLightStatus status(int phase, double t) const;
+  /// Start of phase k's green within the cycle.
+  double phase_start(int k) const;
+  /// Status at time t of a connector served by the phases in bit mask `phases`.
+  TrafficLightStatus status(uint32_t phases, double t) const;
 };
 
 class MapBuilder {

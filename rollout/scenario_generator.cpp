@@ -9,6 +9,7 @@
 
 #include "rollout/map_builder.h"
 #include "rollout/random.h"
+#include "rollout/scenario_checks.h"
 #include "rollout/traffic_sim.h"
 
 namespace awm {
@@ -35,7 +36,7 @@ DriverProfile background_driver(Rng& rng, Temper temper) {
       p.max_accel = rng.uniform(1.8, 2.5);
       p.politeness = rng.uniform(0.0, 0.1);
       p.lc_threshold = rng.uniform(0.05, 0.15);
-      p.gap_acceptance = rng.uniform(1.5, 2.0);
+      p.gap_acceptance = rng.uniform(0.8, 1.2);
       p.max_jerk = 5.0;
       break;
     case Temper::kCautious:
@@ -45,7 +46,7 @@ DriverProfile background_driver(Rng& rng, Temper temper) {
       p.max_accel = rng.uniform(1.0, 1.4);
       p.politeness = rng.uniform(0.4, 0.8);
       p.lc_threshold = rng.uniform(0.3, 0.5);
-      p.gap_acceptance = rng.uniform(3.5, 4.5);
+      p.gap_acceptance = rng.uniform(2.0, 3.0);
       break;
     case Temper::kMixed:
       p.speed_factor = rng.uniform(0.85, 1.05);
@@ -54,7 +55,7 @@ DriverProfile background_driver(Rng& rng, Temper temper) {
       p.max_accel = rng.uniform(1.3, 1.9);
       p.politeness = rng.uniform(0.2, 0.5);
       p.lc_threshold = rng.uniform(0.15, 0.3);
-      p.gap_acceptance = rng.uniform(2.5, 3.5);
+      p.gap_acceptance = rng.uniform(1.3, 2.0);
       break;
   }
   p.comfort_decel = rng.uniform(1.8, 2.6);
@@ -74,7 +75,7 @@ DriverProfile expert_driver(Rng& rng) {
   p.max_emergency_jerk = 3.8;
   p.max_lat_accel = rng.uniform(1.6, 2.2);
   p.safe_decel = 2.0;
-  p.gap_acceptance = rng.uniform(3.0, 4.0);
+  p.gap_acceptance = rng.uniform(1.5, 2.0);
   p.lane_changes = false;
   return p;
 }
@@ -106,7 +107,7 @@ class Composer {
   int last(const std::vector<int>& chain) const { return chain.back(); }
   int add_ego(int lane, double s, double speed, int destination, DriverProfile p);
   int add_lead(int lane, double gap_ahead, double speed, double length = 4.6, double width = 1.9,
-               AgentType t = AgentType::kVehicle, double stop_time = -1.0);
+               AgentType t = AgentType::kVehicle, double stop_time = -1.0, double max_speed = 1e9);
   /// (lane, s) `ahead` metres down the ego's lane chain from its start.
   std::pair<int, double> along_from_ego(double ahead) const;
   void fill_traffic(double spacing, Temper temper, double radius);
@@ -136,6 +137,7 @@ class Composer {
   double ego_s_ = 0.0, ego_v_ = 0.0, ego_lane_change_after_ = 0.0;
   Temper temper_ = Temper::kMixed;
   bool bg_nudge_ = false;
+  double inflow_scale_ = 1.0;
   std::vector<PedestrianSpec> pending_peds_;
   std::vector<StaticSpec> pending_static_;
 };
@@ -198,7 +200,9 @@ void Composer::intersection(int n_legs, int lanes, double limit, bool signalised
   mb_.add_drivable_hull(hull);
   // Connectors: incoming = bwd (arriving) lanes, outgoing = fwd lanes.
   const double turn_limit = std::min(limit, 8.0);
-  std::vector<std::vector<int>> phase(2);
+  // Phases: protected left for legs 0/2, then all of legs 0/2 (lefts
+  // permissive), the same for legs 1/3.
+  std::vector<std::vector<int>> phase(4);
   for (int k = 0; k < n_legs; ++k) {
     const Leg& in = legs_[k];
     const bool minor = (minor_mask >> k) & 1;
@@ -209,7 +213,8 @@ void Composer::intersection(int n_legs, int lanes, double limit, bool signalised
         if (target_leg >= n_legs) return;
         const int to = legs_[target_leg].road.fwd[target_lane].front();
         const int c = mb_.add_connector(from, to, lim, minor ? 0 : prio);
-        phase[k % 2].push_back(c);
+        if (prio == 1) phase[2 * (k % 2)].push_back(c);
+        phase[2 * (k % 2) + 1].push_back(c);
       };
       const bool left_ok = i == 0;
       const bool right_ok = i == lanes - 1;
@@ -226,7 +231,7 @@ void Composer::intersection(int n_legs, int lanes, double limit, bool signalised
   if (signalised) {
     SignalPlan plan;
     plan.phase_lanes = phase;
-    plan.green = {rng_.uniform(12.0, 20.0), rng_.uniform(12.0, 20.0)};
+    plan.green = {rng_.uniform(4.0, 7.0), rng_.uniform(12.0, 20.0), rng_.uniform(4.0, 7.0), rng_.uniform(12.0, 20.0)};
     plan.offset = rng_.uniform(0.0, plan.cycle());
     signals_.push_back(plan);
   }
@@ -289,7 +294,7 @@ std::pair<int, double> Composer::along_from_ego(double ahead) const {
 }
 
 int Composer::add_lead(int lane, double gap, double speed, double length, double width, AgentType t,
-                       double stop_time) {
+                       double stop_time, double max_speed) {
   (void)lane;
   const auto [l, s] = along_from_ego(gap + 0.5 * (4.9 + length));
   VehicleSpec spec;
@@ -303,6 +308,8 @@ int Composer::add_lead(int lane, double gap, double speed, double length, double
   spec.speed = speed;
   spec.profile = background_driver(rng_, temper_);
   spec.profile.lane_changes = false;
+  spec.profile.max_speed = max_speed;
+  if (t == AgentType::kCyclist) spec.lateral = -(0.5 * mb_.lane(l).width - 0.7);
   spec.can_nudge = bg_nudge_;
   return sim_->add_vehicle(spec);
 }
@@ -404,7 +411,7 @@ void Composer::fill_traffic(double spacing, Temper temper, double radius) {
   // Keep traffic coming from the map boundary.
   for (int lane = 0; lane < mb_.num_lanes(); ++lane)
     if (mb_.lane(lane).predecessors.empty() && !mb_.lane(lane).is_connector)
-      sim_->add_inflow(lane, 0.9 * 3.6 / std::max(spacing, 10.0) * 3.0 / 3.6 * 1.2,
+      sim_->add_inflow(lane, inflow_scale_ * 3.2 / std::max(spacing, 10.0),  // vehicles/s
                        background_driver(rng_, temper), mb_.lane(lane).speed_limit * 0.8);
 }
 
@@ -470,12 +477,13 @@ void Composer::compose_type() {
     ego_v_ = v;
   };
   auto exit_lane = [&](int leg, int lane) { return legs_[leg].road.fwd[lane].back(); };
-  // Signal offset so that the ego's phase (phase 0: legs 0 and 2) turns green at time t.
-  auto green_at = [&](double t) {
+  // Signal offset so that phase k (0: protected left of legs 0/2, 1: legs
+  // 0/2, the ego's approach) turns green at time t.
+  auto green_at = [&](int k, double t) {
     if (signals_.empty()) return;
     SignalPlan& p = signals_.back();
     const double c = p.cycle();
-    p.offset = std::fmod(c - t + 10.0 * c, c);
+    p.offset = std::fmod(p.phase_start(k) - t + 10.0 * c, c);
   };
 
   switch (type_) {
@@ -506,7 +514,10 @@ void Composer::compose_type() {
       reserve_ahead(70.0);
       if (type_ == T::kLowMagnitudeSpeed) {
         // Crawling queue ahead.
-        for (int i = 0; i < 4; ++i) add_lead(ego_lane_, 6.0 + i * 9.0, 1.0);
+        // A crawling queue ahead (congestion).
+        const double crawl = rng_.uniform(1.0, 2.5);
+        for (int i = 0; i < 4; ++i)
+          add_lead(ego_lane_, 6.0 + i * 9.0, crawl, 4.6, 1.9, AgentType::kVehicle, -1.0, crawl * rng_.uniform(1.0, 1.15));
         spacing = rng_.uniform(12.0, 20.0);
       } else if (type_ == T::kBehindLongVehicle) {
         add_lead(ego_lane_, rng_.uniform(12.0, 30.0), ego_v_ * 0.9, rng_.uniform(10.0, 17.0), 2.6);
@@ -552,11 +563,12 @@ void Composer::compose_type() {
           place_ego(chain, dest);
           reserve_ahead(60.0);
           const bool bike = rng_.bernoulli(0.4);
-          add_lead(ego_lane_, rng_.uniform(25.0, 45.0), bike ? 5.0 : 6.0, bike ? 1.8 : 9.0, bike ? 0.7 : 2.5,
-                   bike ? AgentType::kCyclist : AgentType::kVehicle);
+          const double slow = bike ? rng_.uniform(4.0, 5.5) : rng_.uniform(5.0, 7.0);
+          add_lead(ego_lane_, rng_.uniform(25.0, 45.0), slow, bike ? 1.8 : 9.0, bike ? 0.7 : 2.5,
+                   bike ? AgentType::kCyclist : AgentType::kVehicle, -1.0, slow);
         } else {
           if (type_ == T::kDenseLaneChanges) temper_ = Temper::kAssertive;
-          spacing = rng_.uniform(12.0, 20.0);
+          spacing = type_ == T::kNearMultipleVehicles ? rng_.uniform(7.0, 11.0) : rng_.uniform(12.0, 20.0);
           place_ego(chain, dest);
           reserve_ahead(25.0);
         }
@@ -572,21 +584,25 @@ void Composer::compose_type() {
       case T::kRightTurnYield: {
         const bool yield_tpl = type_ == T::kMediumLeftYield || type_ == T::kMediumStraightYield || type_ == T::kRightTurnYield;
         const bool signalised = !yield_tpl;
-        const int lanes = rng_.uniform_int(1, 2);
+        const int lanes = type_ == T::kMediumLeftYield || type_ == T::kRightTurnYield ? 1 : rng_.uniform_int(1, 2);
         const int legs = (type_ == T::kStartingLeftTurn || type_ == T::kStartingRightTurn) && rng_.bernoulli(0.3) ? 3 : 4;
         const int minor_mask = yield_tpl ? 0b0101 : 0;  // legs 0 and 2 minor: the ego yields
         const bool left = type_ == T::kStartingLeftTurn || type_ == T::kLeftTurnYield || type_ == T::kMediumLeftYield;
         const bool right = type_ == T::kStartingRightTurn || type_ == T::kRightTurnYield;
         const int lane = left ? 0 : right ? lanes - 1 : lanes - 1;
         const bool stopped = type_ == T::kStationaryInTraffic || rng_.bernoulli(0.3);
-        const double dist = type_ == T::kStationaryInTraffic ? rng_.uniform(25.0, 40.0) : rng_.uniform(20.0, 45.0);
+        const bool starting = type_ == T::kStartingLeftTurn || type_ == T::kStartingRightTurn ||
+                              type_ == T::kStartingStraightTrafficLightIntersectionTraversal;
+        const double dist = type_ == T::kStationaryInTraffic ? rng_.uniform(25.0, 40.0)
+                            : starting                       ? rng_.uniform(8.0, 25.0)
+                                                             : rng_.uniform(20.0, 45.0);
         junction_scene(legs, lanes, signalised, minor_mask, lane, dist, stopped ? 0.0 : rng_.uniform(3.0, 7.0));
         const int target_leg = left ? 3 : right ? 1 : 2;
         int dest = exit_lane(target_leg < legs ? target_leg : 2, left ? 0 : right ? lanes - 1 : lane);
         if (legs == 3 && left) dest = exit_lane(2, 0);  // no leg 3: left is unavailable, go straight
         place_ego({}, dest);
         if (type_ == T::kStationaryInTraffic) {
-          green_at(rng_.uniform(9.0, 14.0));
+          green_at(1, rng_.uniform(9.0, 14.0));
           // A queue stopped at the line ahead of the ego.
           const double line = mb_.centerline(ego_lane_).length();
           for (double s = line - 4.0; s > ego_s_ + 9.0; s -= rng_.uniform(6.5, 8.0)) {
@@ -599,12 +615,22 @@ void Composer::compose_type() {
             sim_->add_vehicle(q);
           }
           reserved_.push_back({ego_lane_, {0.0, 1e9}});
+        } else if (signalised && left && type_ != T::kLeftTurnYield) {
+          green_at(0, rng_.uniform(0.5, 4.0));  // a protected left arrow
+        } else if (type_ == T::kLeftTurnYield) {
+          // The permissive green is already running: the ego turns through a
+          // gap or clears at the change, as drivers do.
+          green_at(1, rng_.uniform(-12.0, -4.0));
         } else if (signalised) {
-          green_at(rng_.uniform(-3.0, 4.0));
+          green_at(1, rng_.uniform(-3.0, 4.0));
         }
         reserve_ahead(dist + 5.0);
-        if (type_ == T::kLeftTurnYield) spacing = rng_.uniform(14.0, 22.0);
-        if (type_ == T::kMediumLeftYield || type_ == T::kMediumStraightYield) spacing = rng_.uniform(20.0, 30.0);
+        // Medium density: gaps exist, but the ego has to wait for one.
+        if (type_ == T::kLeftTurnYield) spacing = rng_.uniform(35.0, 50.0);
+        if (yield_tpl) {
+          spacing = rng_.uniform(50.0, 80.0);
+          inflow_scale_ = 0.4;
+        }
         if (type_ == T::kRightTurnYield || rng_.bernoulli(0.4)) {
           // Pedestrians on the crosswalk of the exit leg.
           const auto& path = crosswalk_paths_[target_leg < legs ? target_leg : 2];
@@ -627,11 +653,21 @@ void Composer::compose_type() {
         const double lim = std::min(limit, 13.89);
         const std::vector<int> chain = road_scene(n, n, lim, 0.0, n - 1, rng_.uniform(0.6, 0.9));
         place_ego(chain, last(chain));
-        // The event spot, ahead of where the ego is at the current time.
-        const double event = ego_v_ * 2.0 + rng_.uniform(35.0, 55.0);
+        // Pedestrians set off when the ego is `trigger` metres away, so that it
+        // meets them at a chosen distance: comfortably far at a crosswalk,
+        // close for the long-tail jaywalkers. The spot is placed so that this
+        // happens after the history (t > 2 s).
+        const bool crosswalk = type_ == T::kWaitingForPedestrianToCross || type_ == T::kDualPedestrianChain;
+        const bool close = type_ == T::kCloseStraightAssertive || type_ == T::kCloseStraightCautious ||
+                           type_ == T::kCloseStraightMixed;
+        const double v_lim = lim * expert.speed_factor;
+        const double meet = crosswalk ? v_lim * v_lim / 4.0 + rng_.uniform(10.0, 25.0)
+                            : close   ? v_lim * v_lim / 7.0 + rng_.uniform(6.0, 14.0)
+                                      : v_lim * v_lim / 6.0 + rng_.uniform(8.0, 20.0);
+        const double trigger = meet + v_lim * (crosswalk ? 2.5 : 1.6);
+        const double event = trigger + v_lim * 2.5 + rng_.uniform(0.0, 15.0);
         const double s_ref = 150.0 + event;
         std::vector<Vec2> path;
-        const bool crosswalk = type_ == T::kWaitingForPedestrianToCross || type_ == T::kDualPedestrianChain;
         if (crosswalk) {
           crosswalk_across(main_, s_ref, &path);
         } else {
@@ -639,20 +675,19 @@ void Composer::compose_type() {
           path = {main_.reference.pose_at(s_ref, -half_r).position(), main_.reference.pose_at(s_ref, half_r).position()};
         }
         if (rng_.bernoulli(0.5)) std::swap(path[0], path[1]);
-        const double v_lim = lim * expert.speed_factor;
-        const double trigger = v_lim * v_lim / (2.0 * 1.2) + v_lim * 1.5 + 12.0;
         reserve_ahead(event + 30.0);
         switch (type_) {
           case T::kWaitingForPedestrianToCross:
             for (int i = 0, k = rng_.uniform_int(1, 3); i < k; ++i)
               add_crossing(path[0] + (path[1] - path[0]).perp().normalized() * rng_.uniform(-1.0, 1.0),
-                           path[1], trigger, 0.0, false, true, rng_.uniform(0.9, 1.4));
+                           path[1], trigger, 2.0, false, true, rng_.uniform(0.9, 1.4));
             break;
           case T::kDualPedestrianChain: {
             const double v1 = rng_.uniform(1.0, 1.4);
-            add_crossing(path[0], path[1], trigger, 0.0, false, true, v1);
+            add_crossing(path[0], path[1], trigger, 2.0, false, true, v1);
             // The second walker sets off when the first is about halfway.
-            add_crossing(path[1], path[0], trigger + 0.5 * (path[1] - path[0]).norm() / v1 * v_lim * 0.2, 0.0, false, true, rng_.uniform(1.0, 1.4));
+            add_crossing(path[0], path[1], trigger, 2.0, false, true, rng_.uniform(1.0, 1.4));
+            pending_peds_.back().delay = 0.5 * (path[1] - path[0]).norm() / v1;
             break;
           }
           case T::kTraversingPickupDropoff:
@@ -672,7 +707,7 @@ void Composer::compose_type() {
             break;
           }
           default:  // jaywalkers
-            add_crossing(path[0], path[1], trigger, 0.0, false, false, rng_.uniform(1.2, 1.8));
+            add_crossing(path[0], path[1], trigger, 2.0, false, false, rng_.uniform(1.2, 1.8));
             if (type_ == T::kJaywalker) {
               const auto [l, s] = along_from_ego(event - 8.0);
               add_parked(l, s, 0.0);
@@ -961,12 +996,19 @@ Scene generate_scene(const GeneratorConfig& cfg, Split split, ScenarioType type,
       local.last_rejection = "ego leaves the drivable area";
       ok = false;
     }
+    std::string why;
+    if (ok && !matches_scenario_type(scene, &why)) {
+      ++local.rejected_type;
+      local.last_rejection = why;
+      ok = false;
+    }
     if (ok) {
       if (stats) {
         stats->attempts += local.attempts;
         stats->rejected_collision += local.rejected_collision;
         stats->rejected_agent_count += local.rejected_agent_count;
         stats->rejected_offroad += local.rejected_offroad;
+        stats->rejected_type += local.rejected_type;
       }
       return scene;
     }
@@ -975,7 +1017,8 @@ Scene generate_scene(const GeneratorConfig& cfg, Split split, ScenarioType type,
                            "): no valid scene in " + std::to_string(cfg.max_attempts) +
                            " attempts (collisions " + std::to_string(local.rejected_collision) +
                            ", agent count " + std::to_string(local.rejected_agent_count) +
-                           ", off-road " + std::to_string(local.rejected_offroad) + "; last: " +
+                           ", off-road " + std::to_string(local.rejected_offroad) + ", type " +
+                           std::to_string(local.rejected_type) + "; last: " +
                            local.last_rejection + ")");
 }
 
@@ -1029,6 +1072,7 @@ std::vector<Scene> generate_split(const GeneratorConfig& cfg, Split split,
       total_stats->rejected_collision += s.rejected_collision;
       total_stats->rejected_agent_count += s.rejected_agent_count;
       total_stats->rejected_offroad += s.rejected_offroad;
+      total_stats->rejected_type += s.rejected_type;
     }
   return scenes;
 }

@@ -65,6 +65,7 @@ struct GenerationStats {
   int rejected_collision = 0;
   int rejected_agent_count = 0;
   int rejected_offroad = 0;
+  int rejected_type = 0;       ///< the log did not show its scenario type
   std::string last_rejection;  ///< why the last rejected attempt failed
 };
 

@@ -43,7 +43,7 @@ TrafficSim::TrafficSim(const MapBuilder& map, double dt, uint64_t seed)
     for (size_t i = 1; i + 1 < k.size(); ++i)
       if (s[i + 1] - s[i - 1] > 1e-6) dk[i] = std::abs(k[i + 1] - k[i - 1]) / (s[i + 1] - s[i - 1]);
   }
-  signal_of_lane_.assign(n, {-1, -1});
+  signal_of_lane_.assign(n, {-1, 0u});
   occupancy_.resize(n);
   static_occupancy_.resize(n);
 }
@@ -159,7 +159,10 @@ void TrafficSim::add_signal(const SignalPlan& plan) {
   const int id = static_cast<int>(signals_.size());
   signals_.push_back(plan);
   for (size_t k = 0; k < plan.phase_lanes.size(); ++k)
-    for (int lane : plan.phase_lanes[k]) signal_of_lane_[lane] = {id, static_cast<int>(k)};
+    for (int lane : plan.phase_lanes[k]) {
+      signal_of_lane_[lane].first = id;
+      signal_of_lane_[lane].second |= 1u << k;
+    }
 }
 
 void TrafficSim::add_inflow(int lane, double rate, const DriverProfile& profile, double speed) {
@@ -187,9 +190,9 @@ bool TrafficSim::is_free(int lane, double s, double length, double margin) const
 }
 
 TrafficLightStatus TrafficSim::light(int lane) const {
-  const auto [plan, phase] = signal_of_lane_[lane];
+  const auto [plan, phases] = signal_of_lane_[lane];
   if (plan < 0) return TrafficLightStatus::kUnknown;
-  return signals_[plan].status(phase, time_);
+  return signals_[plan].status(phases, time_);
 }
 
 void TrafficSim::wander_path(Vehicle& veh, int from_lane) {
@@ -275,15 +278,21 @@ void TrafficSim::build_occupancy() {
       }
     }
   }
+  // Pedestrians block the lanes they are about to cross. Crosswalk users
+  // block every lane still ahead of them from a few metres before the curb
+  // (drivers yield to the whole crossing); jaywalkers only the next lane.
   for (const Pedestrian& ped : pedestrians_) {
     if (!ped.active) continue;
+    const bool on_road = ped.s >= ped.s_enter;
+    const bool at_crosswalk = ped.spec.at_crosswalk && ped.started && ped.s > ped.s_enter - 4.0;
     const double before = ped.spec.at_crosswalk ? 2.0 : 1.0;
     for (const Crossing& c : ped.crossings) {
       const double half_w = 0.5 * map_.lane(c.lane).width;
       const double ahead = c.s_path - ped.s;  // > 0 while the lane is still ahead
-      const bool on_road = ped.s >= ped.s_enter;
-      if (ahead > half_w + (on_road || ped.v > 0.1 ? before : 0.3) || ahead < -(half_w + 0.7)) continue;
-      occupancy_[c.lane].push_back({c.s_lane, 0.8, -kInf, kInf, 0.0, -1, false});
+      if (ahead < -(half_w + 0.7)) continue;
+      const bool blocks = at_crosswalk ||
+                          ahead < half_w + (on_road || ped.v > 0.1 ? before : 0.3);
+      if (blocks) occupancy_[c.lane].push_back({c.s_lane, 2.0, -kInf, kInf, 0.0, -1, false});
     }
   }
 }
@@ -349,9 +358,13 @@ bool TrafficSim::conflict_threat(const Vehicle& veh, int other_lane, double s_ot
   };
   for (const Occupant& o : occupancy_[other_lane])
     if (threat(o, s_other - o.s)) return true;
+  // Vehicles still approaching on a predecessor are never inside the zone.
+  if (zone_only) return false;
   for (int pred : map_.lane(other_lane).predecessors)
-    for (const Occupant& o : occupancy_[pred])
-      if (threat(o, lane_length(pred) - o.s + s_other)) return true;
+    for (const Occupant& o : occupancy_[pred]) {
+      const double dist = lane_length(pred) - o.s + s_other;
+      if (dist > o.half_length + 3.0 && threat(o, dist)) return true;
+    }
   return false;
 }
 
@@ -381,6 +394,8 @@ TrafficSim::Obstacle TrafficSim::find_leader(const Vehicle& veh) const {
       const double dist = offset + o.s;
       if (dist <= 0.0 || o.hi < lo || o.lo > hi) continue;
       const double gap = dist - o.half_length - half;
+      // Already over a pedestrian crossing: clear it rather than stop on it.
+      if (o.vehicle < 0 && !o.is_static && gap < -0.5) continue;
       if (gap < best.gap) best = {gap, o.v};
     }
     // Lanes that fork from the same predecessor overlap near their start.
@@ -400,8 +415,11 @@ TrafficSim::Obstacle TrafficSim::find_leader(const Vehicle& veh) const {
       const double dc = offset + (is_a ? c.s_a : c.s_b);
       const double stop = dc - half - 3.5;
       if (stop < -0.5 || dc > lookahead) continue;  // committed, or too far to matter
+      // Decide only once within braking distance of the stop point.
+      if (yields && stop > veh.v * veh.v / (2.0 * p.comfort_decel) + 5.0) continue;
       const double clear = dc + half + 3.0;
-      const double t_clear = std::max(clear / std::max(veh.v, 1.0), std::sqrt(2.0 * clear / p.max_accel));
+      // Time to clear the conflict accelerating from the current speed.
+      const double t_clear = (std::sqrt(veh.v * veh.v + 2.0 * p.max_accel * clear) - veh.v) / p.max_accel;
       if (conflict_threat(veh, is_a ? c.b : c.a, is_a ? c.s_b : c.s_a, t_clear, !yields))
         wall(std::max(stop, 0.0));
     }
@@ -557,20 +575,31 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
 
 void TrafficSim::step_pedestrian(Pedestrian& ped) {
   if (!ped.started) {
-    bool go = time_ >= ped.spec.start_time;
-    if (ped.spec.trigger_ego_distance > 0.0 && !vehicles_.empty()) {
-      const AgentState& e = agents_[0].states[std::max(0, step_ - 1)];
-      go = go && (Vec2(e.x, e.y) - ped.path.point_at(ped.s)).norm() < ped.spec.trigger_ego_distance;
+    if (ped.triggered_at < 0.0) {
+      bool go = time_ >= ped.spec.start_time;
+      if (ped.spec.trigger_ego_distance > 0.0 && !vehicles_.empty()) {
+        const AgentState& e = agents_[0].states[step_];
+        go = go && (Vec2(e.x, e.y) - ped.path.point_at(ped.s)).norm() < ped.spec.trigger_ego_distance;
+      }
+      if (go) ped.triggered_at = time_;
     }
-    if (!go) return;
+    if (ped.triggered_at < 0.0 || time_ < ped.triggered_at + ped.spec.delay) return;
     ped.started = true;
   }
   double v = ped.spec.speed;
   if (ped.s < ped.s_enter && ped.s + v * dt_ >= ped.s_enter - 0.3) {
-    const double gap = ped.spec.cautious ? 5.0 : 3.0;
+    // At the curb: a cautious walker waits for a 5 s gap in every lane;
+    // others step out once approaching vehicles can still stop (gently at
+    // crosswalks), a jaywalker looking only at the nearest lane.
+    const double decel = ped.spec.at_crosswalk ? 3.0 : 4.0;
+    double nearest = kInf;
+    for (const Crossing& c : ped.crossings) nearest = std::min(nearest, c.s_path);
     for (const Crossing& c : ped.crossings) {
+      if (!ped.spec.cautious && !ped.spec.at_crosswalk && c.s_path > nearest + 0.5) continue;
       auto threat = [&](const Occupant& o, double dist) {
-        return o.vehicle >= 0 && dist > -o.half_length && o.v > 0.5 && dist / o.v < gap;
+        if (o.vehicle < 0 || dist < -o.half_length || o.v < 0.5) return false;
+        if (ped.spec.cautious) return dist / o.v < 5.0;
+        return dist < o.v * o.v / (2.0 * decel) + o.half_length + 3.0;
       };
       bool wait = false;
       for (const Occupant& o : occupancy_[c.lane]) wait = wait || threat(o, c.s_lane - o.s);

@@ -59,7 +59,8 @@ struct PedestrianSpec {
   std::vector<Vec2> path;
   double speed = 1.3;
   double start_time = 0.0;            ///< starts walking at this time...
-  double trigger_ego_distance = -1.0; ///< ...or when the ego is this close (if > 0)
+  double trigger_ego_distance = -1.0; ///< ...and once the ego is this close (if > 0)
+  double delay = 0.0;                 ///< seconds between the trigger and setting off
   bool cautious = true;               ///< waits for a gap before stepping onto the road
   bool at_crosswalk = true;           ///< vehicles anticipate crosswalk users
 };
@@ -135,6 +136,7 @@ class TrafficSim {
     Polyline path;
     std::vector<Crossing> crossings;
     double s = 0.0, v = 0.0, s_enter = 0.0;
+    double triggered_at = -1.0;
     bool started = false, active = true;
   };
   struct Obstacle {
@@ -177,7 +179,7 @@ class TrafficSim {
   std::vector<std::vector<double>> curvature_;       ///< |kappa| per lane vertex
   std::vector<std::vector<double>> curvature_rate_;  ///< |dkappa/ds| per lane vertex
   std::vector<SignalPlan> signals_;
-  std::vector<std::pair<int, int>> signal_of_lane_;  ///< (plan, phase) or (-1, -1)
+  std::vector<std::pair<int, uint32_t>> signal_of_lane_;  ///< (plan, phase mask) or (-1, 0)
   std::vector<std::vector<Occupant>> occupancy_;     ///< per lane, rebuilt every step
   std::vector<std::vector<Occupant>> static_occupancy_;
   struct Inflow {

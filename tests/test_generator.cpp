@@ -8,6 +8,7 @@
 
 #include "rollout/comfort.h"
 #include "rollout/dataset.h"
+#include "rollout/scenario_checks.h"
 #include "rollout/scenario_generator.h"
 
 namespace awm {
@@ -247,6 +248,45 @@ TEST(Generator, ImpossibleAgentCountsAreReportedNotLooped) {
     EXPECT_NE(what.find("following_lane_with_lead"), std::string::npos) << what;
     EXPECT_NE(what.find("agent count 2"), std::string::npos) << what;
   }
+}
+
+}  // namespace
+}  // namespace awm
+
+namespace awm {
+namespace {
+
+// A hand-built scene whose ego drives a quarter circle (left) or straight.
+Scene turning_scene(ScenarioType type, double turn) {
+  Scene s;
+  s.type = type;
+  s.num_steps = 100;
+  s.history_steps = 20;
+  Agent ego;
+  ego.states.resize(100);
+  ego.valid.assign(100, 1);
+  for (int t = 0; t < 100; ++t) {
+    const double h = turn * std::min(1.0, std::max(0.0, (t - 20) / 60.0));
+    ego.states[t] = {static_cast<float>(0.5 * t), 0.f, static_cast<float>(h), static_cast<float>(5 * std::cos(h)),
+                     static_cast<float>(5 * std::sin(h))};
+  }
+  s.agents.push_back(ego);
+  return s;
+}
+
+TEST(ScenarioChecks, TurnsAreLabelledByTheirDirection) {
+  std::string why;
+  EXPECT_TRUE(matches_scenario_type(turning_scene(ScenarioType::kStartingLeftTurn, kPi / 2), &why)) << why;
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kStartingLeftTurn, 0.0), &why));
+  EXPECT_NE(why.find("not left"), std::string::npos) << why;
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kStartingLeftTurn, -kPi / 2)));
+  EXPECT_TRUE(matches_scenario_type(turning_scene(ScenarioType::kStartingRightTurn, -kPi / 2)));
+  // Always 5 m/s: never slower than 2 m/s, so no yielding and not low speed.
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kMediumLeftYield, kPi / 2)));
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kLowMagnitudeSpeed, 0.0)));
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kHighMagnitudeSpeed, 0.0)));
+  EXPECT_FALSE(matches_scenario_type(turning_scene(ScenarioType::kFollowingLaneWithLead, 0.0), &why));
+  EXPECT_NE(why.find("lead"), std::string::npos) << why;
 }
 
 }  // namespace
