@@ -12,11 +12,17 @@ namespace {
 // least-squares polynomial of `order` through the `window` samples.
 std::vector<double> savgol_weights(int window, int order, int deriv, double at) {
   const int m = order + 1;
-  // Normal equations: (A^T A) c = A^T x with A[j][k] = j^k.
+  // powers[j][k] = (j - at)^k
+  std::vector<double> powers(window * m);
+  for (int j = 0; j < window; ++j) {
+    double p = 1.0;
+    for (int k = 0; k < m; ++k, p *= (j - at)) powers[j * m + k] = p;
+  }
+  // Normal equations: (A^T A) c = A^T x with A[j][k] = (j - at)^k.
   std::vector<double> ata(m * m, 0.0);
   for (int j = 0; j < window; ++j)
     for (int r = 0; r < m; ++r)
-      for (int c = 0; c < m; ++c) ata[r * m + c] += std::pow(j - at, r) * std::pow(j - at, c);
+      for (int c = 0; c < m; ++c) ata[r * m + c] += powers[j * m + r] * powers[j * m + c];
   // Invert A^T A by Gauss-Jordan (m <= 4).
   std::vector<double> inv(m * m, 0.0);
   for (int i = 0; i < m; ++i) inv[i * m + i] = 1.0;
@@ -49,7 +55,7 @@ std::vector<double> savgol_weights(int window, int order, int deriv, double at) 
   if (deriv > order) return w;
   for (int j = 0; j < window; ++j) {
     double acc = 0.0;
-    for (int c = 0; c < m; ++c) acc += inv[deriv * m + c] * std::pow(j - at, c);
+    for (int c = 0; c < m; ++c) acc += inv[deriv * m + c] * powers[j * m + c];
     w[j] = fact * acc;
   }
   return w;

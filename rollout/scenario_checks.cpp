@@ -21,7 +21,7 @@ struct EgoFacts {
   double max_abs_lat_accel = 0.0;
 };
 
-EgoFacts ego_facts(const Scene& s) {
+EgoFacts ego_facts(const Scene& s, bool with_lateral_accel) {
   EgoFacts f;
   const Agent& ego = s.ego();
   const int t0 = s.history_steps;
@@ -45,8 +45,10 @@ EgoFacts ego_facts(const Scene& s) {
   }
   for (int32_t l : s.route)
     for (const TrafficLight& tl : s.traffic_lights) f.signalised = f.signalised || tl.lane == l;
-  const ComfortSignals sig = comfort_signals(ego.states, s.dt);
-  for (int t = t0; t < s.num_steps; ++t) f.max_abs_lat_accel = std::max(f.max_abs_lat_accel, std::abs(sig.lat_accel[t]));
+  if (with_lateral_accel) {
+    const ComfortSignals sig = comfort_signals(ego.states, s.dt);
+    for (int t = t0; t < s.num_steps; ++t) f.max_abs_lat_accel = std::max(f.max_abs_lat_accel, std::abs(sig.lat_accel[t]));
+  }
   return f;
 }
 
@@ -75,7 +77,7 @@ bool any_step(const Scene& s, int t0, const std::function<bool(int)>& f) {
 }  // namespace
 
 bool matches_scenario_type(const Scene& s, std::string* why) {
-  const EgoFacts f = ego_facts(s);
+  const EgoFacts f = ego_facts(s, s.type == T::kHighLateralAcceleration);
   const int t0 = s.history_steps;
   const double deg = 180.0 / kPi;
   auto vehicles = [](const Agent& a) { return a.type == AgentType::kVehicle; };
@@ -156,10 +158,14 @@ bool matches_scenario_type(const Scene& s, std::string* why) {
       require(any_step(s, t0, [&](int t) { return agents_ahead(s, t, 0.0, 40.0, 4.0, pedestrians) > 0; }),
               "no pedestrian crosses ahead of the ego");
       break;
-    case T::kDenseLaneChanges:
     case T::kConstructionZone:
-    case T::kNudgeAroundParkedVehicle:
+      require(f.lateral_move, "ego never leaves the closed lane");
+      break;
     case T::kOvertake:
+      require(f.lateral_move, "ego never pulls out to overtake");
+      break;
+    case T::kDenseLaneChanges:
+    case T::kNudgeAroundParkedVehicle:
       break;
   }
   if (why) *why = reason;

@@ -539,7 +539,8 @@ void Composer::compose_type() {
       case T::kOvertake:
       case T::kConstructionZone: {
         const int n = type_ == T::kDenseLaneChanges || type_ == T::kNearMultipleVehicles ? rng_.uniform_int(3, 4) : rng_.uniform_int(2, 3);
-        const int lane = rng_.uniform_int(0, n - 1);
+        // Overtaking starts from the rightmost lane, with room to pull out.
+        const int lane = type_ == T::kOvertake ? n - 1 : rng_.uniform_int(0, n - 1);
         const std::vector<int> chain = road_scene(n, rng_.bernoulli(0.5) ? n : 0, limit, 0.0, lane, rng_.uniform(0.6, 0.9));
         int dest = last(chain);
         if (type_ == T::kChangingLane) {
@@ -562,6 +563,10 @@ void Composer::compose_type() {
           expert.lc_threshold = 0.6;
           place_ego(chain, dest);
           reserve_ahead(60.0);
+          for (const std::vector<int>& passing : main_.fwd)
+            if (passing != main_.fwd[lane])
+              for (int l : passing) reserved_.push_back({l, {0.0, 1e9}});
+          spacing = rng_.uniform(25.0, 45.0);
           const bool bike = rng_.bernoulli(0.4);
           const double slow = bike ? rng_.uniform(4.0, 5.5) : rng_.uniform(5.0, 7.0);
           add_lead(ego_lane_, rng_.uniform(25.0, 45.0), slow, bike ? 1.8 : 9.0, bike ? 0.7 : 2.5,
@@ -696,6 +701,7 @@ void Composer::compose_type() {
             if (nudge) {
               add_parked(l, s, rng_.uniform(0.6, 1.0));
               bg_nudge_ = true;
+              spacing = rng_.uniform(10.0, 18.0);  // one lane each way: denser to reach min_agents
             } else {
               for (int i = 0, k = rng_.uniform_int(2, 4); i < k; ++i) {
                 const double si = std::min(s + i * rng_.uniform(7.0, 10.0), mb_.centerline(l).length() - 3.0);
@@ -830,26 +836,25 @@ void crop(Scene& scene, double radius, double map_radius) {
 
 bool first_collision(const Scene& scene, int* agent_a, int* agent_b, int* step) {
   const int n = static_cast<int>(scene.agents.size());
-  std::vector<OrientedBox> boxes;
+  std::vector<double> radius(n);
+  for (int i = 0; i < n; ++i) radius[i] = 0.5 * std::sqrt(double(scene.agents[i].length) * scene.agents[i].length +
+                                                         double(scene.agents[i].width) * scene.agents[i].width);
   std::vector<int> ids;
   for (int t = 0; t < scene.num_steps; ++t) {
-    boxes.clear();
     ids.clear();
     for (int i = 0; i < n; ++i)
-      if (scene.agents[i].valid[t]) {
-        boxes.push_back(scene.agents[i].box_at(t));
-        ids.push_back(i);
-      }
+      if (scene.agents[i].valid[t]) ids.push_back(i);
     for (size_t p = 0; p < ids.size(); ++p) {
-      const AgentType ta = scene.agents[ids[p]].type;
-      const bool soft_a = ta == AgentType::kPedestrian || ta == AgentType::kStatic;
-      const double ra = boxes[p].radius();
+      const Agent& a = scene.agents[ids[p]];
+      const bool soft_a = a.type == AgentType::kPedestrian || a.type == AgentType::kStatic;
       for (size_t q = p + 1; q < ids.size(); ++q) {
-        const AgentType tb = scene.agents[ids[q]].type;
-        if (soft_a && (tb == AgentType::kPedestrian || tb == AgentType::kStatic)) continue;
-        const double r = ra + boxes[q].radius();
-        if ((boxes[p].center - boxes[q].center).squared_norm() > r * r) continue;
-        if (boxes_overlap(boxes[p], boxes[q])) {
+        const Agent& b = scene.agents[ids[q]];
+        if (soft_a && (b.type == AgentType::kPedestrian || b.type == AgentType::kStatic)) continue;
+        // Bounding circles first; boxes only for the few close pairs.
+        const double r = radius[ids[p]] + radius[ids[q]];
+        const double dx = double(a.states[t].x) - b.states[t].x, dy = double(a.states[t].y) - b.states[t].y;
+        if (dx * dx + dy * dy > r * r) continue;
+        if (boxes_overlap(a.box_at(t), b.box_at(t))) {
           *agent_a = ids[p];
           *agent_b = ids[q];
           *step = t;
@@ -875,15 +880,28 @@ int agents_near_ego(const Scene& scene, int step, double radius) {
 }
 
 bool ego_in_drivable_area(const Scene& scene, double tolerance) {
-  std::vector<std::vector<Vec2>> polys;
-  for (const auto& p : scene.map.drivable_area) polys.push_back(to_vec2(p));
+  struct Bounded {
+    std::vector<Vec2> poly;
+    Vec2 lo, hi;
+  };
+  std::vector<Bounded> polys;
+  for (const auto& p : scene.map.drivable_area) {
+    Bounded b{to_vec2(p), {1e18, 1e18}, {-1e18, -1e18}};
+    for (const Vec2& v : b.poly) {
+      b.lo = {std::min(b.lo.x, v.x - tolerance), std::min(b.lo.y, v.y - tolerance)};
+      b.hi = {std::max(b.hi.x, v.x + tolerance), std::max(b.hi.y, v.y + tolerance)};
+    }
+    polys.push_back(std::move(b));
+  }
   const Agent& ego = scene.agents[0];
   for (int t = 0; t < scene.num_steps; ++t) {
     if (!ego.valid[t]) continue;
     for (const Vec2& c : box_corners(ego, t)) {
       bool inside = false;
       double nearest = 1e9;
-      for (const auto& poly : polys) {
+      for (const Bounded& b : polys) {
+        if (c.x < b.lo.x || c.x > b.hi.x || c.y < b.lo.y || c.y > b.hi.y) continue;
+        const std::vector<Vec2>& poly = b.poly;
         if (point_in_polygon(c, poly)) {
           inside = true;
           break;

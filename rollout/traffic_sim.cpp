@@ -113,9 +113,20 @@ int TrafficSim::add_pedestrian(const PedestrianSpec& spec) {
   const auto& pp = ped.path.points();
   const auto& ps = ped.path.arc_lengths();
   ped.s_enter = kInf;
+  Vec2 lo{kInf, kInf}, hi{-kInf, -kInf};
+  for (const Vec2& p : pp) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y)};
+  }
   for (int l = 0; l < map_.num_lanes(); ++l) {
     const auto& lp = map_.centerline(l).points();
     const auto& ls = map_.centerline(l).arc_lengths();
+    Vec2 llo{kInf, kInf}, lhi{-kInf, -kInf};
+    for (const Vec2& p : lp) {
+      llo = {std::min(llo.x, p.x), std::min(llo.y, p.y)};
+      lhi = {std::max(lhi.x, p.x), std::max(lhi.y, p.y)};
+    }
+    if (llo.x > hi.x || lhi.x < lo.x || llo.y > hi.y || lhi.y < lo.y) continue;  // boxes apart
     for (size_t i = 0; i + 1 < pp.size(); ++i)
       for (size_t j = 0; j + 1 < lp.size(); ++j) {
         double t, u;
@@ -149,7 +160,9 @@ int TrafficSim::add_static(const StaticSpec& spec) {
       s_lo = std::min(s_lo, pr.s);
       s_hi = std::max(s_hi, pr.s);
     }
-    if (hi < -half_w || lo > half_w || s_hi <= 0.0 || s_lo >= c.length()) continue;
+    // Registered on neighbouring lanes too: a vehicle mid lane change spans
+    // both, and the lateral test in find_leader decides.
+    if (hi < -half_w - 2.0 || lo > half_w + 2.0 || s_hi <= 0.0 || s_lo >= c.length()) continue;
     static_occupancy_[l].push_back({0.5 * (s_lo + s_hi), 0.5 * (s_hi - s_lo), lo, hi, 0.0, -1, true});
   }
   return agent;
@@ -267,6 +280,18 @@ void TrafficSim::build_occupancy() {
     const int lane = lane_at(veh);
     const double half_w = 0.5 * veh.spec.width, half_l = 0.5 * veh.spec.length;
     occupancy_[lane].push_back({veh.s, half_l, veh.d - half_w, veh.d + half_w, veh.v, index_of(veh), false});
+    // A vehicle that must change lanes and is held up (behind an obstacle or
+    // near the end of its lane) shows up in the target lane too, so that
+    // drivers there open a gap for it (zipper merge).
+    if (veh.pending_lc >= 0) {
+      const double to_end = lane_length(lane) - veh.s;
+      const bool held_up = (veh.lead_gap < 40.0 && veh.lead_v < 2.0) || (veh.wall_at_path_end && to_end < 60.0);
+      const Lane& ln = map_.lane(lane);
+      if (held_up && (ln.left == veh.pending_lc || ln.right == veh.pending_lc)) {
+        const double s_t = veh.s * lane_length(veh.pending_lc) / std::max(1e-6, lane_length(lane));
+        occupancy_[veh.pending_lc].push_back({s_t, half_l, -half_w, half_w, veh.v, index_of(veh), false});
+      }
+    }
     // Mid lane change the vehicle still covers part of its old lane.
     if (std::abs(veh.d) > 0.5) {
       const Lane& ln = map_.lane(lane);
@@ -502,7 +527,7 @@ void TrafficSim::execute_lane_change(Vehicle& veh, int target) {
 void TrafficSim::consider_lane_change(Vehicle& veh) {
   const int cur = lane_at(veh);
   const Lane& lc = map_.lane(cur);
-  if (lc.is_connector || veh.v < 4.0 || std::abs(veh.d - veh.d_target) > 0.3) return;
+  if (lc.is_connector || veh.v < 3.0 || std::abs(veh.d - veh.d_target) > 0.3) return;
   if (lane_length(cur) - veh.s < 20.0) return;
   int best = -1;
   double best_gain = veh.spec.profile.lc_threshold;
@@ -528,8 +553,9 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
     if (adjacent && time_ >= veh.spec.lane_change_after && std::abs(veh.d) < 0.2 &&
         std::abs(veh.d_dot) < 0.1 && veh.v > 2.0 && lane_change_safe(veh, veh.pending_lc, nullptr))
       execute_lane_change(veh, veh.pending_lc);
-  } else if (veh.spec.destination < 0 && p.lane_changes && veh.spec.type == AgentType::kVehicle &&
-             (step_ + index_of(veh)) % 10 == 0) {
+  } else if (p.lane_changes && veh.spec.type == AgentType::kVehicle && (step_ + index_of(veh)) % 10 == 0) {
+    // Discretionary (MOBIL) changes; a vehicle with a destination replans
+    // afterwards, e.g. back into its lane after overtaking.
     consider_lane_change(veh);
   }
   if (veh.spec.can_nudge) update_nudge(veh);
@@ -540,6 +566,8 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
   }
 
   const Obstacle lead = find_leader(veh);
+  veh.lead_gap = lead.gap;
+  veh.lead_v = lead.v;
   const double a_idm = idm(p, veh.v, cached_desired_speed(veh), lead);
   veh.last_idm = a_idm;
   const double a_cmd = std::clamp(a_idm, -p.max_decel, p.max_accel);
@@ -555,7 +583,8 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
   veh.v = v_new;
 
   const double d_ddot = std::clamp(0.6 * (veh.d_target - veh.d) - 1.6 * veh.d_dot, -0.8, 0.8);
-  const double d_dot_max = std::min(1.2, 0.35 * veh.v + 0.05);
+  // Lateral speed bounded by forward speed: the heading offset stays < 12 deg.
+  const double d_dot_max = std::min(1.2, 0.2 * veh.v + 0.05);
   veh.d_dot = std::clamp(veh.d_dot + d_ddot * dt_, -d_dot_max, d_dot_max);
   veh.d += veh.d_dot * dt_;
 
@@ -587,25 +616,29 @@ void TrafficSim::step_pedestrian(Pedestrian& ped) {
     ped.started = true;
   }
   double v = ped.spec.speed;
-  if (ped.s < ped.s_enter && ped.s + v * dt_ >= ped.s_enter - 0.3) {
-    // At the curb: a cautious walker waits for a 5 s gap in every lane;
-    // others step out once approaching vehicles can still stop (gently at
-    // crosswalks), a jaywalker looking only at the nearest lane.
-    const double decel = ped.spec.at_crosswalk ? 3.0 : 4.0;
-    double nearest = kInf;
-    for (const Crossing& c : ped.crossings) nearest = std::min(nearest, c.s_path);
-    for (const Crossing& c : ped.crossings) {
-      if (!ped.spec.cautious && !ped.spec.at_crosswalk && c.s_path > nearest + 0.5) continue;
-      auto threat = [&](const Occupant& o, double dist) {
-        if (o.vehicle < 0 || dist < -o.half_length || o.v < 0.5) return false;
-        if (ped.spec.cautious) return dist / o.v < 5.0;
-        return dist < o.v * o.v / (2.0 * decel) + o.half_length + 3.0;
-      };
-      bool wait = false;
-      for (const Occupant& o : occupancy_[c.lane]) wait = wait || threat(o, c.s_lane - o.s);
-      for (int pred : map_.lane(c.lane).predecessors)
-        for (const Occupant& o : occupancy_[pred]) wait = wait || threat(o, lane_length(pred) - o.s + c.s_lane);
-      if (wait) v = 0.0;
+  // A cautious walker waits at the curb for a 5 s gap in every lane. Others
+  // check each lane just before stepping into it and go once its traffic can
+  // still stop (gently at a crosswalk, harder for a jaywalker).
+  const double decel = ped.spec.at_crosswalk ? 3.0 : 4.0;
+  auto must_wait = [&](const Crossing& c) {
+    auto threat = [&](const Occupant& o, double dist) {
+      if (o.vehicle < 0 || dist < -o.half_length || o.v < 0.5) return false;
+      if (ped.spec.cautious) return dist / o.v < 5.0;
+      return dist < o.v * o.v / (2.0 * decel) + o.half_length + 3.0;
+    };
+    for (const Occupant& o : occupancy_[c.lane])
+      if (threat(o, c.s_lane - o.s)) return true;
+    for (int pred : map_.lane(c.lane).predecessors)
+      for (const Occupant& o : occupancy_[pred])
+        if (threat(o, lane_length(pred) - o.s + c.s_lane)) return true;
+    return false;
+  };
+  for (const Crossing& c : ped.crossings) {
+    const double edge = ped.spec.cautious ? ped.s_enter : c.s_path - 0.5 * map_.lane(c.lane).width;
+    const bool stepping_in = ped.s < edge && ped.s + v * dt_ >= edge - 0.3;
+    if (stepping_in && must_wait(c)) {
+      v = 0.0;
+      break;
     }
   }
   if (v > 0.0) {

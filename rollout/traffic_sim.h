@@ -120,6 +120,7 @@ class TrafficSim {
     bool wall_at_path_end = false;
     bool active = true;
     double last_idm = 0.0;
+    double lead_gap = 1e9, lead_v = 0.0;  ///< leader at the last step
     double v0 = 0.0;          ///< desired speed, refreshed every 0.5 s
     int v0_step = -1000;
     std::vector<double> cost_to_go;  ///< metres to the destination per lane (plan)

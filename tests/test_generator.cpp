@@ -29,14 +29,26 @@ GeneratorConfig small_config() {
 // A few hundred scenes, generated once for the property tests.
 class GeneratedSuite : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() { scenes_ = new std::vector<Scene>(generate_split(small_config(), Split::kTrain)); }
+  static void SetUpTestSuite() {
+    try {
+      scenes_ = new std::vector<Scene>(generate_split(small_config(), Split::kTrain));
+    } catch (const std::exception& e) {
+      error_ = new std::string(e.what());
+    }
+  }
   static void TearDownTestSuite() {
     delete scenes_;
+    delete error_;
     scenes_ = nullptr;
+    error_ = nullptr;
   }
+  // A generation failure fails every test of the suite (rather than skipping it).
+  void SetUp() override { ASSERT_EQ(error_, nullptr) << "generation failed: " << *error_; }
   static std::vector<Scene>* scenes_;
+  static std::string* error_;
 };
 std::vector<Scene>* GeneratedSuite::scenes_ = nullptr;
+std::string* GeneratedSuite::error_ = nullptr;
 
 TEST_F(GeneratedSuite, EveryScenarioTypeIsPresent) {
   std::vector<int> count(kNumScenarioTypes, 0);
