@@ -106,7 +106,8 @@ class Composer {
   std::pair<int, double> locate(const std::vector<int>& chain, double s_along) const;
   int last(const std::vector<int>& chain) const { return chain.back(); }
   int add_ego(int lane, double s, double speed, int destination, DriverProfile p);
-  int add_lead(int lane, double gap_ahead, double speed, double length = 4.6, double width = 1.9,
+  /// A vehicle `gap_ahead` metres ahead of the ego in its lane chain.
+  int add_lead(double gap_ahead, double speed, double length = 4.6, double width = 1.9,
                AgentType t = AgentType::kVehicle, double stop_time = -1.0, double max_speed = 1e9);
   /// (lane, s) `ahead` metres down the ego's lane chain from its start.
   std::pair<int, double> along_from_ego(double ahead) const;
@@ -293,9 +294,8 @@ std::pair<int, double> Composer::along_from_ego(double ahead) const {
   return {l, std::min(s, mb_.centerline(l).length() - 0.5)};
 }
 
-int Composer::add_lead(int lane, double gap, double speed, double length, double width, AgentType t,
+int Composer::add_lead(double gap, double speed, double length, double width, AgentType t,
                        double stop_time, double max_speed) {
-  (void)lane;
   const auto [l, s] = along_from_ego(gap + 0.5 * (4.9 + length));
   VehicleSpec spec;
   spec.stop_time = stop_time;
@@ -458,10 +458,8 @@ void Composer::compose_type() {
     ego_v_ = lim * expert.speed_factor * v_frac;
     return main_.fwd[lane];
   };
-  auto place_ego = [&](const std::vector<int>& chain, int dest_lane) {
-    add_ego(ego_lane_, ego_s_, ego_v_, dest_lane, expert);
-    (void)chain;
-  };
+  // The ego at the start chosen by the recipe, driving to `dest_lane`.
+  auto place_ego = [&](int dest_lane) { add_ego(ego_lane_, ego_s_, ego_v_, dest_lane, expert); };
   auto reserve_ahead = [&](double length) {
     reserved_.push_back({ego_lane_, {ego_s_ - 12.0, ego_s_ + length}});
     for (int succ : mb_.lane(ego_lane_).successors) reserved_.push_back({succ, {0.0, length - (mb_.centerline(ego_lane_).length() - ego_s_)}});
@@ -510,20 +508,20 @@ void Composer::compose_type() {
       const int lane = rng_.uniform_int(0, n - 1);
       const std::vector<int> chain = road_scene(n, rng_.uniform_int(0, 2) ? n : 0, lim, kappa, lane,
                                                 type_ == T::kLowMagnitudeSpeed ? 0.1 : rng_.uniform(0.6, 0.95));
-      place_ego(chain, last(chain));
+      place_ego(last(chain));
       reserve_ahead(70.0);
       if (type_ == T::kLowMagnitudeSpeed) {
         // Crawling queue ahead.
         // A crawling queue ahead (congestion).
         const double crawl = rng_.uniform(1.0, 2.5);
         for (int i = 0; i < 4; ++i)
-          add_lead(ego_lane_, 6.0 + i * 9.0, crawl, 4.6, 1.9, AgentType::kVehicle, -1.0, crawl * rng_.uniform(1.0, 1.15));
+          add_lead(6.0 + i * 9.0, crawl, 4.6, 1.9, AgentType::kVehicle, -1.0, crawl * rng_.uniform(1.0, 1.15));
         spacing = rng_.uniform(12.0, 20.0);
       } else if (type_ == T::kBehindLongVehicle) {
-        add_lead(ego_lane_, rng_.uniform(12.0, 30.0), ego_v_ * 0.9, rng_.uniform(10.0, 17.0), 2.6);
+        add_lead(rng_.uniform(12.0, 30.0), ego_v_ * 0.9, rng_.uniform(10.0, 17.0), 2.6);
       } else if (type_ != T::kHighLateralAcceleration || rng_.bernoulli(0.5)) {
         const double stop_time = type_ == T::kStoppingWithLead ? rng_.uniform(2.5, 6.0) : -1.0;
-        add_lead(ego_lane_, rng_.uniform(15.0, 40.0), ego_v_ * rng_.uniform(0.8, 1.0), 4.6, 1.9,
+        add_lead(rng_.uniform(15.0, 40.0), ego_v_ * rng_.uniform(0.8, 1.0), 4.6, 1.9,
                  AgentType::kVehicle, stop_time);
       }
       break;
@@ -547,12 +545,12 @@ void Composer::compose_type() {
           const int side = lane == 0 ? 1 : lane == n - 1 ? -1 : (rng_.bernoulli(0.5) ? 1 : -1);
           dest = last(main_.fwd[lane + side]);
           ego_lane_change_after_ = rng_.uniform(2.5, 6.0);
-          place_ego(chain, dest);
+          place_ego(dest);
           reserve_ahead(40.0);
         } else if (type_ == T::kConstructionZone) {
           const int side = lane == 0 ? 1 : lane == n - 1 ? -1 : (rng_.bernoulli(0.5) ? 1 : -1);
           dest = last(main_.fwd[lane + side]);
-          place_ego(chain, dest);
+          place_ego(dest);
           // Cones close the ego lane from 60-90 m ahead for up to 40 m.
           const double ahead = rng_.uniform(60.0, 90.0);
           const auto [l, s] = along_from_ego(ahead);
@@ -561,7 +559,7 @@ void Composer::compose_type() {
         } else if (type_ == T::kOvertake) {
           expert.lane_changes = true;
           expert.lc_threshold = 0.6;
-          place_ego(chain, dest);
+          place_ego(dest);
           reserve_ahead(60.0);
           for (const std::vector<int>& passing : main_.fwd)
             if (passing != main_.fwd[lane])
@@ -569,12 +567,12 @@ void Composer::compose_type() {
           spacing = rng_.uniform(25.0, 45.0);
           const bool bike = rng_.bernoulli(0.4);
           const double slow = bike ? rng_.uniform(4.0, 5.5) : rng_.uniform(5.0, 7.0);
-          add_lead(ego_lane_, rng_.uniform(25.0, 45.0), slow, bike ? 1.8 : 9.0, bike ? 0.7 : 2.5,
+          add_lead(rng_.uniform(25.0, 45.0), slow, bike ? 1.8 : 9.0, bike ? 0.7 : 2.5,
                    bike ? AgentType::kCyclist : AgentType::kVehicle, -1.0, slow);
         } else {
           if (type_ == T::kDenseLaneChanges) temper_ = Temper::kAssertive;
           spacing = type_ == T::kNearMultipleVehicles ? rng_.uniform(7.0, 11.0) : rng_.uniform(12.0, 20.0);
-          place_ego(chain, dest);
+          place_ego(dest);
           reserve_ahead(25.0);
         }
         break;
@@ -605,7 +603,7 @@ void Composer::compose_type() {
         const int target_leg = left ? 3 : right ? 1 : 2;
         int dest = exit_lane(target_leg < legs ? target_leg : 2, left ? 0 : right ? lanes - 1 : lane);
         if (legs == 3 && left) dest = exit_lane(2, 0);  // no leg 3: left is unavailable, go straight
-        place_ego({}, dest);
+        place_ego(dest);
         if (type_ == T::kStationaryInTraffic) {
           green_at(1, rng_.uniform(9.0, 14.0));
           // A queue stopped at the line ahead of the ego.
@@ -657,7 +655,7 @@ void Composer::compose_type() {
         if (type_ == T::kCloseStraightCautious) temper_ = Temper::kCautious;
         const double lim = std::min(limit, 13.89);
         const std::vector<int> chain = road_scene(n, n, lim, 0.0, n - 1, rng_.uniform(0.6, 0.9));
-        place_ego(chain, last(chain));
+        place_ego(last(chain));
         // Pedestrians set off when the ego is `trigger` metres away, so that it
         // meets them at a chosen distance: comfortably far at a crosswalk,
         // close for the long-tail jaywalkers. The spot is placed so that this
@@ -1021,13 +1019,7 @@ Scene generate_scene(const GeneratorConfig& cfg, Split split, ScenarioType type,
       ok = false;
     }
     if (ok) {
-      if (stats) {
-        stats->attempts += local.attempts;
-        stats->rejected_collision += local.rejected_collision;
-        stats->rejected_agent_count += local.rejected_agent_count;
-        stats->rejected_offroad += local.rejected_offroad;
-        stats->rejected_type += local.rejected_type;
-      }
+      if (stats) *stats += local;
       return scene;
     }
   }
@@ -1050,7 +1042,10 @@ std::vector<Scene> generate_split(const GeneratorConfig& cfg, Split split,
   std::mutex error_mutex;
   std::atomic<int> next{0}, done{0};
   const int workers = std::max(1, std::min(total, cfg.threads > 0 ? cfg.threads : static_cast<int>(std::thread::hardware_concurrency())));
-  auto work = [&] {
+  // Workers take scene indices in turn; the calling thread, which also
+  // works, reports progress. Results land at their index: order and content
+  // do not depend on the number of threads.
+  auto work = [&](bool report) {
     for (int i; (i = next.fetch_add(1)) < total;) {
       try {
         scenes[i] = generate_scene(cfg, split, scene_type(cfg, split, i), scene_seed(cfg, split, i), &stats[i]);
@@ -1058,25 +1053,13 @@ std::vector<Scene> generate_split(const GeneratorConfig& cfg, Split split,
         std::lock_guard<std::mutex> lock(error_mutex);
         errors.push_back(e.what());
       }
-      done.fetch_add(1);
+      const int finished = done.fetch_add(1) + 1;
+      if (report && progress) progress(finished, total);
     }
   };
   std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work);
-  if (progress) {
-    // The calling thread reports progress while it works too.
-    for (int i; (i = next.fetch_add(1)) < total;) {
-      try {
-        scenes[i] = generate_scene(cfg, split, scene_type(cfg, split, i), scene_seed(cfg, split, i), &stats[i]);
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        errors.push_back(e.what());
-      }
-      progress(done.fetch_add(1) + 1, total);
-    }
-  } else {
-    work();
-  }
+  for (int w = 1; w < workers; ++w) pool.emplace_back(work, false);
+  work(true);
   for (auto& t : pool) t.join();
   if (progress) progress(total, total);
   if (!errors.empty()) {
@@ -1085,13 +1068,7 @@ std::vector<Scene> generate_split(const GeneratorConfig& cfg, Split split,
                              " failed; first: " + errors.front());
   }
   if (total_stats)
-    for (const GenerationStats& s : stats) {
-      total_stats->attempts += s.attempts;
-      total_stats->rejected_collision += s.rejected_collision;
-      total_stats->rejected_agent_count += s.rejected_agent_count;
-      total_stats->rejected_offroad += s.rejected_offroad;
-      total_stats->rejected_type += s.rejected_type;
-    }
+    for (const GenerationStats& s : stats) *total_stats += s;
   return scenes;
 }
 

@@ -67,6 +67,16 @@ struct GenerationStats {
   int rejected_offroad = 0;
   int rejected_type = 0;       ///< the log did not show its scenario type
   std::string last_rejection;  ///< why the last rejected attempt failed
+
+  /// Adds the counts (not the message) of `o`.
+  GenerationStats& operator+=(const GenerationStats& o) {
+    attempts += o.attempts;
+    rejected_collision += o.rejected_collision;
+    rejected_agent_count += o.rejected_agent_count;
+    rejected_offroad += o.rejected_offroad;
+    rejected_type += o.rejected_type;
+    return *this;
+  }
 };
 
 /// Seed of scene `index` of `split` (splits draw from disjoint streams).

@@ -8,7 +8,7 @@ PACKAGES=(
   build-essential cmake git pkg-config ccache
   libtorch-dev libgloo-dev libopenblas0-pthread
   libeigen3-dev libyaml-cpp-dev libfmt-dev libhdf5-dev
-  libgtest-dev libgmock-dev libcli11-dev nlohmann-json3-dev
+  libgtest-dev libgmock-dev libcli11-dev
   python3 python3-torch python3-h5py python3-matplotlib python3-numpy
 )
 
