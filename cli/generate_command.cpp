@@ -32,7 +32,7 @@ SplitReport describe_split(const std::string& name, const std::vector<Scene>& sc
   int comfortable = 0;
   long agents = 0;
   for (const Scene& s : scenes) {
-    comfortable += check_comfort(s.ego().states, s.dt, s.history_steps).comfortable();
+    comfortable += check_comfort_in_context(s.ego().states, s.dt, s.history_steps).comfortable();
     const int n = agents_near_ego(s, s.history_steps, radius);
     agents += n;
     r.agents_max = std::max(r.agents_max, n);

@@ -113,13 +113,12 @@ ComfortSignals comfort_signals(const std::vector<AgentState>& states, double dt)
   return s;
 }
 
-ComfortResult check_comfort(const std::vector<AgentState>& states, double dt, int begin, int end,
-                            const ComfortBounds& b) {
-  if (end < 0) end = static_cast<int>(states.size());
-  const std::vector<AgentState> part(states.begin() + begin, states.begin() + end);
-  const ComfortSignals s = comfort_signals(part, dt);
-  auto all_within = [](const std::vector<double>& v, double lo, double hi) {
-    return std::all_of(v.begin(), v.end(), [&](double x) { return x > lo && x < hi; });
+namespace {
+
+// Bounds (strict, as nuplan-devkit) on samples [begin, end) of `s`.
+ComfortResult within_bounds(const ComfortSignals& s, size_t begin, size_t end, const ComfortBounds& b) {
+  auto all_within = [&](const std::vector<double>& v, double lo, double hi) {
+    return std::all_of(v.begin() + begin, v.begin() + end, [&](double x) { return x > lo && x < hi; });
   };
   ComfortResult r;
   r.lon_accel = all_within(s.lon_accel, b.min_lon_accel, b.max_lon_accel);
@@ -129,6 +128,21 @@ ComfortResult check_comfort(const std::vector<AgentState>& states, double dt, in
   r.yaw_rate = all_within(s.yaw_rate, -b.max_abs_yaw_rate, b.max_abs_yaw_rate);
   r.yaw_accel = all_within(s.yaw_accel, -b.max_abs_yaw_accel, b.max_abs_yaw_accel);
   return r;
+}
+
+}  // namespace
+
+ComfortResult check_comfort(const std::vector<AgentState>& states, double dt, int begin, int end,
+                            const ComfortBounds& b) {
+  if (end < 0) end = static_cast<int>(states.size());
+  const std::vector<AgentState> part(states.begin() + begin, states.begin() + end);
+  return within_bounds(comfort_signals(part, dt), 0, part.size(), b);
+}
+
+ComfortResult check_comfort_in_context(const std::vector<AgentState>& states, double dt, int begin,
+                                       int end, const ComfortBounds& b) {
+  if (end < 0) end = static_cast<int>(states.size());
+  return within_bounds(comfort_signals(states, dt), begin, end, b);
 }
 
 }  // namespace awm

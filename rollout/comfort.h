@@ -42,8 +42,16 @@ struct ComfortResult {
   }
 };
 
-/// Evaluates states[begin, end) (end = -1 means to the last state).
+/// nuPlan's check of the trajectory states[begin, end) on its own (end = -1
+/// means to the last state), filter edges included.
 ComfortResult check_comfort(const std::vector<AgentState>& states, double dt, int begin = 0,
                             int end = -1, const ComfortBounds& bounds = {});
+
+/// The same bounds on steps [begin, end) of signals filtered over the whole
+/// log, so that the window start is not a filter edge (how the generator
+/// judges expert logs over the closed-loop horizon: the history is real
+/// driving, not a standstill).
+ComfortResult check_comfort_in_context(const std::vector<AgentState>& states, double dt, int begin,
+                                       int end = -1, const ComfortBounds& bounds = {});
 
 }  // namespace awm

@@ -70,7 +70,7 @@ DriverProfile expert_driver(Rng& rng) {
   p.min_gap = rng.uniform(2.5, 3.0);
   p.max_accel = rng.uniform(1.2, 1.6);
   p.comfort_decel = 2.0;
-  p.max_decel = 3.9;
+  p.max_decel = 3.5;
   p.max_jerk = 2.5;
   p.max_emergency_jerk = 3.8;
   p.max_lat_accel = rng.uniform(1.6, 2.2);

@@ -355,7 +355,7 @@ double TrafficSim::desired_speed(const Vehicle& veh) const {
       // (nuPlan bounds 4.89 m/s^2, 0.95 rad/s, 1.93 rad/s^2).
       const double dk = curvature_rate_[l][i];
       const double vc2 = std::min({p.max_lat_accel / kap[i], (0.8 / kap[i]) * (0.8 / kap[i]),
-                                   dk > 1e-6 ? 1.3 / dk : kInf});
+                                   dk > 1e-6 ? 1.0 / dk : kInf});
       v0 = std::min(v0, std::sqrt(vc2 + 2.0 * p.comfort_decel * std::max(0.0, dist - 3.0)));
     }
     offset += lane_length(l);
@@ -570,7 +570,9 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
   veh.lead_v = lead.v;
   const double a_idm = idm(p, veh.v, cached_desired_speed(veh), lead);
   veh.last_idm = a_idm;
-  const double a_cmd = std::clamp(a_idm, -p.max_decel, p.max_accel);
+  double a_cmd = std::clamp(a_idm, -p.max_decel, p.max_accel);
+  // Ease into a stop (braking fades with speed) instead of a jolt at v = 0.
+  if (a_cmd < 0.0 && veh.v < 2.0) a_cmd = std::max(a_cmd, -std::max(0.3, veh.v / 0.6));
   const bool emergency = a_cmd < -p.comfort_decel - 1.0;
   const double da = (emergency ? p.max_emergency_jerk : p.max_jerk) * dt_;
   veh.a = std::clamp(a_cmd, veh.a - da, veh.a + da);

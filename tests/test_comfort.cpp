@@ -67,6 +67,22 @@ TEST(Comfort, HardBrakingBreaksOnlyTheLongitudinalBound) {
   EXPECT_TRUE(check_comfort(straight(30, 0.1, [](double t) { return 20.0 * t - 2.0 * t * t; }), 0.1).lon_accel);
 }
 
+TEST(Comfort, InContextIgnoresTheWindowStartEdge) {
+  // Constant speed, then braking at -2 m/s^2 from step 20 on: judged from
+  // step 22, the stand-alone check sees the braking onset at its filter edge,
+  // the in-context one filters across it.
+  auto x_of_t = [](double t) { return t < 2.0 ? 15.0 * t : 30.0 + 15.0 * (t - 2.0) - (t - 2.0) * (t - 2.0); };
+  const auto s = straight(60, 0.1, x_of_t);
+  const ComfortSignals full = comfort_signals(s, 0.1);
+  EXPECT_GT(std::abs(full.lon_jerk[20]), 1.0);  // the onset is a real jerk
+  EXPECT_TRUE(check_comfort_in_context(s, 0.1, 30).comfortable());
+  EXPECT_TRUE(check_comfort(s, 0.1, 30).comfortable());
+  // Out-of-bounds samples before `begin` do not count in context.
+  const auto hard = straight(60, 0.1, [](double t) { return t < 1.0 ? 20.0 * t - 2.5 * t * t : 17.5 + 15.0 * (t - 1.0); });
+  EXPECT_FALSE(check_comfort_in_context(hard, 0.1, 0).lon_accel);
+  EXPECT_TRUE(check_comfort_in_context(hard, 0.1, 25).lon_accel);
+}
+
 TEST(Comfort, JerkAndYawRateBounds) {
   // Jerk of 6 m/s^3: x = t^3 (v = 3t^2, a = 6t, jerk 6) breaks the lon-jerk bound 4.13.
   const auto jerky = straight(30, 0.1, [](double t) { return 5.0 * t + t * t * t / 1.0; });

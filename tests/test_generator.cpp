@@ -124,7 +124,7 @@ TEST_F(GeneratedSuite, ExpertStaysInDrivableAreaAndIsMostlyComfortable) {
   int comfortable = 0;
   for (const Scene& s : *scenes_) {
     EXPECT_TRUE(ego_in_drivable_area(s)) << "seed " << s.seed;
-    comfortable += check_comfort(s.ego().states, s.dt, s.history_steps).comfortable();
+    comfortable += check_comfort_in_context(s.ego().states, s.dt, s.history_steps).comfortable();
   }
   EXPECT_GE(double(comfortable) / scenes_->size(), 0.95);
 }
