@@ -3,6 +3,7 @@
 
 #include <string>
 
+#include "rollout/motion_tokens.h"
 #include "rollout/scenario_generator.h"
 
 namespace awm {
@@ -21,11 +22,13 @@ struct RunConfig {
 struct AwmConfig {
   RunConfig run;
   GeneratorConfig generate;
+  TokenizerConfig tokens;
 
   template <class V>
   void visit(V& v) {
     v("run", run, "run directory: resolved config, log, metrics");
     v("generate", generate, "synthetic scenario suite (awm generate)");
+    v("tokens", tokens, "motion-token vocabulary (awm tokenize)");
   }
 };
 

@@ -9,6 +9,9 @@ namespace awm {
 
 /// `awm generate`: every configured split to <output_dir>/<split>.h5.
 int run_generate(const AwmConfig& cfg);
+/// `awm tokenize`: k-disks vocabulary from the training split, with its
+/// reconstruction error on the evaluation split.
+int run_tokenize(const AwmConfig& cfg);
 /// `awm dataset info FILE`.
 int run_dataset_info(const std::string& path);
 /// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.

@@ -10,3 +10,5 @@ generate:
   test14_random_per_type: 20
   test14_hard_pool_per_type: 100
   interplan_per_template: 10
+tokens:
+  vocab_size: 256

@@ -9,3 +9,6 @@ generate:
   test14_random_per_type: 1
   test14_hard_pool_per_type: 2
   interplan_per_template: 1
+tokens:
+  vocab_size: 128
+  max_samples: 20000

@@ -7,6 +7,7 @@ awm_add_library(awm_rollout
     dataset.cpp
     geometry.cpp
     map_builder.cpp
+    motion_tokens.cpp
     progress.cpp
     run_directory.cpp
     scenario_checks.cpp

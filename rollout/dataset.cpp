@@ -1,5 +1,7 @@
 #include "rollout/dataset.h"
 
+#include "rollout/hdf5_handles.h"
+
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <hdf5.h>
@@ -19,6 +21,7 @@ namespace awm {
 
 namespace {
 
+using namespace h5;
 namespace fs = std::filesystem;
 
 static_assert(sizeof(AgentState) == 5 * sizeof(float), "AgentState must be 5 packed floats");
@@ -26,103 +29,6 @@ static_assert(sizeof(Vec2f) == 2 * sizeof(float), "Vec2f must be 2 packed floats
 
 const char* const kTrafficLightStatusNames[] = {"green", "yellow", "red", "unknown"};
 constexpr int kNumTrafficLightStatuses = 4;
-
-// ---------------------------------------------------------------------------
-// libhdf5 plumbing
-
-// Error stacks (and their auto-print setting) are per thread in thread-safe
-// builds, so every entry point calls this.
-void init_hdf5() {
-  thread_local bool done = false;
-  if (!done) {
-    H5open();
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-    done = true;
-  }
-}
-
-herr_t innermost_error(unsigned n, const H5E_error2_t* err, void* data) {
-  if (n == 0 && err->desc) *static_cast<std::string*>(data) = err->desc;
-  return 0;
-}
-
-// The most specific message on this thread's HDF5 error stack, if any.
-std::string hdf5_detail() {
-  std::string desc;
-  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, innermost_error, &desc);
-  H5Eclear2(H5E_DEFAULT);
-  return desc.empty() ? std::string() : " (" + desc + ")";
-}
-
-template <herr_t (*Close)(hid_t)>
-class Handle {
- public:
-  Handle() = default;
-  explicit Handle(hid_t id) : id_(id) {}
-  ~Handle() { reset(); }
-  Handle(Handle&& o) noexcept : id_(std::exchange(o.id_, -1)) {}
-  Handle& operator=(Handle&& o) noexcept {
-    if (this != &o) {
-      reset();
-      id_ = std::exchange(o.id_, -1);
-    }
-    return *this;
-  }
-  Handle(const Handle&) = delete;
-  Handle& operator=(const Handle&) = delete;
-
-  hid_t get() const { return id_; }
-  bool valid() const { return id_ >= 0; }
-  void reset() {
-    if (id_ >= 0) Close(id_);
-    id_ = -1;
-  }
-  /// Closes now and reports whether libhdf5 succeeded (flushes for files).
-  bool close() {
-    const herr_t r = id_ >= 0 ? Close(id_) : 0;
-    id_ = -1;
-    return r >= 0;
-  }
-
- private:
-  hid_t id_ = -1;
-};
-
-using FileH = Handle<H5Fclose>;
-using GroupH = Handle<H5Gclose>;
-using DatasetH = Handle<H5Dclose>;
-using SpaceH = Handle<H5Sclose>;
-using PlistH = Handle<H5Pclose>;
-using AttrH = Handle<H5Aclose>;
-using TypeH = Handle<H5Tclose>;
-
-template <class T>
-struct H5Of;
-template <>
-struct H5Of<uint8_t> {
-  static hid_t mem() { return H5T_NATIVE_UINT8; }
-  static hid_t file() { return H5T_STD_U8LE; }
-};
-template <>
-struct H5Of<int32_t> {
-  static hid_t mem() { return H5T_NATIVE_INT32; }
-  static hid_t file() { return H5T_STD_I32LE; }
-};
-template <>
-struct H5Of<int64_t> {
-  static hid_t mem() { return H5T_NATIVE_INT64; }
-  static hid_t file() { return H5T_STD_I64LE; }
-};
-template <>
-struct H5Of<uint64_t> {
-  static hid_t mem() { return H5T_NATIVE_UINT64; }
-  static hid_t file() { return H5T_STD_U64LE; }
-};
-template <>
-struct H5Of<float> {
-  static hid_t mem() { return H5T_NATIVE_FLOAT; }
-  static hid_t file() { return H5T_IEEE_F32LE; }
-};
 
 template <class T>
 std::string join(const std::vector<T>& items, const char* sep) {

@@ -67,6 +67,14 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(info.output.find("val14"), std::string::npos) << info.output;
   EXPECT_NE(info.output.find("stopping_with_lead"), std::string::npos) << info.output;
 
+  // The token vocabulary from the generated train split, checked on val14.
+  const Result tok = run("tokenize " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +
+                         " --set tokens.vocab_size=64");
+  ASSERT_EQ(tok.code, 0) << tok.output;
+  EXPECT_TRUE(fs::exists(fs::path(out) / "tokens.h5"));
+  EXPECT_NE(tok.output.find("FDE 8s"), std::string::npos) << tok.output;
+  EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"tokenize\""), std::string::npos);
+
   // Same config, same seed: byte-identical files.
   const std::string out2 = (dir_ / "data2").string();
   ASSERT_EQ(run("generate " + smoke() + " --set generate.output_dir=" + out2 + " --set run.root=" + runs +

@@ -1,0 +1,77 @@
+#include <algorithm>
+#include <chrono>
+
+#include "cli/commands.h"
+#include "rollout/config.h"
+#include "rollout/dataset.h"
+#include "rollout/progress.h"
+#include "rollout/run_directory.h"
+
+namespace awm {
+
+namespace {
+
+const char* const kTokenTypeNames[kNumTokenTypes] = {"vehicle", "pedestrian", "cyclist"};
+
+std::string or_default(const std::string& value, const std::string& dir, const char* name) {
+  return value.empty() ? dir + "/" + name : value;
+}
+
+}  // namespace
+
+int run_tokenize(const AwmConfig& cfg) {
+  const TokenizerConfig& tc = cfg.tokens;
+  if (tc.vocab_size < 1) throw config::ConfigError("tokens.vocab_size must be >= 1, got " + std::to_string(tc.vocab_size));
+  if (tc.max_samples < tc.vocab_size)
+    throw config::ConfigError("tokens.max_samples (" + std::to_string(tc.max_samples) +
+                              ") must be >= tokens.vocab_size (" + std::to_string(tc.vocab_size) + ")");
+  const std::string train = or_default(tc.train_file, cfg.generate.output_dir, "train.h5");
+  const std::string eval = or_default(tc.eval_file, cfg.generate.output_dir, "val14.h5");
+  const std::string output = or_default(tc.output, cfg.generate.output_dir, "tokens.h5");
+  const DatasetReader train_reader(train);
+  const DatasetReader eval_reader(eval);
+  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  Log::info("awm tokenize: vocabulary of {} per type from {} ({} scenes), evaluated on {} ({} scenes)",
+            tc.vocab_size, train, train_reader.size(), eval, eval_reader.size());
+
+  const auto t0 = std::chrono::steady_clock::now();
+  SegmentSampler sampler(tc.kdisks());
+  {
+    ProgressBar bar("sample segments", static_cast<long>(train_reader.size()));
+    for (size_t b = 0; b < train_reader.size(); b += 256) {
+      for (const Scene& s : train_reader.read_range(b, std::min(train_reader.size(), b + 256))) sampler.add(s);
+      bar.update(static_cast<long>(std::min(train_reader.size(), b + 256)));
+    }
+  }
+  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), tc.kdisks());
+  const double build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  save_vocabulary(output, vocab);
+
+  const auto t1 = std::chrono::steady_clock::now();
+  const ReconstructionError err = reconstruction_error(vocab, eval_reader.read_range(0, eval_reader.size()));
+  const double eval_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+
+  Log::info("");
+  Log::info("{:<11} {:>7} {:>11} {:>10} {:>15} {:>9} {:>9} {:>8}", "type", "tokens", "segments", "intervals",
+            "corner err [m]", "ADE 8s", "FDE 8s", "agents");
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    Log::info("{:<11} {:>7} {:>11} {:>10} {:>15.3f} {:>9.3f} {:>9.3f} {:>8}", kTokenTypeNames[t], vocab.size(t),
+              sampler.seen()[t], err.tokens[t], err.corner[t], err.ade[t], err.fde[t], err.agents[t]);
+    run.log_metrics("tokenize",
+                    {{"vocab_size", double(vocab.size(t))},
+                     {"segments", double(sampler.seen()[t])},
+                     {"corner_error", err.corner[t]},
+                     {"ade_8s", err.ade[t]},
+                     {"fde_8s", err.fde[t]},
+                     {"agents", double(err.agents[t])}},
+                    {{"type", kTokenTypeNames[t]}, {"eval_file", eval}});
+    if (vocab.size(t) < tc.vocab_size)
+      Log::info("note: only {} distinct {} tokens in {} (asked for {})", vocab.size(t), kTokenTypeNames[t], train,
+                tc.vocab_size);
+  }
+  Log::info("built in {}, evaluated in {}; vocabulary written to {}", format_duration(build_seconds),
+            format_duration(eval_seconds), output);
+  return 0;
+}
+
+}  // namespace awm

@@ -1,0 +1,340 @@
+#include "rollout/motion_tokens.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <unordered_map>
+
+#include "rollout/hdf5_handles.h"
+
+namespace awm {
+
+namespace {
+
+const char* const kTypeNames[kNumTokenTypes] = {"vehicle", "pedestrian", "cyclist"};
+constexpr const char* kFormat = "awm-tokens";
+constexpr int kVersion = 1;
+
+void box_corners(const Pose2& p, double length, double width, std::array<Vec2, 4>* out) {
+  const double hl = 0.5 * length, hw = 0.5 * width;
+  (*out)[0] = p.transform({hl, hw});
+  (*out)[1] = p.transform({-hl, hw});
+  (*out)[2] = p.transform({-hl, -hw});
+  (*out)[3] = p.transform({hl, -hw});
+}
+
+double mean_corner_gap(const std::array<Vec2, 4>& a, const std::array<Vec2, 4>& b) {
+  double d = 0.0;
+  for (int i = 0; i < 4; ++i) d += (a[i] - b[i]).norm();
+  return 0.25 * d;
+}
+
+Pose2 state_pose(const AgentState& s) { return {s.x, s.y, s.heading}; }
+
+}  // namespace
+
+double corner_distance(const Pose2& a, const Pose2& b, double length, double width) {
+  std::array<Vec2, 4> ca, cb;
+  box_corners(a, length, width, &ca);
+  box_corners(b, length, width, &cb);
+  return mean_corner_gap(ca, cb);
+}
+
+void TokenVocabulary::finalize() {
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    end_corners_[t].resize(tokens[t].size());
+    for (size_t k = 0; k < tokens[t].size(); ++k) box_corners(tokens[t][k].end(), box[t][0], box[t][1], &end_corners_[t][k]);
+  }
+}
+
+int TokenVocabulary::nearest(int type, const Pose2& from, const Pose2& target, double* distance) const {
+  // The metric is rigid-motion invariant: compare in the frame of `from`.
+  std::array<Vec2, 4> goal;
+  box_corners(from.relative(target), box[type][0], box[type][1], &goal);
+  const auto& corners = end_corners_[type];
+  int best = -1;
+  double best_d = 1e300;
+  for (size_t k = 0; k < corners.size(); ++k) {
+    const double d = mean_corner_gap(corners[k], goal);
+    if (d < best_d) {
+      best_d = d;
+      best = static_cast<int>(k);
+    }
+  }
+  if (distance) *distance = best_d;
+  return best;
+}
+
+SegmentSampler::SegmentSampler(const KDisksOptions& options)
+    : options_(options), rng_(derive_seed(options.seed, 77)) {}
+
+void SegmentSampler::add(const Scene& scene) {
+  for (const Agent& agent : scene.agents) {
+    const int type = token_type_index(agent.type);
+    if (type < 0) continue;
+    for (int s0 = 0; s0 + kStepsPerToken < scene.num_steps; s0 += kStepsPerToken) {
+      bool valid = true;
+      for (int j = 0; j <= kStepsPerToken && valid; ++j) valid = agent.valid[s0 + j];
+      if (!valid) continue;
+      MotionToken seg;
+      const Pose2 start = state_pose(agent.states[s0]);
+      for (int j = 1; j <= kStepsPerToken; ++j) seg.poses[j - 1] = start.relative(state_pose(agent.states[s0 + j]));
+      const long n = ++seen_[type];
+      if (static_cast<long>(segments_[type].size()) < options_.max_samples) {
+        segments_[type].push_back(seg);
+      } else {
+        const long j = static_cast<long>(rng_.uniform() * n);
+        if (j < options_.max_samples) segments_[type][j] = seg;
+      }
+    }
+  }
+}
+
+TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNumTokenTypes>& segments,
+                                 const KDisksOptions& options) {
+  if (options.vocab_size < 1) throw TokenError("vocab_size must be >= 1");
+  TokenVocabulary vocab;
+  for (int type = 0; type < kNumTokenTypes; ++type) {
+    const std::vector<MotionToken>& cand = segments[type];
+    const size_t n = cand.size();
+    if (n == 0) continue;
+    const double length = vocab.box[type][0], width = vocab.box[type][1];
+    std::vector<std::array<Vec2, 4>> corners(n);
+    for (size_t i = 0; i < n; ++i) box_corners(cand[i].end(), length, width, &corners[i]);
+    std::vector<size_t> order(n);
+    for (size_t i = 0; i < n; ++i) order[i] = i;
+    Rng rng(derive_seed(options.seed, static_cast<uint64_t>(type)));
+    for (size_t i = n - 1; i > 0; --i) std::swap(order[i], order[static_cast<size_t>(rng.uniform() * (i + 1))]);
+
+    // One k-disks pass at radius delta; centre distance <= corner distance,
+    // so a grid of cell delta on end positions finds every neighbour.
+    auto pass = [&](double delta, size_t cap) {
+      std::unordered_map<int64_t, std::vector<size_t>> grid;
+      auto key = [&](double x, double y) {
+        return (static_cast<int64_t>(std::floor(x / delta)) << 32) ^ (static_cast<int64_t>(std::floor(y / delta)) & 0xffffffff);
+      };
+      for (size_t i = 0; i < n; ++i) grid[key(cand[i].end().x, cand[i].end().y)].push_back(i);
+      std::vector<uint8_t> alive(n, 1);
+      std::vector<size_t> picked;
+      for (size_t idx : order) {
+        if (!alive[idx]) continue;
+        picked.push_back(idx);
+        if (picked.size() >= cap) break;
+        const Pose2& e = cand[idx].end();
+        const int64_t cx = static_cast<int64_t>(std::floor(e.x / delta)), cy = static_cast<int64_t>(std::floor(e.y / delta));
+        for (int64_t dx = -1; dx <= 1; ++dx)
+          for (int64_t dy = -1; dy <= 1; ++dy) {
+            auto it = grid.find(((cx + dx) << 32) ^ ((cy + dy) & 0xffffffff));
+            if (it == grid.end()) continue;
+            for (size_t j : it->second)
+              if (alive[j] && mean_corner_gap(corners[idx], corners[j]) < delta) alive[j] = 0;
+          }
+      }
+      return picked;
+    };
+    // The largest radius (geometric steps) that still yields vocab_size tokens.
+    const size_t want = static_cast<size_t>(options.vocab_size);
+    double delta = 2.0;
+    std::vector<size_t> picked = pass(delta, want);
+    while (picked.size() < want && delta > 1e-3) {
+      delta *= 0.7;
+      picked = pass(delta, want);
+    }
+    for (size_t idx : picked) vocab.tokens[type].push_back(cand[idx]);
+  }
+  vocab.finalize();
+  return vocab;
+}
+
+TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step) {
+  TokenizedAgent out;
+  const int type = token_type_index(agent.type);
+  const int steps = static_cast<int>(agent.states.size());
+  if (type < 0 || vocab.size(type) == 0) return out;
+  const int n_tok = steps > 0 ? (steps - 1) / kStepsPerToken : 0;
+  out.tokens.assign(n_tok, -1);
+  out.end_error.assign(n_tok, 0.0);
+  out.reconstructed.assign(steps, Pose2());
+  bool have = false;
+  Pose2 hat;
+  for (int t = first_step / kStepsPerToken; t < n_tok; ++t) {
+    const int s0 = t * kStepsPerToken, s1 = s0 + kStepsPerToken;
+    bool valid = true;
+    for (int j = s0; j <= s1 && valid; ++j) valid = agent.valid[j];
+    if (!valid) {
+      have = false;
+      continue;
+    }
+    if (!have) {
+      hat = state_pose(agent.states[s0]);
+      out.reconstructed[s0] = hat;
+      have = true;
+    }
+    const Pose2 target = state_pose(agent.states[s1]);
+    const int k = vocab.nearest(type, hat, target);
+    out.tokens[t] = k;
+    const MotionToken& tok = vocab.tokens[type][k];
+    for (int j = 1; j <= kStepsPerToken; ++j) out.reconstructed[s0 + j] = hat.compose(tok.poses[j - 1]);
+    hat = out.reconstructed[s1];
+    out.end_error[t] = corner_distance(hat, target, vocab.box[type][0], vocab.box[type][1]);
+  }
+  return out;
+}
+
+ReconstructionError reconstruction_error(const TokenVocabulary& vocab, const std::vector<Scene>& scenes,
+                                         int horizon_steps) {
+  ReconstructionError r;
+  std::array<double, kNumTokenTypes> corner_sum = {}, ade_sum = {}, fde_sum = {};
+  for (const Scene& scene : scenes) {
+    const int h = scene.history_steps - scene.history_steps % kStepsPerToken;
+    for (const Agent& agent : scene.agents) {
+      const int type = token_type_index(agent.type);
+      if (type < 0 || vocab.size(type) == 0) continue;
+      const TokenizedAgent whole = tokenize_agent(vocab, agent);
+      for (size_t t = 0; t < whole.tokens.size(); ++t)
+        if (whole.tokens[t] >= 0) {
+          corner_sum[type] += whole.end_error[t];
+          ++r.tokens[type];
+        }
+      // ADE / FDE: tokens from the current step, as a model would emit them.
+      const int end = h + horizon_steps;
+      if (end >= scene.num_steps) continue;
+      bool valid = true;
+      for (int s = h; s <= end && valid; ++s) valid = agent.valid[s];
+      if (!valid) continue;
+      const TokenizedAgent ahead = tokenize_agent(vocab, agent, h);
+      double ade = 0.0;
+      for (int s = h + 1; s <= end; ++s)
+        ade += (ahead.reconstructed[s].position() - Vec2(agent.states[s].x, agent.states[s].y)).norm();
+      ade_sum[type] += ade / horizon_steps;
+      fde_sum[type] += (ahead.reconstructed[end].position() - Vec2(agent.states[end].x, agent.states[end].y)).norm();
+      ++r.agents[type];
+    }
+  }
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    r.corner[t] = r.tokens[t] ? corner_sum[t] / r.tokens[t] : 0.0;
+    r.ade[t] = r.agents[t] ? ade_sum[t] / r.agents[t] : 0.0;
+    r.fde[t] = r.agents[t] ? fde_sum[t] / r.agents[t] : 0.0;
+  }
+  return r;
+}
+
+void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
+  using namespace h5;
+  init_hdf5();
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::path(path).has_parent_path()) fs::create_directories(fs::path(path).parent_path(), ec);
+  const std::string tmp = path + ".tmp." + std::to_string(getpid());
+  auto fail = [&](const std::string& what) {
+    fs::remove(tmp, ec);
+    throw TokenError("cannot write token vocabulary '" + path + "': " + what + hdf5_detail());
+  };
+  {
+    PlistH fcpl(H5Pcreate(H5P_FILE_CREATE));
+    H5Pset_obj_track_times(fcpl.get(), 0);
+    FileH file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), H5P_DEFAULT));
+    if (!file.valid()) fail("create failed");
+    auto attr_int = [&](hid_t obj, const char* name, int32_t v) {
+      SpaceH sp(H5Screate(H5S_SCALAR));
+      AttrH a(H5Acreate2(obj, name, H5T_STD_I32LE, sp.get(), H5P_DEFAULT, H5P_DEFAULT));
+      if (!a.valid() || H5Awrite(a.get(), H5T_NATIVE_INT32, &v) < 0) fail(std::string("attribute ") + name);
+    };
+    {
+      TypeH str(H5Tcopy(H5T_C_S1));
+      H5Tset_size(str.get(), std::strlen(kFormat));
+      SpaceH sp(H5Screate(H5S_SCALAR));
+      AttrH a(H5Acreate2(file.get(), "format", str.get(), sp.get(), H5P_DEFAULT, H5P_DEFAULT));
+      if (!a.valid() || H5Awrite(a.get(), str.get(), kFormat) < 0) fail("attribute format");
+    }
+    attr_int(file.get(), "format_version", kVersion);
+    attr_int(file.get(), "steps_per_token", kStepsPerToken);
+    for (int t = 0; t < kNumTokenTypes; ++t) {
+      const hsize_t dims[3] = {vocab.tokens[t].size(), kStepsPerToken, 3};
+      std::vector<float> data;
+      data.reserve(dims[0] * dims[1] * 3);
+      for (const MotionToken& tok : vocab.tokens[t])
+        for (const Pose2& p : tok.poses) {
+          data.push_back(static_cast<float>(p.x));
+          data.push_back(static_cast<float>(p.y));
+          data.push_back(static_cast<float>(p.heading));
+        }
+      SpaceH sp(H5Screate_simple(3, dims, nullptr));
+      PlistH dcpl(H5Pcreate(H5P_DATASET_CREATE));
+      H5Pset_obj_track_times(dcpl.get(), 0);
+      DatasetH ds(H5Dcreate2(file.get(), kTypeNames[t], H5T_IEEE_F32LE, sp.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
+      if (!ds.valid() || (!data.empty() && H5Dwrite(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0))
+        fail(std::string("dataset ") + kTypeNames[t]);
+      const hsize_t two = 2;
+      SpaceH asp(H5Screate_simple(1, &two, nullptr));
+      AttrH a(H5Acreate2(ds.get(), "box_length_width", H5T_IEEE_F64LE, asp.get(), H5P_DEFAULT, H5P_DEFAULT));
+      if (!a.valid() || H5Awrite(a.get(), H5T_NATIVE_DOUBLE, vocab.box[t].data()) < 0) fail("attribute box_length_width");
+    }
+    if (!file.close()) fail("close failed");
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) fail(ec.message());
+}
+
+TokenVocabulary load_vocabulary(const std::string& path) {
+  using namespace h5;
+  init_hdf5();
+  auto fail = [&](const std::string& what) -> TokenError {
+    return TokenError("token vocabulary '" + path + "': " + what + hdf5_detail());
+  };
+  if (!std::filesystem::exists(path)) throw fail("not found (run `awm tokenize` first)");
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw fail("not an HDF5 file");
+  FileH file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!file.valid()) throw fail("cannot open");
+  {
+    if (H5Aexists(file.get(), "format") <= 0) throw fail("no 'format' attribute: not a token vocabulary");
+    AttrH a(H5Aopen(file.get(), "format", H5P_DEFAULT));
+    TypeH ft(H5Aget_type(a.get()));
+    const size_t len = H5Tget_size(ft.get());
+    std::string value(len, '\0');
+    TypeH mt(H5Tcopy(H5T_C_S1));
+    H5Tset_size(mt.get(), len);
+    if (H5Tget_class(ft.get()) != H5T_STRING || H5Aread(a.get(), mt.get(), value.data()) < 0) throw fail("unreadable 'format'");
+    value.erase(std::find(value.begin(), value.end(), '\0'), value.end());
+    if (value != kFormat) throw fail("format is '" + value + "', expected '" + kFormat + "'");
+  }
+  int32_t version = -1;
+  if (H5Aexists(file.get(), "format_version") > 0) {
+    AttrH a(H5Aopen(file.get(), "format_version", H5P_DEFAULT));
+    H5Aread(a.get(), H5T_NATIVE_INT32, &version);
+  }
+  if (version != kVersion)
+    throw fail("format version " + std::to_string(version) + " is not supported (supported: " + std::to_string(kVersion) + ")");
+  TokenVocabulary vocab;
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    if (H5Lexists(file.get(), kTypeNames[t], H5P_DEFAULT) <= 0) throw fail(std::string("missing dataset /") + kTypeNames[t]);
+    DatasetH ds(H5Dopen2(file.get(), kTypeNames[t], H5P_DEFAULT));
+    SpaceH sp(H5Dget_space(ds.get()));
+    hsize_t dims[3] = {0, 0, 0};
+    if (H5Sget_simple_extent_ndims(sp.get()) != 3 || H5Sget_simple_extent_dims(sp.get(), dims, nullptr) < 0 ||
+        dims[1] != kStepsPerToken || dims[2] != 3)
+      throw fail(std::string("/") + kTypeNames[t] + " must have shape [K, 5, 3]");
+    std::vector<float> data(dims[0] * dims[1] * dims[2]);
+    if (!data.empty() && H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
+      throw fail(std::string("cannot read /") + kTypeNames[t]);
+    for (float v : data)
+      if (!std::isfinite(v)) throw fail(std::string("non-finite value in /") + kTypeNames[t]);
+    vocab.tokens[t].resize(dims[0]);
+    for (hsize_t k = 0; k < dims[0]; ++k)
+      for (int j = 0; j < kStepsPerToken; ++j) {
+        const float* p = &data[(k * kStepsPerToken + j) * 3];
+        vocab.tokens[t][k].poses[j] = Pose2(p[0], p[1], p[2]);
+      }
+    if (H5Aexists(ds.get(), "box_length_width") > 0) {
+      AttrH a(H5Aopen(ds.get(), "box_length_width", H5P_DEFAULT));
+      H5Aread(a.get(), H5T_NATIVE_DOUBLE, vocab.box[t].data());
+    }
+  }
+  vocab.finalize();
+  return vocab;
+}
+
+}  // namespace awm
