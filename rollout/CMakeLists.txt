@@ -7,7 +7,9 @@ awm_add_library(awm_rollout
     dataset.cpp
     geometry.cpp
     map_builder.cpp
+    map_index.cpp
     motion_tokens.cpp
+    nuplan_metrics.cpp
     progress.cpp
     run_directory.cpp
     scenario_checks.cpp
