@@ -32,6 +32,7 @@ function(awm_add_library name)
 endfunction()
 
 add_subdirectory(rollout)
+add_subdirectory(planner)
 add_subdirectory(cli)
 
 if(AWM_BUILD_TESTS)

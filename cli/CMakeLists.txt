@@ -12,7 +12,8 @@ add_executable(awm
   awm_config.cpp
   bench_command.cpp
   dataset_command.cpp
+  eval_command.cpp
   generate_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(awm PRIVATE awm_rollout)
+target_link_libraries(awm PRIVATE awm_planner awm_rollout)

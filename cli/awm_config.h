@@ -19,16 +19,42 @@ struct RunConfig {
   }
 };
 
+/// `awm eval`: closed-loop evaluation of a planner on one split.
+struct EvalConfig {
+  std::string planner = "pdm-closed";
+  std::string split = "val14";
+  std::string mode = "nr";
+  std::string file;             ///< empty: <generate.output_dir>/<split>.h5
+  int max_scenes = 0;           ///< 0: all
+  int replan_interval = 1;
+  bool perfect_tracking = false;
+  int threads = 0;
+
+  template <class V>
+  void visit(V& v) {
+    v.choice("planner", planner, {"log-replay", "idm", "pdm-closed"}, "planner to evaluate");
+    v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");
+    v.choice("mode", mode, {"nr", "r"}, "non-ego agents: nr = log replay, r = reactive IDM");
+    v("file", file, "scene file to evaluate; empty: <generate.output_dir>/<split>.h5");
+    v("max_scenes", max_scenes, "evaluate only the first N scenes; 0 = all");
+    v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");
+    v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
+    v("threads", threads, "worker threads over scenarios; 0 = one per core");
+  }
+};
+
 struct AwmConfig {
   RunConfig run;
   GeneratorConfig generate;
   TokenizerConfig tokens;
+  EvalConfig eval;
 
   template <class V>
   void visit(V& v) {
     v("run", run, "run directory: resolved config, log, metrics");
     v("generate", generate, "synthetic scenario suite (awm generate)");
     v("tokens", tokens, "motion-token vocabulary (awm tokenize)");
+    v("eval", eval, "closed-loop evaluation (awm eval)");
   }
 };
 

@@ -12,6 +12,8 @@ int run_generate(const AwmConfig& cfg);
 /// `awm tokenize`: k-disks vocabulary from the training split, with its
 /// reconstruction error on the evaluation split.
 int run_tokenize(const AwmConfig& cfg);
+/// `awm eval`: closed-loop nuPlan-style scores of a planner on a split.
+int run_eval(const AwmConfig& cfg);
 /// `awm dataset info FILE`.
 int run_dataset_info(const std::string& path);
 /// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.

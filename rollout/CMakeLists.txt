@@ -2,6 +2,7 @@
 # rollout engine and closed-loop simulator. Plain C++: no torch headers here.
 awm_add_library(awm_rollout
   SOURCES
+    closed_loop.cpp
     comfort.cpp
     config.cpp
     dataset.cpp

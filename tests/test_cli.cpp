@@ -75,6 +75,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(tok.output.find("FDE 8s"), std::string::npos) << tok.output;
   EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"tokenize\""), std::string::npos);
 
+  // Closed-loop evaluation of a rule-based planner, reactive agents.
+  const Result ev = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +
+                        " --set eval.planner=idm --set eval.mode=r --set eval.split=test14-random");
+  ASSERT_EQ(ev.code, 0) << ev.output;
+  EXPECT_NE(ev.output.find("real time"), std::string::npos) << ev.output;
+  EXPECT_TRUE(fs::exists(run_dir / "eval_test14-random_r_idm.csv"));
+  EXPECT_NE(slurp(run_dir / "eval_test14-random_r_idm.csv").find("seed,scenario_type,score"), std::string::npos);
+  const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.output.find("expected one of: log-replay, idm, pdm-closed"), std::string::npos) << bad.output;
+
   // Same config, same seed: byte-identical files.
   const std::string out2 = (dir_ / "data2").string();
   ASSERT_EQ(run("generate " + smoke() + " --set generate.output_dir=" + out2 + " --set run.root=" + runs +

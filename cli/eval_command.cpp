@@ -1,0 +1,116 @@
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <fstream>
+#include <mutex>
+#include <thread>
+
+#include "cli/commands.h"
+#include "planner/rule_planners.h"
+#include "rollout/config.h"
+#include "rollout/dataset.h"
+#include "rollout/progress.h"
+#include "rollout/run_directory.h"
+
+namespace awm {
+
+namespace {
+
+void write_csv(const std::string& path, const std::vector<ScenarioResult>& results) {
+  std::string out =
+      "seed,scenario_type,score,no_at_fault_collisions,drivable_area_compliance,driving_direction_compliance,"
+      "making_progress,progress,ttc,speed_limit,comfort,ego_progress_m,expert_progress_m,min_ttc_s,"
+      "at_fault_vehicle,at_fault_vru,at_fault_object\n";
+  for (const ScenarioResult& r : results) {
+    const ScenarioMetrics& m = r.metrics;
+    out += fmt::format("{},{},{:.6f},{},{},{},{},{:.6f},{},{:.6f},{},{:.3f},{:.3f},{:.2f},{},{},{}\n", r.seed,
+                       scenario_type_name(r.type), m.score, m.no_at_fault_collisions, m.drivable_area_compliance,
+                       m.driving_direction_compliance, m.making_progress, m.progress, m.ttc, m.speed_limit, m.comfort,
+                       m.ego_progress_m, m.expert_progress_m, std::min(m.min_ttc_s, 99.0), m.at_fault_collisions[0],
+                       m.at_fault_collisions[1], m.at_fault_collisions[2]);
+  }
+  write_file_atomic(path, out);
+}
+
+}  // namespace
+
+int run_eval(const AwmConfig& cfg) {
+  const EvalConfig& ec = cfg.eval;
+  const std::string file = ec.file.empty() ? cfg.generate.output_dir + "/" + ec.split + ".h5" : ec.file;
+  if (ec.max_scenes < 0) throw config::ConfigError("eval.max_scenes must be >= 0, got " + std::to_string(ec.max_scenes));
+  if (ec.replan_interval < 1) throw config::ConfigError("eval.replan_interval must be >= 1");
+  make_rule_planner(ec.planner);  // fails early on a bad name
+  const DatasetReader reader(file);
+  const size_t n = ec.max_scenes > 0 ? std::min<size_t>(reader.size(), ec.max_scenes) : reader.size();
+  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
+
+  ClosedLoopOptions options;
+  options.mode = agent_mode_from_name(ec.mode);
+  options.replan_interval = ec.replan_interval;
+  options.perfect_tracking = ec.perfect_tracking;
+
+  std::vector<ScenarioResult> results(n);
+  std::vector<std::string> errors;
+  std::mutex mutex;
+  std::atomic<size_t> next{0}, done{0};
+  const int workers = std::max(1, ec.threads > 0 ? ec.threads : static_cast<int>(std::thread::hardware_concurrency()));
+  ProgressBar bar("eval " + ec.planner, static_cast<long>(n));
+  const auto t0 = std::chrono::steady_clock::now();
+  auto work = [&](bool report) {
+    std::unique_ptr<Planner> planner = make_rule_planner(ec.planner);
+    for (size_t i; (i = next.fetch_add(1)) < n;) {
+      try {
+        const Scene scene = reader.read(i);
+        const ClosedLoopRun r = run_closed_loop(scene, *planner, options);
+        results[i] = {scene.seed, scene.type, r.metrics};
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mutex);
+        errors.push_back("scene " + std::to_string(i) + ": " + e.what());
+      }
+      const size_t finished = done.fetch_add(1) + 1;
+      if (report) bar.update(static_cast<long>(finished));
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(work, false);
+  work(true);
+  for (auto& t : pool) t.join();
+  bar.finish();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!errors.empty()) throw std::runtime_error(std::to_string(errors.size()) + " scenario(s) failed; first: " + errors.front());
+
+  const SplitSummary s = summarize_split(results);
+  Log::info("");
+  Log::info("{:<55} {:>5} {:>7}", "scenario type", "n", "score");
+  for (int t = 0; t < kNumScenarioTypes; ++t)
+    if (s.type_count[t] > 0)
+      Log::info("{:<55} {:>5} {:>7.2f}", scenario_type_name(static_cast<ScenarioType>(t)), s.type_count[t], s.type_score[t]);
+  Log::info("");
+  Log::info("{:<12} {:>7} | {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8}", "planner", "score", "no_col",
+            "drivable", "dir", "making", "progress", "ttc", "speed", "comfort");
+  Log::info("{:<12} {:>7.2f} | {:>8.2f} {:>8.2f} {:>8.2f} {:>8.2f} | {:>8.2f} {:>8.2f} {:>8.2f} {:>8.2f}", ec.planner,
+            s.score, s.no_at_fault_collisions, s.drivable_area_compliance, s.driving_direction_compliance,
+            s.making_progress, s.progress, s.ttc, s.speed_limit, s.comfort);
+  const double sim_seconds = n * options.horizon_steps * 0.1;
+  Log::info("{} scenarios in {} ({:.0f}x real time)", n, format_duration(seconds), sim_seconds / std::max(seconds, 1e-9));
+  const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + ec.planner + ".csv");
+  write_csv(csv, results);
+  Log::info("per-scenario results: {}", csv);
+  run.log_metrics("eval",
+                  {{"score", s.score},
+                   {"no_at_fault_collisions", s.no_at_fault_collisions},
+                   {"drivable_area_compliance", s.drivable_area_compliance},
+                   {"driving_direction_compliance", s.driving_direction_compliance},
+                   {"making_progress", s.making_progress},
+                   {"progress", s.progress},
+                   {"ttc", s.ttc},
+                   {"speed_limit", s.speed_limit},
+                   {"comfort", s.comfort},
+                   {"scenarios", double(n)},
+                   {"realtime_factor", sim_seconds / std::max(seconds, 1e-9)}},
+                  {{"planner", ec.planner}, {"split", ec.split}, {"mode", ec.mode}});
+  return 0;
+}
+
+}  // namespace awm

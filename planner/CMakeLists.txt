@@ -1,0 +1,8 @@
+# awm_planner: planners behind the closed-loop Planner interface. Rule-based
+# planners now; the learned token planner and its fine-tuning join later.
+awm_add_library(awm_planner
+  SOURCES
+    route_path.cpp
+    rule_planners.cpp
+  DEPS
+    awm_rollout)

@@ -1,0 +1,87 @@
+// Closed-loop simulation with nuPlan's protocol (DESIGN.md 4.4, paper
+// App. B.4): from the end of the history, 15 s at 10 Hz; the ego planner
+// outputs a trajectory every replanning interval, the ego follows it through
+// a kinematic bicycle model with a tracking controller (or perfectly), and
+// the other agents replay their logs (NR) or drive reactively with IDM (R).
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rollout/map_index.h"
+#include "rollout/nuplan_metrics.h"
+#include "rollout/scene.h"
+
+namespace awm {
+
+/// A planned ego trajectory: states every `dt` seconds, the first one `dt`
+/// after the planning time.
+struct PlannedTrajectory {
+  double dt = 0.1;
+  std::vector<AgentState> states;
+};
+
+/// What a planner sees: the simulated world up to `now` (agent 0 is the ego;
+/// steps after `now` are invalid) and its map index.
+struct PlannerInput {
+  const Scene& world;
+  const MapIndex& map;
+  int now = 0;
+};
+
+class Planner {
+ public:
+  virtual ~Planner() = default;
+  virtual std::string name() const = 0;
+  /// Called once per scenario before the first plan.
+  virtual void reset(const Scene& /*log*/) {}
+  virtual PlannedTrajectory plan(const PlannerInput& input) = 0;
+};
+
+/// Replays the expert log (the "Log-Replay" row of the paper's tables).
+class LogReplayPlanner : public Planner {
+ public:
+  std::string name() const override { return "log-replay"; }
+  void reset(const Scene& log) override { log_ = &log; }
+  PlannedTrajectory plan(const PlannerInput& input) override;
+
+ private:
+  const Scene* log_ = nullptr;
+};
+
+/// Kinematic bicycle model of the ego (rear-axle reference, wheelbase from
+/// the box), with bounded acceleration and steering.
+struct BicycleModel {
+  double wheelbase = 2.9;
+  double max_steer = 0.6;       ///< rad
+  double max_steer_rate = 0.8;  ///< rad/s
+  double max_accel = 3.0;
+  double max_decel = 6.0;
+};
+
+enum class AgentMode { kNonReactive, kReactive };
+AgentMode agent_mode_from_name(const std::string& name);  ///< "nr" / "r"
+
+struct ClosedLoopOptions {
+  int horizon_steps = 150;    ///< 15 s
+  int replan_interval = 1;    ///< steps between plans (nuPlan: every 0.1 s)
+  bool perfect_tracking = false;
+  AgentMode mode = AgentMode::kNonReactive;
+  BicycleModel bicycle;
+  MetricOptions metrics;
+};
+
+/// One closed-loop run: the ego states [H+1] from the history end, the other
+/// agents over the same window, and the scenario metrics.
+struct ClosedLoopRun {
+  std::vector<AgentState> ego;
+  std::vector<Agent> others;
+  ScenarioMetrics metrics;
+};
+
+/// Runs `planner` on `scene`. Throws std::invalid_argument when the scene is
+/// too short for the horizon or the ego is not valid at the start.
+ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const ClosedLoopOptions& options);
+
+}  // namespace awm

@@ -1,0 +1,120 @@
+#include <gtest/gtest.h>
+
+#include "planner/rule_planners.h"
+#include "rollout/closed_loop.h"
+#include "rollout/scenario_generator.h"
+
+namespace awm {
+namespace {
+
+std::vector<Scene> scenes(int n, uint64_t seed) {
+  GeneratorConfig cfg;
+  cfg.num_train = n;
+  cfg.seed = seed;
+  cfg.threads = 2;
+  return generate_split(cfg, Split::kTrain);
+}
+
+// A straight road with the ego behind a vehicle that is stopped 40 m ahead.
+Scene stopped_lead_scene() {
+  Scene s;
+  s.num_steps = 200;
+  s.history_steps = 20;
+  Lane lane;
+  for (int x = 0; x <= 600; x += 2) lane.centerline.push_back({float(x), 0.f});
+  lane.left_boundary = lane.right_boundary = lane.centerline;
+  lane.width = 3.5f;
+  lane.speed_limit = 15.f;
+  s.map.lanes = {lane};
+  s.map.drivable_area = {{{0.f, -1.75f}, {600.f, -1.75f}, {600.f, 1.75f}, {0.f, 1.75f}}};
+  s.route = {0};
+  Agent ego, lead;
+  ego.length = 4.9f;
+  ego.width = 2.0f;
+  for (int t = 0; t < 200; ++t) {
+    // The expert log drives on at 10 m/s (it is only the route reference here).
+    ego.states.push_back({float(20 + t), 0.f, 0.f, 10.f, 0.f});
+    lead.states.push_back({60.f + 20.f, 0.f, 0.f, 0.f, 0.f});
+  }
+  ego.valid.assign(200, 1);
+  lead.valid.assign(200, 1);
+  s.agents = {ego, lead};
+  return s;
+}
+
+TEST(ClosedLoop, PerfectlyTrackedLogReplayReproducesTheExpert) {
+  ClosedLoopOptions o;
+  o.perfect_tracking = true;
+  LogReplayPlanner planner;
+  for (const Scene& s : scenes(6, 4)) {
+    const ClosedLoopRun r = run_closed_loop(s, planner, o);
+    ASSERT_EQ(r.ego.size(), 151u);
+    for (int k = 0; k <= 150; ++k) EXPECT_EQ(r.ego[k], s.ego().states[s.history_steps + k]) << k;
+    EXPECT_TRUE(r.metrics.collisions.empty() || !r.metrics.collisions[0].at_fault);
+    EXPECT_DOUBLE_EQ(r.metrics.progress, 1.0);
+  }
+}
+
+TEST(ClosedLoop, TrackedLogReplayStaysCloseToTheExpert) {
+  ClosedLoopOptions o;
+  LogReplayPlanner planner;
+  for (const Scene& s : scenes(6, 5)) {
+    const ClosedLoopRun r = run_closed_loop(s, planner, o);
+    double worst = 0.0;
+    for (int k = 0; k <= 150; ++k) {
+      const AgentState& a = r.ego[k];
+      const AgentState& b = s.ego().states[s.history_steps + k];
+      worst = std::max(worst, std::hypot(double(a.x) - b.x, double(a.y) - b.y));
+    }
+    EXPECT_LT(worst, 1.0) << "seed " << s.seed << " " << scenario_type_name(s.type);
+  }
+}
+
+TEST(ClosedLoop, IdmStopsBehindAStoppedVehicleWithoutCollision) {
+  const Scene s = stopped_lead_scene();
+  IdmPlanner planner;
+  const ClosedLoopRun r = run_closed_loop(s, planner, {});
+  EXPECT_TRUE(r.metrics.collisions.empty());
+  const AgentState& last = r.ego.back();
+  EXPECT_LT(last.speed(), 0.1);
+  const double gap = 80.0 - 0.5 * 4.9 - 0.5 * 4.5 - last.x;  // lead box is 4.5 m (default Agent)
+  EXPECT_GT(gap, 1.0);
+  EXPECT_LT(gap, 6.0);
+  PdmClosedPlanner pdm;
+  const ClosedLoopRun p = run_closed_loop(s, pdm, {});
+  EXPECT_TRUE(p.metrics.collisions.empty());
+  EXPECT_LT(p.ego.back().speed(), 0.1);
+}
+
+TEST(ClosedLoop, DeterministicAndReactiveAgentsDiffer) {
+  const std::vector<Scene> ss = scenes(4, 6);
+  PdmClosedPlanner planner;
+  ClosedLoopOptions nr, r;
+  r.mode = AgentMode::kReactive;
+  int differ = 0;
+  for (const Scene& s : ss) {
+    const ClosedLoopRun a = run_closed_loop(s, planner, nr);
+    const ClosedLoopRun b = run_closed_loop(s, planner, nr);
+    EXPECT_EQ(a.ego, b.ego);
+    EXPECT_DOUBLE_EQ(a.metrics.score, b.metrics.score);
+    const ClosedLoopRun c = run_closed_loop(s, planner, r);
+    for (size_t i = 0; i < c.others.size(); ++i) differ += c.others[i].states != a.others[i].states;
+  }
+  EXPECT_GT(differ, 0);
+}
+
+TEST(ClosedLoop, BadScenesAndNamesAreReported) {
+  Scene s = stopped_lead_scene();
+  s.num_steps = 100;
+  for (Agent& a : s.agents) {
+    a.states.resize(100);
+    a.valid.resize(100);
+  }
+  IdmPlanner planner;
+  EXPECT_THROW(run_closed_loop(s, planner, {}), std::invalid_argument);
+  EXPECT_THROW(make_rule_planner("pdm"), std::invalid_argument);
+  EXPECT_THROW(agent_mode_from_name("reactive"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace awm
