@@ -43,6 +43,23 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
   }
   line_ = Polyline(pts);
   const auto& arc = line_.arc_lengths();
+  // Speed each vertex allows: lateral acceleration 2 m/s^2, yaw rate
+  // 0.8 rad/s, yaw acceleration v^2 dkappa/ds <= 1 rad/s^2.
+  std::vector<double> kappa(pts.size(), 0.0);
+  for (size_t i = 1; i + 1 < pts.size(); ++i) {
+    const Vec2 a = pts[i] - pts[i - 1], b = pts[i + 1] - pts[i];
+    const double len = 0.5 * (a.norm() + b.norm());
+    if (len > 1e-6) kappa[i] = std::abs(wrap_angle(b.angle() - a.angle())) / len;
+  }
+  curve_v_.assign(pts.size(), 1e9);
+  for (size_t i = 1; i + 1 < pts.size(); ++i) {
+    double v = 1e9;
+    if (kappa[i] > 1e-4) v = std::min(std::sqrt(2.0 / kappa[i]), 0.8 / kappa[i]);
+    const double ds = arc[i + 1] - arc[i - 1];
+    const double dk = ds > 1e-6 ? std::abs(kappa[i + 1] - kappa[i - 1]) / ds : 0.0;
+    if (dk > 1e-6) v = std::min(v, std::sqrt(1.0 / dk));
+    curve_v_[i] = v;
+  }
   for (const auto& [first, lane] : lane_of_point) {
     const double s = arc[std::min(first, arc.size() - 1)];
     limit_s_.push_back(s);
@@ -50,6 +67,14 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
     for (size_t k = 0; k < scene.traffic_lights.size(); ++k)
       if (scene.traffic_lights[k].lane == lane) lights_.push_back({s, static_cast<int>(k)});
   }
+}
+
+double RoutePath::curve_speed(double s, double decel, double lookahead) const {
+  const auto& arc = line_.arc_lengths();
+  double v = 1e9;
+  for (size_t i = std::lower_bound(arc.begin(), arc.end(), s) - arc.begin(); i < arc.size() && arc[i] < s + lookahead; ++i)
+    if (curve_v_[i] < 1e8) v = std::min(v, std::sqrt(curve_v_[i] * curve_v_[i] + 2.0 * decel * std::max(0.0, arc[i] - s)));
+  return v;
 }
 
 double RoutePath::speed_limit(double s) const {

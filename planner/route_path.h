@@ -21,6 +21,10 @@ class RoutePath {
   bool empty() const { return line_.size() < 2; }
   /// Speed limit at arc length s.
   double speed_limit(double s) const;
+  /// Highest speed at s from which the curves of the next `lookahead` metres
+  /// can be taken within lateral-acceleration, yaw-rate and yaw-acceleration
+  /// bounds, braking at `decel` before them.
+  double curve_speed(double s, double decel = 2.0, double lookahead = 60.0) const;
 
   /// Nearest agent ahead of arc length `s` whose centre lies within
   /// `half_width` (+ its own half width) of the path offset by `lateral`:
@@ -37,6 +41,7 @@ class RoutePath {
 
  private:
   Polyline line_;
+  std::vector<double> curve_v_;                      ///< per vertex, from the curvature there
   std::vector<double> limit_s_, limit_;              ///< piecewise-constant speed limit
   std::vector<std::pair<double, int>> lights_;       ///< (entry arc length, traffic light index)
 };

@@ -23,10 +23,63 @@ double idm(const IdmParams& p, double v, double v0, double gap, double v_lead) {
   return std::clamp(acc, -p.max_decel, p.accel);
 }
 
-// Constant-velocity forecast of agent j at `tau` seconds after `now`.
-OrientedBox forecast(const Agent& a, int now, double tau) {
-  const AgentState& s = a.states[now];
-  return {{s.x + s.vx * tau, s.y + s.vy * tau}, s.heading, a.length, a.width};
+// Constant-speed forecasts of the other agents: along their lane (and its
+// first successor) when they drive on one in its direction, else straight
+// at constant velocity. Straight-line extrapolation on curved roads would
+// sweep oncoming traffic into the ego's lane.
+class Forecasts {
+ public:
+  Forecasts(const Scene& world, const MapIndex& map, int now) : world_(world), now_(now) {
+    paths_.resize(world.agents.size());
+    for (size_t j = 1; j < world.agents.size(); ++j) {
+      const Agent& a = world.agents[j];
+      if (!a.valid[now] || a.type == AgentType::kPedestrian || a.states[now].speed() < 0.5) continue;
+      const LaneMatch m = map.locate(a.states[now].pose(), 0.0);
+      if (m.lane < 0 || std::abs(m.heading_error) > 0.5) continue;
+      std::vector<Vec2> pts;
+      const Polyline& c = map.centerlines()[m.lane];
+      pts.push_back({a.states[now].x, a.states[now].y});
+      for (size_t i = 0; i < c.size(); ++i)
+        if (c.arc_lengths()[i] > m.s + 0.5) pts.push_back(c.points()[i]);
+      const auto& succ = world.map.lanes[m.lane].successors;
+      if (!succ.empty())
+        for (const Vec2& p : map.centerlines()[succ.front()].points())
+          if ((p - pts.back()).norm() > 0.2) pts.push_back(p);
+      if (pts.size() >= 2) paths_[j] = Polyline(pts);
+    }
+  }
+  OrientedBox at(size_t j, double tau) const {
+    const Agent& a = world_.agents[j];
+    const AgentState& s = a.states[now_];
+    const Polyline& path = paths_[j];
+    const double d = s.speed() * tau;
+    if (path.size() >= 2 && d < path.length()) {
+      const Pose2 p = path.pose_at(d);
+      return {p.position(), p.heading, a.length, a.width};
+    }
+    return {{s.x + s.vx * tau, s.y + s.vy * tau}, s.heading, a.length, a.width};
+  }
+
+ private:
+  const Scene& world_;
+  int now_;
+  std::vector<Polyline> paths_;
+};
+
+// True when `other` touches the front edge of `ego`.
+bool front_edge_hits(const OrientedBox& ego, const OrientedBox& other) {
+  Vec2 c[4], o[4];
+  ego.corners(c);
+  other.corners(o);
+  const Pose2 frame(other.center, other.heading);
+  auto inside = [&](const Vec2& p) {
+    const Vec2 l = frame.inverse_transform(p);
+    return std::abs(l.x) <= 0.5 * other.length && std::abs(l.y) <= 0.5 * other.width;
+  };
+  if (inside(c[0]) || inside(c[3])) return true;
+  for (int i = 0; i < 4; ++i)
+    if (segments_intersect(c[0], c[3], o[i], o[(i + 1) % 4])) return true;
+  return false;
 }
 
 }  // namespace
@@ -51,7 +104,7 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
       gap = path_end - s;
       v_lead = 0.0;
     }
-    const double v_des = p.speed_fraction * path.speed_limit(s);
+    const double v_des = std::min(p.speed_fraction * path.speed_limit(s), path.curve_speed(s));
     const double a = idm(p, v, v_des, gap, v_lead);
     const double v_new = std::max(0.0, v + a * dt);
     s += 0.5 * (v + v_new) * dt;
@@ -94,8 +147,14 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     double first_infraction = 1e9;  // seconds
   };
   std::vector<Proposal> proposals;
-  for (double offset : options_.lateral_offsets)
-    for (double fraction : options_.speed_fractions) {
+  // Centre first and faster first: the first best proposal wins ties, so the
+  // planner stays on the centerline unless an offset scores strictly higher.
+  std::vector<double> offsets = options_.lateral_offsets;
+  std::stable_sort(offsets.begin(), offsets.end(), [](double a, double b) { return std::abs(a) < std::abs(b); });
+  std::vector<double> fractions = options_.speed_fractions;
+  std::sort(fractions.rbegin(), fractions.rend());
+  for (double offset : offsets)
+    for (double fraction : fractions) {
       IdmParams p;
       p.speed_fraction = fraction;
       Proposal prop;
@@ -104,7 +163,9 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
                               options_.proposal_steps, dt);
       const int n = static_cast<int>(prop.traj.states.size());
       for (int k = 0; k < n; ++k) {
-        const double w = std::min(1.0, (k + 1) / 15.0);  // reach the offset within 1.5 s
+        // Smoothstep from the ego's lateral offset to the proposal's in 3 s.
+        const double u = std::min(1.0, (k + 1) / 30.0);
+        const double w = u * u * (3.0 - 2.0 * u);
         AgentState& st = prop.traj.states[k];
         const double s_k = path_.line().project({st.x, st.y}).s;
         const Pose2 pose = path_.line().pose_at(s_k, (1.0 - w) * pr.lateral + w * offset);
@@ -115,6 +176,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     }
 
   const MapIndex& map = in.map;
+  const Forecasts forecasts(in.world, map, in.now);
   double best_progress = 0.0;
   for (Proposal& prop : proposals) {
     const auto& st = prop.traj.states;
@@ -132,12 +194,14 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
       for (size_t j = 1; j < in.world.agents.size(); ++j) {
         const Agent& a = in.world.agents[j];
         if (!a.valid[in.now]) continue;
-        const OrientedBox ab = forecast(a, in.now, tau);
+        const OrientedBox ab = forecasts.at(j, tau);
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
         if (boxes_overlap(eb, ab)) {
-          // Contacts from behind are the follower's fault: ignore them, as PDM does.
-          if (Pose2(eb.center, eb.heading).inverse_transform(ab.center).x < -0.5 * ego.length) continue;
+          // Only contacts the ego would be at fault for, as nuPlan judges
+          // them: with its front edge, or with an agent standing still.
+          const bool stopped = a.type == AgentType::kStatic || a.states[in.now].speed() < 0.05;
+          if (!stopped && !front_edge_hits(eb, ab)) continue;
           prop.multiplier = 0.0;
           prop.first_infraction = std::min(prop.first_infraction, tau);
         }
@@ -149,7 +213,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
           if (!a.valid[in.now]) continue;
           OrientedBox ef = eb;
           ef.center += Vec2(st[k].vx, st[k].vy) * 0.95;
-          const OrientedBox af = forecast(a, in.now, tau + 0.95);
+          const OrientedBox af = forecasts.at(j, tau + 0.95);
           if (Pose2(eb.center, eb.heading).inverse_transform(af.center).x < 0.0) continue;
           const double r = ef.radius() + af.radius();
           if ((ef.center - af.center).squared_norm() <= r * r && boxes_overlap(ef, af)) {
@@ -159,24 +223,35 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
         }
     }
     prop.progress = path_.line().project({st.back().x, st.back().y}).s - pr.s;
-    std::vector<AgentState> with_now{e};
-    with_now.insert(with_now.end(), st.begin(), st.end());
-    prop.comfort = check_comfort(with_now, dt).comfortable() ? 1.0 : 0.0;
+    // Comfort with the last second of the ego's own motion in front, so that
+    // a proposal that jerks away from the current acceleration loses.
+    std::vector<AgentState> with_past;
+    for (int t = std::max(0, in.now - 10); t <= in.now; ++t)
+      if (ego.valid[t]) with_past.push_back(ego.states[t]);
+    const int past = static_cast<int>(with_past.size());
+    with_past.insert(with_past.end(), st.begin(), st.end());
+    prop.comfort = check_comfort_in_context(with_past, dt, std::max(0, past - 1)).comfortable() ? 1.0 : 0.0;
     if (prop.multiplier > 0.0) best_progress = std::max(best_progress, prop.progress);
   }
   const Proposal* best = nullptr;
   for (Proposal& prop : proposals) {
     const double progress = best_progress > 1e-6 ? std::max(0.0, prop.progress) / best_progress : 1.0;
     prop.score = prop.multiplier * (5.0 * progress + 5.0 * prop.ttc + 2.0 * prop.comfort) / 12.0;
-    if (!best || prop.score > best->score) best = &prop;
+    if (!best || prop.score > best->score + 1e-9) best = &prop;
   }
+  // When every proposal ends in an infraction, keep the one that delays it
+  // most, and brake if it is near.
+  if (best->score <= 0.0)
+    for (const Proposal& prop : proposals)
+      if (prop.first_infraction > best->first_infraction) best = &prop;
   PlannedTrajectory out = best->traj;
-  if (best->score <= 0.0 || best->first_infraction < options_.emergency_ttc) {
-    // Emergency brake along the path.
+  if (best->score <= 0.0 && best->first_infraction < options_.emergency_ttc) {
+    // Emergency brake along the path, ramping the deceleration up.
     out.states.clear();
-    double s = pr.s, v = v0;
+    double s = pr.s, v = v0, a = 0.0;
     for (int k = 0; k < options_.proposal_steps; ++k) {
-      const double v_new = std::max(0.0, v - 5.0 * dt);
+      a = std::max(-4.0, a - 8.0 * dt);
+      const double v_new = std::max(0.0, v + a * dt);
       s += 0.5 * (v + v_new) * dt;
       v = v_new;
       const Pose2 pose = path_.line().pose_at(s, pr.lateral);
