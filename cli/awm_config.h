@@ -43,11 +43,26 @@ struct EvalConfig {
   }
 };
 
+/// `awm select-hard`: the test14-hard split, selected from the candidate pool.
+struct SelectHardConfig {
+  int per_type = 20;
+  std::string planner = "pdm-closed";
+  std::string mode = "nr";
+
+  template <class V>
+  void visit(V& v) {
+    v("per_type", per_type, "scenarios kept per type: the ones the planner scores worst on");
+    v.choice("planner", planner, {"log-replay", "idm", "pdm-closed"}, "planner whose failures define the split");
+    v.choice("mode", mode, {"nr", "r"}, "non-ego agents during the selection runs");
+  }
+};
+
 struct AwmConfig {
   RunConfig run;
   GeneratorConfig generate;
   TokenizerConfig tokens;
   EvalConfig eval;
+  SelectHardConfig select_hard;
 
   template <class V>
   void visit(V& v) {
@@ -55,6 +70,7 @@ struct AwmConfig {
     v("generate", generate, "synthetic scenario suite (awm generate)");
     v("tokens", tokens, "motion-token vocabulary (awm tokenize)");
     v("eval", eval, "closed-loop evaluation (awm eval)");
+    v("select_hard", select_hard, "test14-hard selection from test14-hard-pool (awm select-hard)");
   }
 };
 

@@ -14,6 +14,8 @@ int run_generate(const AwmConfig& cfg);
 int run_tokenize(const AwmConfig& cfg);
 /// `awm eval`: closed-loop nuPlan-style scores of a planner on a split.
 int run_eval(const AwmConfig& cfg);
+/// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
+int run_select_hard(const AwmConfig& cfg);
 /// `awm dataset info FILE`.
 int run_dataset_info(const std::string& path);
 /// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.

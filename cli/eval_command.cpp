@@ -1,11 +1,8 @@
 #include <algorithm>
-#include <atomic>
 #include <chrono>
-#include <fstream>
-#include <mutex>
-#include <thread>
 
 #include "cli/commands.h"
+#include "planner/evaluation.h"
 #include "planner/rule_planners.h"
 #include "rollout/config.h"
 #include "rollout/dataset.h"
@@ -50,35 +47,12 @@ int run_eval(const AwmConfig& cfg) {
   options.replan_interval = ec.replan_interval;
   options.perfect_tracking = ec.perfect_tracking;
 
-  std::vector<ScenarioResult> results(n);
-  std::vector<std::string> errors;
-  std::mutex mutex;
-  std::atomic<size_t> next{0}, done{0};
-  const int workers = std::max(1, ec.threads > 0 ? ec.threads : static_cast<int>(std::thread::hardware_concurrency()));
   ProgressBar bar("eval " + ec.planner, static_cast<long>(n));
   const auto t0 = std::chrono::steady_clock::now();
-  auto work = [&](bool report) {
-    std::unique_ptr<Planner> planner = make_rule_planner(ec.planner);
-    for (size_t i; (i = next.fetch_add(1)) < n;) {
-      try {
-        const Scene scene = reader.read(i);
-        const ClosedLoopRun r = run_closed_loop(scene, *planner, options);
-        results[i] = {scene.seed, scene.type, r.metrics};
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(mutex);
-        errors.push_back("scene " + std::to_string(i) + ": " + e.what());
-      }
-      const size_t finished = done.fetch_add(1) + 1;
-      if (report) bar.update(static_cast<long>(finished));
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work, false);
-  work(true);
-  for (auto& t : pool) t.join();
+  const std::vector<ScenarioResult> results =
+      evaluate_planner(reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); });
   bar.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!errors.empty()) throw std::runtime_error(std::to_string(errors.size()) + " scenario(s) failed; first: " + errors.front());
 
   const SplitSummary s = summarize_split(results);
   Log::info("");

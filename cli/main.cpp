@@ -50,6 +50,10 @@ int main(int argc, char** argv) {
   CLI::App* eval_cmd = app.add_subcommand("eval", "closed-loop evaluation of a planner (nuPlan-style score)");
   add_config_options(eval_cmd, &eval_args);
 
+  ConfigArgs select_args;
+  CLI::App* select_cmd = app.add_subcommand("select-hard", "select test14-hard: the pool scenarios PDM-Closed scores worst on");
+  add_config_options(select_cmd, &select_args);
+
   CLI::App* dataset_cmd = app.add_subcommand("dataset", "inspect scenario datasets");
   dataset_cmd->require_subcommand(1);
   std::string info_path;
@@ -76,6 +80,7 @@ int main(int argc, char** argv) {
     if (*generate_cmd) return awm::run_generate(awm::load_config(generate_args.file, generate_args.overrides));
     if (*tokenize_cmd) return awm::run_tokenize(awm::load_config(tokenize_args.file, tokenize_args.overrides));
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
+    if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
     if (*info_cmd) return awm::run_dataset_info(info_path);
     if (*bench_cmd) return awm::run_bench(awm::load_config(bench_args.file, bench_args.overrides), bench_scenes);
   } catch (const std::exception& e) {

@@ -2,6 +2,7 @@
 # planners now; the learned token planner and its fine-tuning join later.
 awm_add_library(awm_planner
   SOURCES
+    evaluation.cpp
     route_path.cpp
     rule_planners.cpp
   DEPS

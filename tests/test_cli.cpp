@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <regex>
 #include <string>
 
 namespace {
@@ -85,6 +86,15 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("expected one of: log-replay, idm, pdm-closed"), std::string::npos) << bad.output;
+
+  // test14-hard: the pool scenario PDM-Closed scores worst on, per type.
+  const Result sel = run("select-hard " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +
+                         " --set select_hard.per_type=1");
+  ASSERT_EQ(sel.code, 0) << sel.output;
+  const Result hard = run("dataset info " + (fs::path(out) / "test14-hard.h5").string());
+  ASSERT_EQ(hard.code, 0) << hard.output;
+  EXPECT_TRUE(std::regex_search(hard.output, std::regex("scenes +14\n"))) << hard.output;
+  EXPECT_TRUE(std::regex_search(hard.output, std::regex("\ntest14-hard +14 "))) << hard.output;
 
   // Same config, same seed: byte-identical files.
   const std::string out2 = (dir_ / "data2").string();

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include "planner/evaluation.h"
 #include "planner/rule_planners.h"
 #include "rollout/closed_loop.h"
 #include "rollout/scenario_generator.h"
@@ -114,6 +115,27 @@ TEST(ClosedLoop, BadScenesAndNamesAreReported) {
   EXPECT_THROW(run_closed_loop(s, planner, {}), std::invalid_argument);
   EXPECT_THROW(make_rule_planner("pdm"), std::invalid_argument);
   EXPECT_THROW(agent_mode_from_name("reactive"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(HardSelection, KeepsTheLowestScoresPerTypeInIndexOrder) {
+  // Scores per index; types alternate A, B.
+  const std::vector<double> scores = {0.9, 0.2, 0.1, 0.8, 0.5, 0.2, 0.1, 0.95};
+  std::vector<ScenarioResult> results(scores.size());
+  for (size_t i = 0; i < scores.size(); ++i) {
+    results[i].type = i % 2 == 0 ? ScenarioType::kChangingLane : ScenarioType::kJaywalker;
+    results[i].metrics.score = scores[i];
+  }
+  // A: indices 0 (0.9), 2 (0.1), 4 (0.5), 6 (0.1) -> 2 and 6 (tie: lower index first)
+  // B: indices 1 (0.2), 3 (0.8), 5 (0.2), 7 (0.95) -> 1 and 5
+  EXPECT_EQ(select_hardest(results, 2), (std::vector<size_t>{1, 2, 5, 6}));
+  EXPECT_EQ(select_hardest(results, 1), (std::vector<size_t>{1, 2}));
+  EXPECT_EQ(select_hardest(results, 10).size(), 8u);
 }
 
 }  // namespace

@@ -1,0 +1,52 @@
+#include <chrono>
+
+#include "cli/commands.h"
+#include "planner/evaluation.h"
+#include "rollout/config.h"
+#include "rollout/progress.h"
+#include "rollout/run_directory.h"
+
+namespace awm {
+
+int run_select_hard(const AwmConfig& cfg) {
+  const SelectHardConfig& sc = cfg.select_hard;
+  if (sc.per_type < 1) throw config::ConfigError("select_hard.per_type must be >= 1, got " + std::to_string(sc.per_type));
+  const std::string pool_file = cfg.generate.output_dir + "/test14-hard-pool.h5";
+  const std::string out_file = cfg.generate.output_dir + "/test14-hard.h5";
+  const DatasetReader pool(pool_file);
+  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  Log::info("awm select-hard: {} (mode {}) on {} ({} scenes), keeping the {} worst per type", sc.planner, sc.mode,
+            pool_file, pool.size(), sc.per_type);
+  ClosedLoopOptions options;
+  options.mode = agent_mode_from_name(sc.mode);
+  std::vector<ScenarioResult> results;
+  {
+    ProgressBar bar("select-hard " + sc.planner, static_cast<long>(pool.size()));
+    results = evaluate_planner(pool, pool.size(), sc.planner, options, cfg.eval.threads,
+                               [&](long done) { bar.update(done); });
+  }
+  const std::vector<size_t> picked = select_hardest(results, sc.per_type);
+  std::vector<Scene> scenes;
+  std::vector<ScenarioResult> picked_results;
+  for (size_t i : picked) {
+    Scene s = pool.read(i);
+    s.split = Split::kTest14Hard;
+    scenes.push_back(std::move(s));
+    picked_results.push_back(results[i]);
+  }
+  write_dataset(out_file, scenes);
+  const SplitSummary all = summarize_split(results), hard = summarize_split(picked_results);
+  Log::info("");
+  Log::info("{:<55} {:>10} {:>10}", "scenario type", "pool", "selected");
+  for (int t = 0; t < kNumScenarioTypes; ++t)
+    if (hard.type_count[t] > 0)
+      Log::info("{:<55} {:>10.2f} {:>10.2f}", scenario_type_name(static_cast<ScenarioType>(t)), all.type_score[t],
+                hard.type_score[t]);
+  Log::info("{:<55} {:>10.2f} {:>10.2f}", "overall (mean over types)", all.score, hard.score);
+  Log::info("{} scenes written to {}", scenes.size(), out_file);
+  run.log_metrics("select_hard", {{"pool_score", all.score}, {"hard_score", hard.score}, {"scenes", double(scenes.size())}},
+                  {{"planner", sc.planner}, {"file", out_file}});
+  return 0;
+}
+
+}  // namespace awm

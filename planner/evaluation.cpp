@@ -1,0 +1,61 @@
+#include "planner/evaluation.h"
+
+#include <algorithm>
+#include <atomic>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "planner/rule_planners.h"
+
+namespace awm {
+
+std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
+                                             const ClosedLoopOptions& options, int threads,
+                                             const std::function<void(long)>& progress) {
+  make_rule_planner(planner);  // fails early on a bad name
+  count = std::min(count, reader.size());
+  std::vector<ScenarioResult> results(count);
+  std::vector<std::string> errors;
+  std::mutex mutex;
+  std::atomic<size_t> next{0}, done{0};
+  const int workers = std::max(1, threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency()));
+  auto work = [&](bool report) {
+    std::unique_ptr<Planner> p = make_rule_planner(planner);
+    for (size_t i; (i = next.fetch_add(1)) < count;) {
+      try {
+        const Scene scene = reader.read(i);
+        results[i] = {scene.seed, scene.type, run_closed_loop(scene, *p, options).metrics};
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mutex);
+        errors.push_back(reader.path() + " scene " + std::to_string(i) + ": " + e.what());
+      }
+      const size_t finished = done.fetch_add(1) + 1;
+      if (report && progress) progress(static_cast<long>(finished));
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(work, false);
+  work(true);
+  for (auto& t : pool) t.join();
+  if (!errors.empty()) {
+    std::sort(errors.begin(), errors.end());
+    throw std::runtime_error(std::to_string(errors.size()) + " scenario(s) failed; first: " + errors.front());
+  }
+  return results;
+}
+
+std::vector<size_t> select_hardest(const std::vector<ScenarioResult>& results, int per_type) {
+  std::vector<std::vector<size_t>> by_type(kNumScenarioTypes);
+  for (size_t i = 0; i < results.size(); ++i) by_type[static_cast<int>(results[i].type)].push_back(i);
+  std::vector<size_t> picked;
+  for (auto& idx : by_type) {
+    std::stable_sort(idx.begin(), idx.end(),
+                     [&](size_t a, size_t b) { return results[a].metrics.score < results[b].metrics.score; });
+    for (size_t k = 0; k < idx.size() && static_cast<int>(k) < per_type; ++k) picked.push_back(idx[k]);
+  }
+  std::sort(picked.begin(), picked.end());
+  return picked;
+}
+
+}  // namespace awm

@@ -1,0 +1,27 @@
+// Closed-loop evaluation of a planner over the scenes of a dataset, in
+// parallel (one planner instance per worker), in scene order.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "rollout/closed_loop.h"
+#include "rollout/dataset.h"
+#include "rollout/nuplan_metrics.h"
+
+namespace awm {
+
+/// Evaluates `planner` (a make_rule_planner name) on scenes [0, count) of
+/// `reader`. `progress(done)` is called from the calling thread. Throws
+/// std::runtime_error naming the first failed scene.
+std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
+                                             const ClosedLoopOptions& options, int threads,
+                                             const std::function<void(long)>& progress = {});
+
+/// Indices of the `per_type` lowest-scoring scenarios of each scenario type
+/// (ties: lower index first), in ascending index order: how Test14-hard was
+/// selected from a candidate pool with PDM-Closed.
+std::vector<size_t> select_hardest(const std::vector<ScenarioResult>& results, int per_type);
+
+}  // namespace awm
