@@ -94,7 +94,8 @@ RoutePath::Leader RoutePath::leader(const Scene& world, int now, double s, doubl
     const Vec2 p(st.x, st.y);
     const Vec2 rel = here.inverse_transform(p);
     if (rel.x <= 0.0 || rel.x > horizon + 10.0) continue;
-    const PolylineProjection pr = line_.project(p);
+    // Only the stretch of path ahead can hold a leader.
+    const PolylineProjection pr = line_.project(p, line_.segment_at(s), line_.segment_at(s + horizon + 10.0));
     if (pr.s <= s || pr.s > s + horizon) continue;
     if (std::abs(pr.lateral - lateral) > half_width + 0.5 * a.width) continue;
     const double gap = pr.s - s - 0.5 * (ego_length + a.length);

@@ -48,6 +48,22 @@ class Forecasts {
       if (pts.size() >= 2) paths_[j] = Polyline(pts);
     }
   }
+  /// Boxes at tau = k * step for k = 1 .. count, computed once and shared by
+  /// every proposal: boxes()[j][k - 1].
+  void precompute(double step, int count) {
+    step_ = step;
+    boxes_.assign(world_.agents.size(), {});
+    for (size_t j = 1; j < world_.agents.size(); ++j) {
+      if (!world_.agents[j].valid[now_]) continue;
+      boxes_[j].reserve(count);
+      for (int k = 1; k <= count; ++k) boxes_[j].push_back(at(j, k * step));
+    }
+  }
+  /// The precomputed box nearest to tau.
+  const OrientedBox& cached(size_t j, double tau) const {
+    const int k = std::clamp(static_cast<int>(std::lround(tau / step_)), 1, static_cast<int>(boxes_[j].size()));
+    return boxes_[j][k - 1];
+  }
   OrientedBox at(size_t j, double tau) const {
     const Agent& a = world_.agents[j];
     const AgentState& s = a.states[now_];
@@ -64,6 +80,8 @@ class Forecasts {
   const Scene& world_;
   int now_;
   std::vector<Polyline> paths_;
+  double step_ = 0.05;
+  std::vector<std::vector<OrientedBox>> boxes_;
 };
 
 // True when `other` touches the front edge of `ego`.
@@ -86,7 +104,8 @@ bool front_edge_hits(const OrientedBox& ego, const OrientedBox& other) {
 
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& p, double ego_length, double ego_width, int steps,
-                              double dt) {
+                              double dt, std::vector<double>* arc) {
+  if (arc) arc->clear();
   PlannedTrajectory out;
   out.dt = dt;
   const RoutePath::Leader lead = path.leader(world, now, s0, lateral, ego_length, 0.5 * ego_width + 0.3);
@@ -110,6 +129,7 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
     s += 0.5 * (v + v_new) * dt;
     v = v_new;
     lead_s += lead.v * dt;
+    if (arc) arc->push_back(s);
     const Pose2 pose = path.line().pose_at(s, lateral);
     out.states.push_back({float(pose.x), float(pose.y), float(pose.heading), float(v * std::cos(pose.heading)),
                           float(v * std::sin(pose.heading))});
@@ -143,6 +163,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
 
   struct Proposal {
     PlannedTrajectory traj;
+    std::vector<double> arc;  // path arc length of each state
     double multiplier = 1.0, progress = 0.0, ttc = 1.0, comfort = 1.0, score = 0.0;
     double first_infraction = 1e9;  // seconds
   };
@@ -160,15 +181,14 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
       Proposal prop;
       // Start from the ego's own offset and blend to the proposal's over the horizon.
       prop.traj = idm_rollout(path_, in.world, in.now, pr.s, v0, offset, p, ego.length, ego.width,
-                              options_.proposal_steps, dt);
+                              options_.proposal_steps, dt, &prop.arc);
       const int n = static_cast<int>(prop.traj.states.size());
       for (int k = 0; k < n; ++k) {
         // Smoothstep from the ego's lateral offset to the proposal's in 3 s.
         const double u = std::min(1.0, (k + 1) / 30.0);
         const double w = u * u * (3.0 - 2.0 * u);
         AgentState& st = prop.traj.states[k];
-        const double s_k = path_.line().project({st.x, st.y}).s;
-        const Pose2 pose = path_.line().pose_at(s_k, (1.0 - w) * pr.lateral + w * offset);
+        const Pose2 pose = path_.line().pose_at(prop.arc[k], (1.0 - w) * pr.lateral + w * offset);
         st.x = float(pose.x);
         st.y = float(pose.y);
       }
@@ -176,7 +196,9 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     }
 
   const MapIndex& map = in.map;
-  const Forecasts forecasts(in.world, map, in.now);
+  Forecasts forecasts(in.world, map, in.now);
+  // Every proposal step (0.1 s) and its TTC look-ahead (+0.95 s) on a 0.05 s grid.
+  forecasts.precompute(0.05, static_cast<int>(std::lround((options_.proposal_steps * dt + 1.0) / 0.05)));
   double best_progress = 0.0;
   for (Proposal& prop : proposals) {
     const auto& st = prop.traj.states;
@@ -194,7 +216,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
       for (size_t j = 1; j < in.world.agents.size(); ++j) {
         const Agent& a = in.world.agents[j];
         if (!a.valid[in.now]) continue;
-        const OrientedBox ab = forecasts.at(j, tau);
+        const OrientedBox& ab = forecasts.cached(j, tau);
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
         if (boxes_overlap(eb, ab)) {
@@ -213,7 +235,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
           if (!a.valid[in.now]) continue;
           OrientedBox ef = eb;
           ef.center += Vec2(st[k].vx, st[k].vy) * 0.95;
-          const OrientedBox af = forecasts.at(j, tau + 0.95);
+          const OrientedBox& af = forecasts.cached(j, tau + 0.95);
           if (Pose2(eb.center, eb.heading).inverse_transform(af.center).x < 0.0) continue;
           const double r = ef.radius() + af.radius();
           if ((ef.center - af.center).squared_norm() <= r * r && boxes_overlap(ef, af)) {
@@ -222,7 +244,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
           }
         }
     }
-    prop.progress = path_.line().project({st.back().x, st.back().y}).s - pr.s;
+    prop.progress = prop.arc.back() - pr.s;
     // Comfort with the last second of the ego's own motion in front, so that
     // a proposal that jerks away from the current acceleration loses.
     std::vector<AgentState> with_past;

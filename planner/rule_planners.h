@@ -24,9 +24,10 @@ struct IdmParams {
 /// Integrates IDM along `path` at lateral offset `lateral` for `steps` of
 /// `dt`, against the leader (moving at constant speed) and red lights seen
 /// at planning time; states are poses on the path.
+/// `arc` (optional) receives the path arc length of every state.
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& params, double ego_length, double ego_width,
-                              int steps, double dt);
+                              int steps, double dt, std::vector<double>* arc = nullptr);
 
 class IdmPlanner : public Planner {
  public:

@@ -109,9 +109,10 @@ class Polyline {
   Polyline offset(double lateral) const;
   /// Signed curvature (1/m) at arc length s, from the heading change over +-ds.
   double curvature_at(double s, double ds = 1.0) const;
+  /// Index of the segment holding arc length s (clamped).
+  int segment_at(double s) const;
 
  private:
-  int segment_at(double s) const;
   std::vector<Vec2> points_;
   std::vector<double> s_;
   std::vector<double> seg_heading_;  ///< direction of each segment, [size() - 1]
