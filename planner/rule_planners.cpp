@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "rollout/comfort.h"
+#include "rollout/idm.h"
 
 namespace awm {
 
@@ -13,14 +14,7 @@ namespace {
 double speed_of(const AgentState& s) { return std::sqrt(double(s.vx) * s.vx + double(s.vy) * s.vy); }
 
 double idm(const IdmParams& p, double v, double v0, double gap, double v_lead) {
-  const double r = v / std::max(v0, 0.1);
-  double acc = p.accel * (1.0 - r * r * r * r);
-  if (gap < 1e8) {
-    const double s_star = p.min_gap + std::max(0.0, v * p.headway + v * (v - v_lead) / (2.0 * std::sqrt(p.accel * p.decel)));
-    const double q = s_star / std::max(gap, 0.1);
-    acc -= p.accel * q * q;
-  }
-  return std::clamp(acc, -p.max_decel, p.accel);
+  return std::clamp(idm_acceleration(v, v0, gap, v_lead, p.accel, p.decel, p.min_gap, p.headway), -p.max_decel, p.accel);
 }
 
 // Constant-speed forecasts of the other agents: along their lane (and its

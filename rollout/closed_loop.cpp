@@ -1,5 +1,7 @@
 #include "rollout/closed_loop.h"
 
+#include "rollout/idm.h"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -24,14 +26,7 @@ struct ReactiveAgent {
 };
 
 double idm_accel(double v, double v0, double gap, double v_lead) {
-  const double a = 1.5, b = 2.0, s0 = 2.0, T = 1.5;
-  const double r = v / std::max(v0, 0.5);
-  double acc = a * (1.0 - r * r * r * r);
-  if (gap < 1e8) {
-    const double s_star = s0 + std::max(0.0, v * T + v * (v - v_lead) / (2.0 * std::sqrt(a * b)));
-    acc -= a * (s_star / std::max(gap, 0.1)) * (s_star / std::max(gap, 0.1));
-  }
-  return std::clamp(acc, -6.0, a);
+  return std::clamp(idm_acceleration(v, std::max(v0, 0.5), gap, v_lead, 1.5, 2.0, 2.0, 1.5), -6.0, 1.5);
 }
 
 ReactiveAgent make_reactive(const Scene& scene, const MapIndex& map, const Agent& a, int start, int index) {

@@ -1,5 +1,7 @@
 #include "rollout/traffic_sim.h"
 
+#include "rollout/idm.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -323,15 +325,8 @@ void TrafficSim::build_occupancy() {
 }
 
 double TrafficSim::idm(const DriverProfile& p, double v, double v0, const Obstacle& lead) const {
-  v0 = std::max(v0, 0.1);
-  const double r2 = (v / v0) * (v / v0);
-  double acc = p.max_accel * (1.0 - r2 * r2);
-  if (lead.gap < kInf) {
-    const double s_star = p.min_gap + std::max(0.0, v * p.headway + v * (v - lead.v) / (2.0 * std::sqrt(p.max_accel * p.comfort_decel)));
-    const double gap = std::max(lead.gap, 0.1);
-    acc -= p.max_accel * (s_star / gap) * (s_star / gap);
-  }
-  return acc;
+  return idm_acceleration(v, v0, lead.gap < kInf ? lead.gap : 1e9, lead.v, p.max_accel, p.comfort_decel, p.min_gap,
+                          p.headway);
 }
 
 double TrafficSim::desired_speed(const Vehicle& veh) const {
