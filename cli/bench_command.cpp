@@ -7,6 +7,7 @@
 #include "cli/commands.h"
 #include "rollout/dataset.h"
 #include "rollout/progress.h"
+#include "rollout/token_rollout.h"
 
 namespace awm {
 
@@ -14,6 +15,58 @@ namespace {
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Every controlled agent drives token 1 (straight on).
+class StraightOn : public TokenPolicy {
+ public:
+  void act(const RolloutState&, const std::vector<uint8_t>& control, uint64_t, std::vector<int32_t>* tokens,
+           std::vector<float>* log_probs) override {
+    for (size_t s = 0; s < control.size(); ++s)
+      if (control[s]) {
+        (*tokens)[s] = 1;
+        (*log_probs)[s] = 0.f;
+      }
+  }
+};
+
+// Agent-steps (0.1 s) per second of the token transition plus the ego's
+// collision and drivable-area checks, for `agents` agents per scene.
+double transition_rate(int agents) {
+  TokenVocabulary vocab;
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    MotionToken stay, go;
+    for (int j = 0; j < kStepsPerToken; ++j) {
+      stay.poses[j] = Pose2();
+      go.poses[j] = Pose2(1.0 * (j + 1), 0.0, 0.0);
+    }
+    vocab.tokens[t] = {stay, go};
+  }
+  vocab.finalize();
+  Scene scene;
+  scene.num_steps = 200;
+  scene.history_steps = 20;
+  Lane lane;
+  for (int x = -50; x <= 2000; x += 2) lane.centerline.push_back({float(x), 0.f});
+  lane.left_boundary = lane.right_boundary = lane.centerline;
+  scene.map.lanes = {lane};
+  scene.map.drivable_area = {{{-50.f, -40.f}, {2000.f, -40.f}, {2000.f, 40.f}, {-50.f, 40.f}}};
+  for (int i = 0; i < agents; ++i) {
+    Agent a;
+    a.states.assign(scene.num_steps, {float(12.0 * (i / 6)), float(-15.0 + 6.0 * (i % 6)), 0.f, 10.f, 0.f});
+    a.valid.assign(scene.num_steps, 1);
+    scene.agents.push_back(a);
+  }
+  const std::vector<const Scene*> scenes(16, &scene);
+  const RolloutBatch batch = RolloutBatch::make(scenes, 1);
+  StraightOn policy;
+  const auto t0 = std::chrono::steady_clock::now();
+  int reps = 0;
+  while (seconds_since(t0) < 1.0 || reps == 0) {
+    rollout(batch, vocab, policy, policy, 16, 0);
+    ++reps;
+  }
+  return double(reps) * batch.B * agents * 16 * kStepsPerToken / seconds_since(t0);
 }
 
 }  // namespace
@@ -65,6 +118,11 @@ int run_bench(const AwmConfig& cfg, int num_scenes) {
   Log::info("{:<44} {:>12.0f} {:>10}", "dataset read (blocks of 256, decoded)", decoded / read_seconds, ">= 10000");
   Log::info("{:<44} {:>12.0f} {:>10}", "dataset read (random single scenes)", random_reads / random_seconds, "");
   Log::info("file size: {:.1f} MB ({:.0f} kB per scene)", bytes / 1e6, bytes / 1e3 / num_scenes);
+  Log::info("");
+  Log::info("{:<44} {:>14} {:>12}", "token transition + ego checks (1 thread)", "agent-steps/s", "target");
+  for (int agents : {20, 100})
+    Log::info("{:<44} {:>14.3g} {:>12}", fmt::format("{} agents per scene, 16 scenes", agents), transition_rate(agents),
+              ">= 2e6");
   return 0;
 }
 

@@ -14,6 +14,7 @@ awm_add_library(awm_rollout
     progress.cpp
     run_directory.cpp
     scenario_checks.cpp
+    token_rollout.cpp
     scene.cpp
     scenario_generator.cpp
     traffic_sim.cpp

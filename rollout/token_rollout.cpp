@@ -1,0 +1,243 @@
+#include "rollout/token_rollout.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <stdexcept>
+
+#include "rollout/random.h"
+
+namespace awm {
+
+namespace {
+
+constexpr double kSubstepDt = 0.1;
+
+AgentState to_state(const Pose2& p, const Vec2& v) {
+  return {float(p.x), float(p.y), float(p.heading), float(v.x), float(v.y)};
+}
+
+}  // namespace
+
+RolloutBatch RolloutBatch::make(const std::vector<const Scene*>& scenes, int samples,
+                                const std::vector<std::vector<Role>>& role_tables) {
+  RolloutBatch b;
+  for (const Scene* s : scenes) b.N = std::max(b.N, static_cast<int>(s->agents.size()));
+  const size_t tables = std::max<size_t>(1, role_tables.size());
+  for (const Scene* s : scenes)
+    for (int g = 0; g < samples; ++g)
+      for (size_t r = 0; r < tables; ++r) {
+        b.scenes.push_back(s);
+        b.sample.push_back(g);
+        for (int i = 0; i < b.N; ++i) {
+          Role role = i == 0 ? Role::kEgo : Role::kBackground;
+          if (!role_tables.empty() && i < static_cast<int>(role_tables[r].size())) role = role_tables[r][i];
+          b.roles.push_back(role);
+        }
+      }
+  b.B = static_cast<int>(b.scenes.size());
+  return b;
+}
+
+double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step, int sample) {
+  uint64_t s = seed ^ (scene_seed * 0x9E3779B97F4A7C15ull) ^ (uint64_t(agent + 1) * 0xC2B2AE3D27D4EB4Full) ^
+               (uint64_t(token_step + 1) * 0x165667B19E3779F9ull) ^ (uint64_t(sample + 1) * 0xD6E8FEB86659FD93ull);
+  splitmix64(s);
+  return static_cast<double>(splitmix64(s) >> 11) * 0x1.0p-53;
+}
+
+int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob) {
+  if (K <= 0) throw std::invalid_argument("sample_token: no logits");
+  std::vector<int> order(K);
+  std::iota(order.begin(), order.end(), 0);
+  const int k = (greedy || top_k <= 0 || top_k > K) ? K : top_k;
+  std::partial_sort(order.begin(), order.begin() + k, order.end(),
+                    [&](int a, int b) { return logits[a] > logits[b] || (logits[a] == logits[b] && a < b); });
+  const double t = greedy ? 1.0 : std::max(temperature, 1e-6);
+  const double top = logits[order[0]] / t;
+  std::vector<double> p(k);
+  double z = 0.0;
+  for (int i = 0; i < k; ++i) z += (p[i] = std::exp(logits[order[i]] / t - top));
+  int pick = 0;
+  if (!greedy) {
+    double acc = 0.0;
+    const double target = u * z;
+    for (pick = 0; pick < k - 1; ++pick) {
+      acc += p[pick];
+      if (target < acc) break;
+    }
+  }
+  if (log_prob) *log_prob = std::log(p[pick] / z);
+  return order[pick];
+}
+
+void LogReplayTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
+                               std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
+  const RolloutBatch& batch = *state.batch;
+  for (int b = 0; b < batch.B; ++b)
+    for (int i = 0; i < batch.N; ++i) {
+      const size_t slot = size_t(b) * batch.N + i;
+      if (!control[slot]) continue;
+      const Scene& scene = *batch.scenes[b];
+      const int target = state.scene_step + kStepsPerToken;
+      const int type = token_type_index(state.type[slot]);
+      (*log_probs)[slot] = 0.f;
+      if (type < 0 || target >= scene.num_steps || !scene.agents[i].valid[target]) {
+        (*tokens)[slot] = -1;  // the agent leaves the scene
+        continue;
+      }
+      (*tokens)[slot] = vocab_.nearest(type, state.pose[slot], scene.agents[i].states[target].pose());
+    }
+}
+
+void ConstantVelocityTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
+                                      std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
+  for (size_t slot = 0; slot < control.size(); ++slot) {
+    if (!control[slot]) continue;
+    const int type = token_type_index(state.type[slot]);
+    (*log_probs)[slot] = 0.f;
+    if (type < 0) {
+      (*tokens)[slot] = -1;
+      continue;
+    }
+    const Vec2 v = state.velocity[slot];
+    const double h = v.norm() > 0.5 ? v.angle() : state.pose[slot].heading;
+    const Pose2 target(state.pose[slot].position() + v * (kStepsPerToken * kSubstepDt), h);
+    (*tokens)[slot] = vocab_.nearest(type, state.pose[slot], target);
+  }
+}
+
+void transition(const TokenVocabulary& vocab, const std::vector<int32_t>& tokens, RolloutState* state,
+                std::vector<AgentState>* substeps) {
+  const size_t slots = state->pose.size();
+  substeps->resize(slots * kStepsPerToken);
+  for (size_t s = 0; s < slots; ++s) {
+    const int type = token_type_index(state->type[s]);
+    if (state->alive[s] && type >= 0 && tokens[s] < 0) state->alive[s] = 0;  // left the scene
+    if (!state->alive[s] || type < 0) {
+      for (int j = 0; j < kStepsPerToken; ++j) (*substeps)[s * kStepsPerToken + j] = to_state(state->pose[s], {0.0, 0.0});
+      if (type < 0) state->velocity[s] = {0.0, 0.0};
+      continue;
+    }
+    const MotionToken& tok = vocab.tokens[type].at(tokens[s]);
+    Pose2 prev = state->pose[s];
+    for (int j = 0; j < kStepsPerToken; ++j) {
+      const Pose2 p = state->pose[s].compose(tok.poses[j]);
+      const Vec2 v = (p.position() - prev.position()) / kSubstepDt;
+      (*substeps)[s * kStepsPerToken + j] = to_state(p, v);
+      prev = p;
+      state->velocity[s] = v;
+    }
+    state->pose[s] = prev;
+    state->last_token[s] = tokens[s];
+  }
+  ++state->token_step;
+  state->scene_step += kStepsPerToken;
+}
+
+RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, TokenPolicy& ego_policy,
+                      TokenPolicy& world_policy, int num_tokens, uint64_t seed) {
+  const int B = batch.B, N = batch.N, T = num_tokens, K = kStepsPerToken * T + 1;
+  const size_t slots = size_t(B) * N;
+  RolloutRecord rec;
+  rec.B = B;
+  rec.N = N;
+  rec.T = T;
+  rec.states.assign(slots * K, AgentState{});
+  rec.tokens.assign(slots * T, -1);
+  rec.log_probs.assign(slots * T, 0.f);
+  rec.alive.assign(slots, 0);
+  rec.ego_collision.assign(size_t(B) * T, 0.f);
+  rec.ego_offroad.assign(size_t(B) * T, 0.f);
+  rec.ego_progress.assign(size_t(B) * T, 0.f);
+
+  RolloutState state;
+  state.batch = &batch;
+  state.pose.assign(slots, Pose2());
+  state.velocity.assign(slots, Vec2());
+  state.alive.assign(slots, 0);
+  state.type.assign(slots, AgentType::kStatic);
+  state.last_token.assign(slots, -1);
+  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
+  int start = -1;
+  for (int b = 0; b < B; ++b) {
+    const Scene& scene = *batch.scenes[b];
+    const int h = scene.history_steps;
+    if (start >= 0 && h != start) throw std::invalid_argument("rollout: scenes of one batch must share history_steps");
+    start = h;
+    if (h + kStepsPerToken * T >= scene.num_steps + 1)
+      throw std::invalid_argument("rollout: scene " + std::to_string(scene.seed) + " is too short for " +
+                                  std::to_string(T) + " tokens");
+    if (!maps.count(batch.scenes[b])) maps[batch.scenes[b]] = std::make_unique<MapIndex>(scene.map);
+    for (int i = 0; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
+      const size_t s = size_t(b) * N + i;
+      const Agent& a = scene.agents[i];
+      state.type[s] = a.type;
+      if (!a.valid[h]) continue;
+      state.alive[s] = 1;
+      state.pose[s] = a.states[h].pose();
+      state.velocity[s] = {a.states[h].vx, a.states[h].vy};
+      rec.alive[s] = 1;
+      rec.states[s * K] = a.states[h];
+    }
+  }
+  state.scene_step = start;
+
+  std::vector<uint8_t> ego_ctrl(slots), world_ctrl(slots);
+  std::vector<int32_t> ego_tok(slots), world_tok(slots), tokens(slots);
+  std::vector<float> ego_lp(slots), world_lp(slots);
+  std::vector<AgentState> sub;
+  for (int t = 0; t < T; ++t) {
+    for (size_t s = 0; s < slots; ++s) {
+      const bool movable = state.alive[s] && token_type_index(state.type[s]) >= 0;
+      ego_ctrl[s] = movable && batch.roles[s] == Role::kEgo;
+      world_ctrl[s] = movable && batch.roles[s] != Role::kEgo;
+    }
+    std::fill(ego_tok.begin(), ego_tok.end(), -1);
+    std::fill(world_tok.begin(), world_tok.end(), -1);
+    ego_policy.act(state, ego_ctrl, seed, &ego_tok, &ego_lp);
+    world_policy.act(state, world_ctrl, seed, &world_tok, &world_lp);
+    std::vector<Pose2> before = state.pose;
+    for (size_t s = 0; s < slots; ++s) {
+      tokens[s] = ego_ctrl[s] ? ego_tok[s] : world_ctrl[s] ? world_tok[s] : -1;
+      rec.tokens[s * T + t] = tokens[s];
+      rec.log_probs[s * T + t] = ego_ctrl[s] ? ego_lp[s] : world_ctrl[s] ? world_lp[s] : 0.f;
+    }
+    const std::vector<uint8_t> alive_before = state.alive;
+    transition(vocab, tokens, &state, &sub);
+    for (size_t s = 0; s < slots; ++s)
+      for (int j = 0; j < kStepsPerToken; ++j) rec.states[s * K + 1 + kStepsPerToken * t + j] = sub[s * kStepsPerToken + j];
+    // Per-step costs of the ego (slot 0 of each rollout).
+    for (int b = 0; b < B; ++b) {
+      const size_t e = size_t(b) * N;
+      if (!alive_before[e]) continue;
+      const Scene& scene = *batch.scenes[b];
+      const Agent& ego = scene.ego();
+      const MapIndex& map = *maps.at(batch.scenes[b]);
+      const Vec2 d = state.pose[e].position() - before[e].position();
+      rec.ego_progress[size_t(b) * T + t] = static_cast<float>(d.dot(unit_from_angle(before[e].heading)));
+      for (int j = 0; j < kStepsPerToken; ++j) {
+        const AgentState& es = sub[e * kStepsPerToken + j];
+        const OrientedBox eb{{es.x, es.y}, es.heading, ego.length, ego.width};
+        Vec2 c[4];
+        eb.corners(c);
+        for (const Vec2& p : c)
+          if (map.distance_outside_drivable(p) > 0.3) rec.ego_offroad[size_t(b) * T + t] = 1.f;
+        for (int i = 1; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
+          const size_t s = e + i;
+          if (!alive_before[s]) continue;
+          const AgentState& o = sub[s * kStepsPerToken + j];
+          const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[i].length, scene.agents[i].width};
+          const double r = eb.radius() + ob.radius();
+          if ((eb.center - ob.center).squared_norm() <= r * r && boxes_overlap(eb, ob))
+            rec.ego_collision[size_t(b) * T + t] = 1.f;
+        }
+      }
+    }
+  }
+  return rec;
+}
+
+}  // namespace awm

@@ -1,0 +1,117 @@
+// The common rollout interface at token resolution (DESIGN.md 4.3, paper
+// Eq. 1 and App. B.1): policies emit motion tokens for the agents they
+// control, the deterministic transition Gamma composes them onto the poses,
+// and rollout() merges ego and world actions by control mask into a
+// time-stacked record. Batched over [B rollouts, N agent slots]; the random
+// numbers are common across branches (role tables) of the same sample.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "rollout/map_index.h"
+#include "rollout/motion_tokens.h"
+#include "rollout/scene.h"
+
+namespace awm {
+
+/// Agent roles of the paper's role-conditioned world model.
+enum class Role : uint8_t { kEgo = 0, kBackground = 1, kAttacker = 2 };
+
+/// B rollouts over N agent slots: rollout b plays scene scenes[b] (agent i
+/// of the scene in slot i; slots beyond its agents are padding) with the
+/// role table roles[b * N + i]. Rollouts with the same (scene, sample) are
+/// branches: they draw the same random numbers.
+struct RolloutBatch {
+  int B = 0;
+  int N = 0;
+  std::vector<const Scene*> scenes;  ///< [B]
+  std::vector<int> sample;           ///< [B] sample index within a GRPO group
+  std::vector<Role> roles;           ///< [B * N]
+
+  /// One rollout per (scene, sample, role table) in that order, N = the most
+  /// agents of any scene; roles default to ego for agent 0, background else.
+  static RolloutBatch make(const std::vector<const Scene*>& scenes, int samples,
+                           const std::vector<std::vector<Role>>& role_tables = {});
+};
+
+/// The state at token step t (scene step start + 5 t), [B * N] each.
+struct RolloutState {
+  const RolloutBatch* batch = nullptr;
+  int token_step = 0;
+  int scene_step = 0;
+  std::vector<Pose2> pose;
+  std::vector<Vec2> velocity;
+  std::vector<uint8_t> alive;         ///< slot holds an agent valid at the start
+  std::vector<AgentType> type;
+  std::vector<int32_t> last_token;    ///< -1 before the first step
+};
+
+/// Uniform in [0, 1): a pure function of its arguments (common random numbers).
+double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step, int sample);
+
+/// Samples a token from `logits` [K]: greedy (argmax), or softmax at
+/// `temperature` restricted to the top_k largest (top_k <= 0: all), by
+/// inverse CDF at uniform u. Writes the log-probability under that
+/// distribution.
+int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob);
+
+/// A policy emits tokens for the slots it controls.
+class TokenPolicy {
+ public:
+  virtual ~TokenPolicy() = default;
+  /// For every slot s with control[s]: tokens[s] (an index into the
+  /// vocabulary of the slot's type) and log_probs[s].
+  virtual void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
+                   std::vector<int32_t>* tokens, std::vector<float>* log_probs) = 0;
+};
+
+/// Replays the log: the token nearest to the logged pose 0.5 s ahead,
+/// matched from the current (rolled-out) pose.
+class LogReplayTokenPolicy : public TokenPolicy {
+ public:
+  explicit LogReplayTokenPolicy(const TokenVocabulary& vocab) : vocab_(vocab) {}
+  void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
+           std::vector<int32_t>* tokens, std::vector<float>* log_probs) override;
+
+ private:
+  const TokenVocabulary& vocab_;
+};
+
+/// Keeps the current velocity: the token nearest to constant-velocity motion.
+class ConstantVelocityTokenPolicy : public TokenPolicy {
+ public:
+  explicit ConstantVelocityTokenPolicy(const TokenVocabulary& vocab) : vocab_(vocab) {}
+  void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
+           std::vector<int32_t>* tokens, std::vector<float>* log_probs) override;
+
+ private:
+  const TokenVocabulary& vocab_;
+};
+
+/// Gamma: composes tokens [B*N] onto the poses (SE(2)), fills the 5 sub-steps
+/// [B*N*5] and derives velocities from consecutive poses. Slots that are not
+/// alive or hold token -1 stay put.
+void transition(const TokenVocabulary& vocab, const std::vector<int32_t>& tokens, RolloutState* state,
+                std::vector<AgentState>* substeps);
+
+/// Time-stacked result of rollout().
+struct RolloutRecord {
+  int B = 0, N = 0, T = 0;             ///< T tokens, 5 T + 1 states
+  std::vector<AgentState> states;      ///< [B, N, 5T + 1]
+  std::vector<int32_t> tokens;         ///< [B, N, T]
+  std::vector<float> log_probs;        ///< [B, N, T]
+  std::vector<uint8_t> alive;          ///< [B, N]
+  std::vector<float> ego_collision;    ///< [B, T] 1 when the ego box overlaps an agent during token t
+  std::vector<float> ego_offroad;      ///< [B, T] 1 when an ego corner leaves the drivable area (0.3 m)
+  std::vector<float> ego_progress;     ///< [B, T] ego displacement along its heading, m
+
+  const AgentState& state(int b, int i, int k) const { return states[(size_t(b) * N + i) * (5 * T + 1) + k]; }
+};
+
+/// Rolls B rollouts for T tokens from each scene's history end: the ego
+/// policy controls the slots whose role is kEgo, the world policy the rest.
+RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, TokenPolicy& ego_policy,
+                      TokenPolicy& world_policy, int num_tokens, uint64_t seed);
+
+}  // namespace awm

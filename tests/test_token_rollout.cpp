@@ -1,0 +1,236 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "rollout/scenario_generator.h"
+#include "rollout/token_rollout.h"
+
+namespace awm {
+namespace {
+
+MotionToken straight(double len) {
+  MotionToken t;
+  for (int j = 0; j < kStepsPerToken; ++j) t.poses[j] = Pose2(len * (j + 1) / kStepsPerToken, 0.0, 0.0);
+  return t;
+}
+
+// A quarter of a second of a left arc of radius R per sub-step angle `dtheta`.
+MotionToken arc(double R, double dtheta) {
+  MotionToken t;
+  for (int j = 0; j < kStepsPerToken; ++j) {
+    const double th = dtheta * (j + 1);
+    t.poses[j] = Pose2(R * std::sin(th), R * (1.0 - std::cos(th)), th);
+  }
+  return t;
+}
+
+TokenVocabulary small_vocab() {
+  TokenVocabulary v;
+  v.tokens[0] = {straight(0.0), straight(5.0), arc(10.0, 0.05), straight(2.5)};
+  v.tokens[1] = {straight(0.0), straight(0.7)};
+  v.tokens[2] = {straight(0.0), straight(2.5)};
+  v.finalize();
+  return v;
+}
+
+// A straight 400 m two-lane road with `n` vehicles 30 m apart in the right lane.
+Scene road(int n, double speed = 10.0) {
+  Scene s;
+  s.num_steps = 121;
+  s.history_steps = 20;
+  Lane lane;
+  for (int x = 0; x <= 400; x += 2) lane.centerline.push_back({float(x), 0.f});
+  lane.left_boundary = lane.right_boundary = lane.centerline;
+  s.map.lanes = {lane};
+  s.map.drivable_area = {{{0.f, -3.5f}, {400.f, -3.5f}, {400.f, 3.5f}, {0.f, 3.5f}}};
+  for (int i = 0; i < n; ++i) {
+    Agent a;
+    a.states.resize(s.num_steps);
+    a.valid.assign(s.num_steps, 1);
+    for (int t = 0; t < s.num_steps; ++t)
+      a.states[t] = {float(10 + 30 * i + speed * 0.1 * t), 0.f, 0.f, float(speed), 0.f};
+    s.agents.push_back(a);
+  }
+  return s;
+}
+
+TEST(Gamma, StraightTokenIsExact) {
+  const TokenVocabulary v = small_vocab();
+  const Scene s = road(1);
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  RolloutState st;
+  st.batch = &batch;
+  st.pose = {Pose2(3.0, -1.0, 0.0)};
+  st.velocity = {Vec2(10.0, 0.0)};
+  st.alive = {1};
+  st.type = {AgentType::kVehicle};
+  st.last_token = {-1};
+  std::vector<AgentState> sub;
+  transition(v, {1}, &st, &sub);
+  ASSERT_EQ(sub.size(), 5u);
+  for (int j = 0; j < 5; ++j) {
+    EXPECT_NEAR(sub[j].x, 3.0 + (j + 1), 1e-6);
+    EXPECT_NEAR(sub[j].vx, 10.0, 1e-4);
+  }
+  EXPECT_NEAR(st.pose[0].x, 8.0, 1e-12);
+  EXPECT_EQ(st.last_token[0], 1);
+  EXPECT_EQ(st.token_step, 1);
+  EXPECT_EQ(st.scene_step, 5);
+}
+
+TEST(Gamma, TurningTokenComposesInTheAgentFrame) {
+  const TokenVocabulary v = small_vocab();
+  const Scene s = road(1);
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  RolloutState st;
+  st.batch = &batch;
+  st.pose = {Pose2(10.0, 5.0, kPi / 2)};  // facing +y
+  st.velocity = {Vec2()};
+  st.alive = {1};
+  st.type = {AgentType::kVehicle};
+  st.last_token = {-1};
+  std::vector<AgentState> sub;
+  transition(v, {2}, &st, &sub);
+  // In the agent frame the arc goes forward (x) and left (y); facing +y,
+  // forward is +y and left is -x.
+  const double R = 10.0, th = 0.25;
+  EXPECT_NEAR(st.pose[0].x, 10.0 - R * (1.0 - std::cos(th)), 1e-9);
+  EXPECT_NEAR(st.pose[0].y, 5.0 + R * std::sin(th), 1e-9);
+  EXPECT_NEAR(st.pose[0].heading, kPi / 2 + th, 1e-9);
+  EXPECT_NEAR(sub[4].heading, kPi / 2 + th, 1e-6);
+}
+
+TEST(Sampling, GreedyTopKTemperatureAndLogProb) {
+  const float logits[2] = {0.f, float(std::log(3.0))};  // p = 0.25, 0.75
+  double lp = 0.0;
+  EXPECT_EQ(sample_token(logits, 2, 1.0, 0, true, 0.0, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.75), 1e-6);
+  EXPECT_EQ(sample_token(logits, 2, 1.0, 0, false, 0.2, &lp), 1);  // sorted: 0.75 first
+  EXPECT_NEAR(lp, std::log(0.75), 1e-6);
+  EXPECT_EQ(sample_token(logits, 2, 1.0, 0, false, 0.8, &lp), 0);
+  EXPECT_NEAR(lp, std::log(0.25), 1e-6);
+  EXPECT_EQ(sample_token(logits, 2, 1.0, 1, false, 0.99, &lp), 1);  // top-1 is greedy
+  EXPECT_NEAR(lp, 0.0, 1e-12);
+  // Temperature 2: p proportional to 1 and sqrt(3).
+  sample_token(logits, 2, 2.0, 0, false, 0.99, &lp);
+  EXPECT_NEAR(lp, std::log(1.0 / (1.0 + std::sqrt(3.0))), 1e-6);
+}
+
+// Samples uniformly over the vocabulary with common random numbers; an
+// attacker always brakes (token 0).
+class RandomWalk : public TokenPolicy {
+ public:
+  void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
+           std::vector<int32_t>* tokens, std::vector<float>* log_probs) override {
+    const RolloutBatch& b = *state.batch;
+    for (int r = 0; r < b.B; ++r)
+      for (int i = 0; i < b.N; ++i) {
+        const size_t s = size_t(r) * b.N + i;
+        if (!control[s]) continue;
+        if (b.roles[s] == Role::kAttacker) {
+          (*tokens)[s] = 0;
+          (*log_probs)[s] = 0.f;
+          continue;
+        }
+        const float logits[4] = {0.f, 0.f, 0.f, 0.f};
+        double lp;
+        const double u = crn_uniform(seed, b.scenes[r]->seed, i, state.token_step, b.sample[r]);
+        (*tokens)[s] = sample_token(logits, 4, 1.0, 0, false, u, &lp);
+        (*log_probs)[s] = float(lp);
+      }
+  }
+};
+
+TEST(Rollout, CommonRandomNumbersAcrossBranches) {
+  const TokenVocabulary v = small_vocab();
+  Scene s = road(4);
+  s.seed = 42;
+  std::vector<Role> normal(4, Role::kBackground), attack(4, Role::kBackground);
+  normal[0] = attack[0] = Role::kEgo;
+  attack[2] = Role::kAttacker;
+  const RolloutBatch batch = RolloutBatch::make({&s}, 2, {normal, attack});
+  ASSERT_EQ(batch.B, 4);  // (sample 0: normal, attack), (sample 1: normal, attack)
+  RandomWalk policy;
+  const RolloutRecord r = rollout(batch, v, policy, policy, 16, 7);
+  auto tok = [&](int b, int i, int t) { return r.tokens[(size_t(b) * r.N + i) * r.T + t]; };
+  int differs_attacker = 0, differs_samples = 0;
+  for (int t = 0; t < 16; ++t) {
+    for (int i : {0, 1, 3}) {
+      EXPECT_EQ(tok(0, i, t), tok(1, i, t)) << "agent " << i << " token " << t;
+      EXPECT_EQ(tok(2, i, t), tok(3, i, t));
+    }
+    differs_attacker += tok(0, 2, t) != tok(1, 2, t);
+    differs_samples += tok(0, 1, t) != tok(2, 1, t);
+    EXPECT_EQ(tok(1, 2, t), 0);
+    EXPECT_NEAR(r.log_probs[(size_t(0) * r.N + 1) * r.T + t], std::log(0.25), 1e-6);
+  }
+  EXPECT_GT(differs_attacker, 0);
+  EXPECT_GT(differs_samples, 0);
+  // The same seed gives the same record.
+  const RolloutRecord again = rollout(batch, v, policy, policy, 16, 7);
+  EXPECT_EQ(again.tokens, r.tokens);
+}
+
+TEST(Rollout, LogReplayFollowsTheLogAndPaddingStaysEmpty) {
+  GeneratorConfig cfg;
+  cfg.num_train = 6;
+  cfg.seed = 21;
+  cfg.threads = 2;
+  const std::vector<Scene> scenes = generate_split(cfg, Split::kTrain);
+  KDisksOptions opt;
+  opt.vocab_size = 512;
+  SegmentSampler sampler(opt);
+  for (const Scene& s : scenes) sampler.add(s);
+  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), opt);
+  std::vector<const Scene*> ptrs;
+  for (const Scene& s : scenes) ptrs.push_back(&s);
+  const RolloutBatch batch = RolloutBatch::make(ptrs, 1);
+  LogReplayTokenPolicy replay(vocab);
+  const RolloutRecord r = rollout(batch, vocab, replay, replay, 16, 0);
+  double worst = 0.0;
+  for (int b = 0; b < r.B; ++b) {
+    const Scene& s = scenes[b];
+    for (int i = 0; i < r.N; ++i) {
+      const size_t slot = size_t(b) * r.N + i;
+      if (i >= static_cast<int>(s.agents.size())) {
+        EXPECT_FALSE(r.alive[slot]);
+        for (int t = 0; t < r.T; ++t) EXPECT_EQ(r.tokens[slot * r.T + t], -1);
+        continue;
+      }
+      const Agent& a = s.agents[i];
+      if (a.type != AgentType::kVehicle || !r.alive[slot]) continue;
+      for (int k = 0; k <= 80; ++k) {
+        const int step = s.history_steps + k;
+        if (!a.valid[step] || !a.valid[s.history_steps + 80]) break;
+        const AgentState& x = r.state(b, i, k);
+        worst = std::max(worst, std::hypot(double(x.x) - a.states[step].x, double(x.y) - a.states[step].y));
+      }
+    }
+    EXPECT_FLOAT_EQ(r.ego_collision[size_t(b) * r.T], 0.f);
+  }
+  EXPECT_LT(worst, 1.0);
+}
+
+TEST(Rollout, EgoCostsFlagCollisionsAndOffroad) {
+  const TokenVocabulary v = small_vocab();
+  Scene s = road(2, 0.0);  // ego at x = 10, a stopped car at x = 40
+  s.agents[0].states[s.history_steps].vx = 10.f;
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  ConstantVelocityTokenPolicy cv(v);
+  const RolloutRecord r = rollout(batch, v, cv, cv, 8, 0);
+  // 5 m per token: the boxes (4.5 m) touch once the gap of 25.5 m is closed.
+  int first = -1;
+  for (int t = 0; t < 8 && first < 0; ++t)
+    if (r.ego_collision[t] > 0.f) first = t;
+  EXPECT_EQ(first, 5);
+  EXPECT_NEAR(r.ego_progress[0], 5.0, 1e-5);
+  EXPECT_FLOAT_EQ(r.ego_offroad[0], 0.f);
+  Scene off = road(1, 0.0);
+  off.agents[0].states[off.history_steps] = {10.f, 0.f, float(kPi / 2), 0.f, 10.f};  // heading off the road
+  const RolloutBatch ob = RolloutBatch::make({&off}, 1);
+  const RolloutRecord ro = rollout(ob, v, cv, cv, 2, 0);
+  EXPECT_FLOAT_EQ(ro.ego_offroad[1], 1.f);
+}
+
+}  // namespace
+}  // namespace awm
