@@ -18,6 +18,7 @@ awm_add_library(awm_rollout
     scene.cpp
     scenario_generator.cpp
     traffic_sim.cpp
+    utility.cpp
   DEPS
     yaml-cpp fmt::fmt Threads::Threads ${HDF5_C_LIBRARIES})
 target_include_directories(awm_rollout PUBLIC ${HDF5_INCLUDE_DIRS})

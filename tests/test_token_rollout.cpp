@@ -234,3 +234,72 @@ TEST(Rollout, EgoCostsFlagCollisionsAndOffroad) {
 
 }  // namespace
 }  // namespace awm
+
+#include "rollout/utility.h"
+
+namespace awm {
+namespace {
+
+StepTerms hand_terms() {
+  StepTerms t;
+  t.B = 1;
+  t.T = 4;
+  t.progress = {1.f, 0.5f, 1.f, 1.f};
+  for (auto& c : t.cost) c.assign(4, 0.f);
+  t.cost[kCostTtc][1] = 1.f;
+  t.cost[kCostCollision][2] = 1.f;
+  t.cost[kCostSpeed][3] = 0.5f;
+  return t;
+}
+
+TEST(Utility, PlanR1RewardAndMask) {
+  std::vector<float> reward, mask;
+  planr1_reward(hand_terms(), &reward, &mask);
+  EXPECT_FLOAT_EQ(reward[0], 1.f);
+  EXPECT_FLOAT_EQ(reward[1], (2.f + 0.f + 4.f + 1.f) / 13.f);
+  EXPECT_FLOAT_EQ(reward[2], 0.f);  // the collision step earns nothing...
+  EXPECT_FLOAT_EQ(mask[2], 1.f);
+  EXPECT_FLOAT_EQ(mask[3], 0.f);    // ...and what follows is masked
+}
+
+TEST(Utility, StepAndSceneUtility) {
+  UtilityConfig cfg;
+  cfg.progress_weight = 2.0;
+  cfg.collision_weight = 10.0;
+  cfg.ttc_weight = 1.0;
+  cfg.speed_weight = 0.5;
+  cfg.discount = 0.5;
+  const std::vector<float> u = step_utility(hand_terms(), cfg);
+  EXPECT_FLOAT_EQ(u[0], 2.f);
+  EXPECT_FLOAT_EQ(u[1], 1.f - 1.f);
+  EXPECT_FLOAT_EQ(u[2], 2.f - 10.f);
+  EXPECT_FLOAT_EQ(u[3], 2.f - 0.25f);
+  const std::vector<float> U = scene_utility(hand_terms(), cfg);
+  EXPECT_FLOAT_EQ(U[0], 2.f + 0.5f * 0.f + 0.25f * -8.f + 0.125f * 1.75f);
+}
+
+TEST(Utility, TermsFromARollout) {
+  TokenVocabulary v = small_vocab();
+  Scene s = road(2, 0.0);  // stopped car at x = 40
+  s.map.lanes[0].width = 7.f;
+  s.map.lanes[0].speed_limit = 8.f;
+  for (int t = 0; t < s.num_steps; ++t) s.agents[0].states[t] = {float(10 + 1.0 * (t - 20)), 0.f, 0.f, 10.f, 0.f};
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  ConstantVelocityTokenPolicy cv(v);
+  const RolloutRecord r = rollout(batch, v, cv, cv, 8, 0);
+  const StepTerms terms = step_terms(batch, r);
+  EXPECT_FLOAT_EQ(terms.progress[0], 1.f);                                 // 5 m like the expert
+  EXPECT_NEAR(terms.cost[kCostSpeed][0], 2.0 / 2.23, 1e-5);                 // 10 m/s on an 8 m/s lane
+  EXPECT_FLOAT_EQ(terms.cost[kCostCollision][5], 1.f);
+  EXPECT_FLOAT_EQ(terms.cost[kCostCollision][4], 0.f);
+  EXPECT_FLOAT_EQ(terms.cost[kCostTtc][3], 1.f);                            // 5.3 m gap at 10 m/s: 0.53 s
+  EXPECT_FLOAT_EQ(terms.cost[kCostTtc][0], 0.f);
+  EXPECT_FLOAT_EQ(terms.cost[kCostDirection][0], 0.f);
+  std::vector<float> reward, mask;
+  planr1_reward(terms, &reward, &mask);
+  EXPECT_FLOAT_EQ(reward[5], 0.f);
+  EXPECT_FLOAT_EQ(mask[6], 0.f);
+}
+
+}  // namespace
+}  // namespace awm

@@ -1,0 +1,142 @@
+#include "rollout/utility.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+
+#include "rollout/comfort.h"
+
+namespace awm {
+
+const char* safety_cost_name(int m) {
+  static const char* const names[kNumSafetyCosts] = {"collision", "offroad", "ttc", "direction", "speed", "comfort"};
+  return m >= 0 && m < kNumSafetyCosts ? names[m] : "invalid";
+}
+
+StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
+  StepTerms out;
+  out.B = rec.B;
+  out.T = rec.T;
+  const size_t n = size_t(rec.B) * rec.T;
+  out.progress.assign(n, 0.f);
+  for (auto& c : out.cost) c.assign(n, 0.f);
+  const int K = kStepsPerToken * rec.T + 1;
+  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
+  const ComfortBounds bounds;
+  for (int b = 0; b < rec.B; ++b) {
+    const Scene& scene = *batch.scenes[b];
+    if (!maps.count(&scene)) maps[&scene] = std::make_unique<MapIndex>(scene.map);
+    const MapIndex& map = *maps[&scene];
+    const Agent& ego = scene.ego();
+    const int start = scene.history_steps;
+    std::vector<AgentState> ego_states(K);
+    for (int k = 0; k < K; ++k) ego_states[k] = rec.state(b, 0, k);
+    // Comfort signals over the ego's whole rollout, history in front.
+    std::vector<AgentState> with_history(ego.states.begin(), ego.states.begin() + start);
+    with_history.insert(with_history.end(), ego_states.begin(), ego_states.end());
+    const ComfortSignals sig = comfort_signals(with_history, scene.dt);
+    for (int t = 0; t < rec.T; ++t) {
+      const size_t i = size_t(b) * rec.T + t;
+      out.cost[kCostCollision][i] = rec.ego_collision[i];
+      out.cost[kCostOffroad][i] = rec.ego_offroad[i];
+      // Progress against the expert's logged progress over the same step.
+      const int s0 = start + kStepsPerToken * t, s1 = s0 + kStepsPerToken;
+      double expert = 0.0;
+      if (s1 < scene.num_steps && ego.valid[s0] && ego.valid[s1])
+        expert = (Vec2(ego.states[s1].x, ego.states[s1].y) - Vec2(ego.states[s0].x, ego.states[s0].y)).norm();
+      const double mine = rec.ego_progress[i];
+      out.progress[i] = static_cast<float>(expert < 0.5 ? (mine > -0.5 ? 1.0 : 0.0) : std::clamp(mine / expert, 0.0, 1.0));
+      double wrong = 0.0, over = 0.0;
+      bool uncomfortable = false;
+      for (int j = 1; j <= kStepsPerToken; ++j) {
+        const int k = kStepsPerToken * t + j;
+        const AgentState& now = ego_states[k];
+        const AgentState& prev = ego_states[k - 1];
+        const LaneMatch lane = map.locate(now.pose(), 0.0);
+        if (lane.lane >= 0) {
+          const Vec2 dir = unit_from_angle(map.centerlines()[lane.lane].heading_at(lane.s));
+          wrong += std::max(0.0, -(Vec2(now.x, now.y) - Vec2(prev.x, prev.y)).dot(dir));
+          over += std::max(0.0, now.speed() - scene.map.lanes[lane.lane].speed_limit) / kStepsPerToken;
+        }
+        const int h = start + k;
+        uncomfortable = uncomfortable || !(sig.lon_accel[h] > bounds.min_lon_accel && sig.lon_accel[h] < bounds.max_lon_accel &&
+                                           std::abs(sig.lat_accel[h]) < bounds.max_abs_lat_accel &&
+                                           std::abs(sig.jerk[h]) < bounds.max_abs_jerk &&
+                                           std::abs(sig.lon_jerk[h]) < bounds.max_abs_lon_jerk &&
+                                           std::abs(sig.yaw_rate[h]) < bounds.max_abs_yaw_rate &&
+                                           std::abs(sig.yaw_accel[h]) < bounds.max_abs_yaw_accel);
+      }
+      out.cost[kCostDirection][i] = static_cast<float>(std::min(1.0, wrong / 2.0));
+      out.cost[kCostSpeed][i] = static_cast<float>(std::min(1.0, over / 2.23));
+      out.cost[kCostComfort][i] = uncomfortable ? 1.f : 0.f;
+      // TTC from the step's end state at constant velocity.
+      const int k_end = kStepsPerToken * (t + 1);
+      const AgentState& e = ego_states[k_end];
+      if (e.speed() > 5e-3) {
+        const OrientedBox eb{{e.x, e.y}, e.heading, ego.length, ego.width};
+        bool close = false;
+        for (int a = 1; a < rec.N && a < static_cast<int>(scene.agents.size()) && !close; ++a) {
+          if (!rec.alive[size_t(b) * rec.N + a]) continue;
+          const AgentState& o = rec.state(b, a, k_end);
+          const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[a].length, scene.agents[a].width};
+          if (boxes_overlap(eb, ob) || e.pose().inverse_transform(ob.center).x < -0.5 * ego.length) continue;
+          for (int q = 1; q <= 9 && !close; ++q) {  // the bound is 0.95 s: 0.1 .. 0.9 s suffice
+            OrientedBox ef = eb, of = ob;
+            ef.center += Vec2(e.vx, e.vy) * (0.1 * q);
+            of.center += Vec2(o.vx, o.vy) * (0.1 * q);
+            close = boxes_overlap(ef, of);
+          }
+        }
+        out.cost[kCostTtc][i] = close ? 1.f : 0.f;
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<float> step_utility(const StepTerms& terms, const UtilityConfig& cfg) {
+  const auto w = cfg.cost_weights();
+  std::vector<float> u(terms.progress.size());
+  for (size_t i = 0; i < u.size(); ++i) {
+    double v = cfg.progress_weight * terms.progress[i];
+    for (int m = 0; m < kNumSafetyCosts; ++m) v -= w[m] * terms.cost[m][i];
+    u[i] = static_cast<float>(v);
+  }
+  return u;
+}
+
+std::vector<float> scene_utility(const StepTerms& terms, const UtilityConfig& cfg) {
+  const std::vector<float> u = step_utility(terms, cfg);
+  std::vector<float> U(terms.B, 0.f);
+  for (int b = 0; b < terms.B; ++b) {
+    double acc = 0.0, g = 1.0;
+    for (int t = 0; t < terms.T; ++t, g *= cfg.discount) acc += g * u[size_t(b) * terms.T + t];
+    U[b] = static_cast<float>(acc);
+  }
+  return U;
+}
+
+void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask) {
+  const size_t n = terms.progress.size();
+  reward->assign(n, 0.f);
+  mask->assign(n, 1.f);
+  for (int b = 0; b < terms.B; ++b) {
+    bool ended = false;
+    for (int t = 0; t < terms.T; ++t) {
+      const size_t i = size_t(b) * terms.T + t;
+      if (ended) {
+        (*mask)[i] = 0.f;
+        continue;
+      }
+      const double on_road = 1.0 - terms.cost[kCostOffroad][i];
+      const double no_collision = 1.0 - terms.cost[kCostCollision][i];
+      const double weighted = 2.0 * (1.0 - terms.cost[kCostComfort][i]) + 5.0 * (1.0 - terms.cost[kCostTtc][i]) +
+                              4.0 * (1.0 - terms.cost[kCostSpeed][i]) + 2.0 * terms.progress[i];
+      (*reward)[i] = static_cast<float>(on_road * no_collision * weighted / 13.0);
+      ended = on_road < 1.0 || no_collision < 1.0;
+    }
+  }
+}
+
+}  // namespace awm
