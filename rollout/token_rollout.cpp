@@ -7,6 +7,7 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "rollout/idm.h"
 #include "rollout/random.h"
 
 namespace awm {
@@ -106,6 +107,67 @@ void ConstantVelocityTokenPolicy::act(const RolloutState& state, const std::vect
     const double h = v.norm() > 0.5 ? v.angle() : state.pose[slot].heading;
     const Pose2 target(state.pose[slot].position() + v * (kStepsPerToken * kSubstepDt), h);
     (*tokens)[slot] = vocab_.nearest(type, state.pose[slot], target);
+  }
+}
+
+IdmTokenPolicy::~IdmTokenPolicy() = default;
+
+void IdmTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
+                         std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
+  const RolloutBatch& batch = *state.batch;
+  const double horizon = kStepsPerToken * kSubstepDt;
+  for (int b = 0; b < batch.B; ++b) {
+    const Scene& scene = *batch.scenes[b];
+    auto it = maps_.find(&scene);
+    if (it == maps_.end()) it = maps_.emplace(&scene, std::make_unique<MapIndex>(scene.map)).first;
+    const MapIndex& map = *it->second;
+    for (int i = 0; i < batch.N; ++i) {
+      const size_t slot = size_t(b) * batch.N + i;
+      if (!control[slot]) continue;
+      (*log_probs)[slot] = 0.f;
+      const int type = token_type_index(state.type[slot]);
+      if (type < 0) {
+        (*tokens)[slot] = -1;
+        continue;
+      }
+      const Pose2& pose = state.pose[slot];
+      const double v = state.velocity[slot].norm();
+      const LaneMatch m = map.locate(pose, 0.5);
+      Pose2 target(pose.position() + state.velocity[slot] * horizon, pose.heading);
+      if (m.lane >= 0 && std::abs(m.heading_error) < 0.8) {
+        // The lane ahead as one path.
+        std::vector<Vec2> pts{pose.position()};
+        const Polyline& c = map.centerlines()[m.lane];
+        for (size_t k = 0; k < c.size(); ++k)
+          if (c.arc_lengths()[k] > m.s + 0.5) pts.push_back(c.points()[k]);
+        const auto& succ = scene.map.lanes[m.lane].successors;
+        if (!succ.empty())
+          for (const Vec2& p : map.centerlines()[succ.front()].points())
+            if ((p - pts.back()).norm() > 0.2) pts.push_back(p);
+        if (pts.size() < 2) pts.push_back(pose.transform({50.0, 0.0}));
+        const Polyline path(pts);
+        double gap = 1e9, v_lead = 0.0;
+        const double half_len = 0.5 * scene.agents[i].length;
+        for (int j = 0; j < batch.N; ++j) {
+          const size_t o = size_t(b) * batch.N + j;
+          if (j == i || !state.alive[o]) continue;
+          const Vec2 rel = pose.inverse_transform(state.pose[o].position());
+          if (rel.x <= 0.0 || rel.x > 60.0 || std::abs(rel.y) > 6.0) continue;
+          const PolylineProjection pr = path.project(state.pose[o].position());
+          if (std::abs(pr.lateral) > 0.5 * (scene.agents[i].width + scene.agents[j].width) + 0.3) continue;
+          const double g = pr.s - half_len - 0.5 * scene.agents[j].length;
+          if (g < gap) {
+            gap = g;
+            v_lead = state.velocity[o].norm();
+          }
+        }
+        const double v0 = std::max(2.0, double(scene.map.lanes[m.lane].speed_limit));
+        const double a = std::clamp(idm_acceleration(v, v0, gap, v_lead, 1.5, 2.5, 2.0, 1.5), -6.0, 1.5);
+        const double v1 = std::max(0.0, v + a * horizon);
+        target = path.pose_at(0.5 * (v + v1) * horizon);
+      }
+      (*tokens)[slot] = vocab_.nearest(type, pose, target);
+    }
   }
 }
 

@@ -7,6 +7,8 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
+#include <memory>
 #include <vector>
 
 #include "rollout/map_index.h"
@@ -87,6 +89,22 @@ class ConstantVelocityTokenPolicy : public TokenPolicy {
 
  private:
   const TokenVocabulary& vocab_;
+};
+
+/// IDM along the current lane (and its first successor): the leader is the
+/// nearest rolled-out agent ahead within the lane corridor; the token is the
+/// one nearest to the pose the IDM motion reaches in 0.5 s. Agents off every
+/// lane keep their velocity.
+class IdmTokenPolicy : public TokenPolicy {
+ public:
+  explicit IdmTokenPolicy(const TokenVocabulary& vocab) : vocab_(vocab) {}
+  ~IdmTokenPolicy() override;
+  void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
+           std::vector<int32_t>* tokens, std::vector<float>* log_probs) override;
+
+ private:
+  const TokenVocabulary& vocab_;
+  std::map<const Scene*, std::unique_ptr<MapIndex>> maps_;
 };
 
 /// Gamma: composes tokens [B*N] onto the poses (SE(2)), fills the 5 sub-steps

@@ -303,3 +303,27 @@ TEST(Utility, TermsFromARollout) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(Rollout, IdmPolicyStopsBehindAStoppedVehicle) {
+  TokenVocabulary v;
+  for (int j = 0; j <= 30; ++j) v.tokens[0].push_back(straight(0.25 * j));  // 0 .. 7.5 m per token
+  v.finalize();
+  Scene s = road(2, 0.0);  // ego at x = 10 (given 10 m/s), a stopped car at x = 40
+  s.map.lanes[0].width = 7.f;
+  s.agents[0].states[s.history_steps].vx = 10.f;
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  IdmTokenPolicy idm(v);
+  LogReplayTokenPolicy replay(v);  // the car stays where the log has it
+  const RolloutRecord r = rollout(batch, v, idm, replay, 20, 0);
+  for (int t = 0; t < 20; ++t) EXPECT_FLOAT_EQ(r.ego_collision[t], 0.f) << t;
+  const AgentState& last = r.state(0, 0, 100);
+  EXPECT_LT(last.speed(), 0.6);
+  EXPECT_GT(last.x, 25.0);
+  EXPECT_LT(last.x, 40.0 - 4.5);
+}
+
+}  // namespace
+}  // namespace awm
