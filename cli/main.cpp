@@ -61,7 +61,7 @@ int main(int argc, char** argv) {
   info_cmd->add_option("file", info_path, "dataset file (.h5)")->required();
 
   int bench_scenes = 540;
-  CLI::App* bench_cmd = app.add_subcommand("bench", "generation and dataset-read throughput");
+  CLI::App* bench_cmd = app.add_subcommand("bench", "generation, dataset-read and token-transition throughput");
   add_config_options(bench_cmd, &bench_args);
   bench_cmd->add_option("--scenes", bench_scenes, "scenes to generate and read")->check(CLI::PositiveNumber);
 
