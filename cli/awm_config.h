@@ -34,7 +34,8 @@ struct EvalConfig {
   void visit(V& v) {
     v.choice("planner", planner, {"log-replay", "idm", "pdm-closed"}, "planner to evaluate");
     v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");
-    v.choice("mode", mode, {"nr", "r"}, "non-ego agents: nr = log replay, r = reactive IDM");
+    v.choice("mode", mode, {"nr", "r", "host"},
+             "non-ego agents: nr = log replay, r = reactive IDM, host = IDM token policy on the motion tokens");
     v("file", file, "scene file to evaluate; empty: <generate.output_dir>/<split>.h5");
     v("max_scenes", max_scenes, "evaluate only the first N scenes; 0 = all");
     v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");

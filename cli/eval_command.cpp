@@ -44,6 +44,13 @@ int run_eval(const AwmConfig& cfg) {
 
   ClosedLoopOptions options;
   options.mode = agent_mode_from_name(ec.mode);
+  TokenVocabulary vocab;
+  if (options.mode == AgentMode::kPolicyHost) {
+    const std::string tokens = cfg.tokens.output.empty() ? cfg.generate.output_dir + "/tokens.h5" : cfg.tokens.output;
+    vocab = load_vocabulary(tokens);
+    options.world_vocab = &vocab;
+    Log::info("hosting an IDM token policy on {}", tokens);
+  }
   options.replan_interval = ec.replan_interval;
   options.perfect_tracking = ec.perfect_tracking;
 

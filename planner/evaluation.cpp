@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "planner/rule_planners.h"
+#include "rollout/token_rollout.h"
 
 namespace awm {
 
@@ -22,10 +23,17 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
   const int workers = std::max(1, threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency()));
   auto work = [&](bool report) {
     std::unique_ptr<Planner> p = make_rule_planner(planner);
+    // Policy-host mode: each worker hosts its own IDM token policy (they cache maps).
+    ClosedLoopOptions local = options;
+    std::unique_ptr<TokenPolicy> host;
+    if (local.mode == AgentMode::kPolicyHost && local.world_vocab && !local.world_policy) {
+      host = std::make_unique<IdmTokenPolicy>(*local.world_vocab);
+      local.world_policy = host.get();
+    }
     for (size_t i; (i = next.fetch_add(1)) < count;) {
       try {
         const Scene scene = reader.read(i);
-        results[i] = {scene.seed, scene.type, run_closed_loop(scene, *p, options).metrics};
+        results[i] = {scene.seed, scene.type, run_closed_loop(scene, *p, local).metrics};
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex);
         errors.push_back(reader.path() + " scene " + std::to_string(i) + ": " + e.what());

@@ -13,7 +13,8 @@
 namespace awm {
 
 /// Evaluates `planner` (a make_rule_planner name) on scenes [0, count) of
-/// `reader`. `progress(done)` is called from the calling thread. Throws
+/// `reader`. In policy-host mode without a world policy, every worker hosts
+/// an IdmTokenPolicy on options.world_vocab. `progress(done)` is called from the calling thread. Throws
 /// std::runtime_error naming the first failed scene.
 std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,

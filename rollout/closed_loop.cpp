@@ -1,6 +1,7 @@
 #include "rollout/closed_loop.h"
 
 #include "rollout/idm.h"
+#include "rollout/token_rollout.h"
 
 #include <algorithm>
 #include <cmath>
@@ -103,7 +104,8 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
 AgentMode agent_mode_from_name(const std::string& name) {
   if (name == "nr") return AgentMode::kNonReactive;
   if (name == "r") return AgentMode::kReactive;
-  throw std::invalid_argument("unknown agent mode '" + name + "' (valid: nr, r)");
+  if (name == "host") return AgentMode::kPolicyHost;
+  throw std::invalid_argument("unknown agent mode '" + name + "' (valid: nr, r, host)");
 }
 
 PlannedTrajectory LogReplayPlanner::plan(const PlannerInput& input) {
@@ -142,6 +144,15 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
         reactive.push_back(make_reactive(scene, map, a, start, static_cast<int>(i)));
     }
 
+  if (o.mode == AgentMode::kPolicyHost && (!o.world_policy || !o.world_vocab))
+    throw std::invalid_argument("policy-host mode needs a world policy and its token vocabulary");
+  if (o.mode == AgentMode::kPolicyHost && start % kStepsPerToken != 0)
+    throw std::invalid_argument("policy-host mode needs history_steps to be a multiple of 5");
+  // The host's view of the world: one rollout slot per scene agent.
+  const RolloutBatch host_batch = RolloutBatch::make({&world}, 1);
+  std::vector<AgentState> host_substeps;
+  std::vector<uint8_t> host_alive;
+
   const BicycleModel& bm = o.bicycle;
   const AgentState& e0 = scene.ego().states[start];
   double x = e0.x, y = e0.y, h = e0.heading, v = speed_of(e0), steer = 0.0;
@@ -169,10 +180,47 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
     }
     world.agents[0].states[t + 1] = next;
     world.agents[0].valid[t + 1] = 1;
-    // Others: the log, or IDM along their logged paths.
-    for (size_t i = 1; i < scene.agents.size(); ++i) {
-      world.agents[i].states[t + 1] = scene.agents[i].states[t + 1];
-      world.agents[i].valid[t + 1] = scene.agents[i].valid[t + 1];
+    // Others: the log, IDM along their logged paths, or the hosted policy.
+    if (o.mode == AgentMode::kPolicyHost) {
+      if ((t - start) % kStepsPerToken == 0) {
+        // Tokens for every non-ego agent from the simulated world now.
+        RolloutState rs;
+        rs.batch = &host_batch;
+        rs.token_step = (t - start) / kStepsPerToken;
+        rs.scene_step = t;
+        const size_t n = world.agents.size();
+        rs.pose.resize(n);
+        rs.velocity.resize(n);
+        rs.alive.assign(n, 0);
+        rs.type.resize(n);
+        rs.last_token.assign(n, -1);
+        std::vector<uint8_t> control(n, 0);
+        for (size_t i = 0; i < n; ++i) {
+          const Agent& a = world.agents[i];
+          rs.type[i] = a.type;
+          if (!a.valid[t]) continue;
+          rs.alive[i] = 1;
+          rs.pose[i] = a.states[t].pose();
+          rs.velocity[i] = {a.states[t].vx, a.states[t].vy};
+          control[i] = i > 0 && token_type_index(a.type) >= 0;
+        }
+        std::vector<int32_t> tokens(n, -1);
+        std::vector<float> log_probs(n, 0.f);
+        o.world_policy->act(rs, control, o.world_seed, &tokens, &log_probs);
+        transition(*o.world_vocab, tokens, &rs, &host_substeps);
+        host_alive = rs.alive;
+      }
+      // Revealed one step at a time, so the planner never sees ahead.
+      const int j = (t - start) % kStepsPerToken;
+      for (size_t i = 1; i < world.agents.size(); ++i) {
+        world.agents[i].states[t + 1] = host_substeps[i * kStepsPerToken + j];
+        world.agents[i].valid[t + 1] = host_alive[i];
+      }
+    } else {
+      for (size_t i = 1; i < scene.agents.size(); ++i) {
+        world.agents[i].states[t + 1] = scene.agents[i].states[t + 1];
+        world.agents[i].valid[t + 1] = scene.agents[i].valid[t + 1];
+      }
     }
     for (ReactiveAgent& r : reactive) {
       const Agent& me = scene.agents[r.index];

@@ -60,14 +60,24 @@ struct BicycleModel {
   double max_decel = 6.0;
 };
 
-enum class AgentMode { kNonReactive, kReactive };
-AgentMode agent_mode_from_name(const std::string& name);  ///< "nr" / "r"
+/// Non-ego agents: log replay (NR), reactive IDM along logged paths (R), or
+/// a token policy host (any world TokenPolicy, acting every 0.5 s on the
+/// simulated world: learned sim agents and the AWM plug in here).
+enum class AgentMode { kNonReactive, kReactive, kPolicyHost };
+AgentMode agent_mode_from_name(const std::string& name);  ///< "nr" / "r" / "host"
+
+class TokenPolicy;
+struct TokenVocabulary;
 
 struct ClosedLoopOptions {
   int horizon_steps = 150;    ///< 15 s
   int replan_interval = 1;    ///< steps between plans (nuPlan: every 0.1 s)
   bool perfect_tracking = false;
   AgentMode mode = AgentMode::kNonReactive;
+  /// kPolicyHost: the policy for the non-ego agents and its vocabulary.
+  TokenPolicy* world_policy = nullptr;
+  const TokenVocabulary* world_vocab = nullptr;
+  uint64_t world_seed = 0;
   BicycleModel bicycle;
   MetricOptions metrics;
 };

@@ -110,16 +110,16 @@ void ConstantVelocityTokenPolicy::act(const RolloutState& state, const std::vect
   }
 }
 
-IdmTokenPolicy::~IdmTokenPolicy() = default;
-
 void IdmTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
                          std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   const RolloutBatch& batch = *state.batch;
   const double horizon = kStepsPerToken * kSubstepDt;
+  // Map indices for this call only: scene pointers may be reused between calls.
+  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
   for (int b = 0; b < batch.B; ++b) {
     const Scene& scene = *batch.scenes[b];
-    auto it = maps_.find(&scene);
-    if (it == maps_.end()) it = maps_.emplace(&scene, std::make_unique<MapIndex>(scene.map)).first;
+    auto it = maps.find(&scene);
+    if (it == maps.end()) it = maps.emplace(&scene, std::make_unique<MapIndex>(scene.map)).first;
     const MapIndex& map = *it->second;
     for (int i = 0; i < batch.N; ++i) {
       const size_t slot = size_t(b) * batch.N + i;

@@ -7,8 +7,6 @@
 #pragma once
 
 #include <cstdint>
-#include <map>
-#include <memory>
 #include <vector>
 
 #include "rollout/map_index.h"
@@ -98,13 +96,11 @@ class ConstantVelocityTokenPolicy : public TokenPolicy {
 class IdmTokenPolicy : public TokenPolicy {
  public:
   explicit IdmTokenPolicy(const TokenVocabulary& vocab) : vocab_(vocab) {}
-  ~IdmTokenPolicy() override;
   void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
            std::vector<int32_t>* tokens, std::vector<float>* log_probs) override;
 
  private:
   const TokenVocabulary& vocab_;
-  std::map<const Scene*, std::unique_ptr<MapIndex>> maps_;
 };
 
 /// Gamma: composes tokens [B*N] onto the poses (SE(2)), fills the 5 sub-steps

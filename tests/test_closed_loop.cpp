@@ -140,3 +140,44 @@ TEST(HardSelection, KeepsTheLowestScoresPerTypeInIndexOrder) {
 
 }  // namespace
 }  // namespace awm
+
+#include "rollout/token_rollout.h"
+
+namespace awm {
+namespace {
+
+TEST(ClosedLoop, PolicyHostDrivesTheOtherAgentsWithTokens) {
+  const std::vector<Scene> ss = scenes(3, 8);
+  KDisksOptions opt;
+  opt.vocab_size = 256;
+  SegmentSampler sampler(opt);
+  for (const Scene& s : ss) sampler.add(s);
+  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), opt);
+  IdmTokenPolicy hosted(vocab);
+  ClosedLoopOptions host;
+  host.mode = AgentMode::kPolicyHost;
+  host.world_policy = &hosted;
+  host.world_vocab = &vocab;
+  IdmPlanner planner;
+  int moved_off_log = 0;
+  for (const Scene& s : ss) {
+    const ClosedLoopRun a = run_closed_loop(s, planner, host);
+    const ClosedLoopRun b = run_closed_loop(s, planner, host);
+    EXPECT_EQ(a.ego, b.ego);
+    for (size_t i = 0; i < a.others.size(); ++i) {
+      EXPECT_EQ(a.others[i].states, b.others[i].states);
+      const Agent& logged = s.agents[i + 1];
+      if (!a.others[i].valid[150] || !logged.valid[s.history_steps + 150]) continue;
+      const AgentState& x = a.others[i].states[150];
+      const AgentState& y = logged.states[s.history_steps + 150];
+      moved_off_log += std::hypot(double(x.x) - y.x, double(x.y) - y.y) > 1.0;
+    }
+  }
+  EXPECT_GT(moved_off_log, 0);
+  ClosedLoopOptions missing;
+  missing.mode = AgentMode::kPolicyHost;
+  EXPECT_THROW(run_closed_loop(ss[0], planner, missing), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace awm
