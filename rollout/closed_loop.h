@@ -74,7 +74,10 @@ struct ClosedLoopOptions {
   int replan_interval = 1;    ///< steps between plans (nuPlan: every 0.1 s)
   bool perfect_tracking = false;
   AgentMode mode = AgentMode::kNonReactive;
-  /// kPolicyHost: the policy for the non-ego agents and its vocabulary.
+  /// kPolicyHost: the policy for the non-ego agents and its vocabulary. The
+  /// host sees only the simulated past (no future log), so a log-replay
+  /// token policy has nothing to replay there. A policy shared between
+  /// threads must be safe to call concurrently.
   TokenPolicy* world_policy = nullptr;
   const TokenVocabulary* world_vocab = nullptr;
   uint64_t world_seed = 0;

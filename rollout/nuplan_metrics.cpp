@@ -1,6 +1,7 @@
 #include "rollout/nuplan_metrics.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <set>
 
@@ -38,23 +39,30 @@ CollisionClass class_of(AgentType t) {
   return CollisionClass::kObject;
 }
 
-// The ego straddles lanes (or is off every lane) when its corners share no lane.
+// The ego straddles lanes (or is off every lane) when no lane holds every
+// corner, counting a lane's successors and predecessors as the same lane (at
+// a seam the front and rear corners sit on consecutive lanes).
 bool ego_in_multiple_lanes(const MapIndex& map, const OrientedBox& ego) {
   Vec2 c[4];
   ego.corners(c);
-  std::set<int> common;
-  for (int i = 0; i < 4; ++i) {
-    std::set<int> here;
-    for (const LaneMatch& m : map.lanes_at(c[i])) here.insert(m.lane);
-    if (i == 0) {
-      common = here;
-    } else {
-      std::set<int> keep;
-      std::set_intersection(common.begin(), common.end(), here.begin(), here.end(), std::inserter(keep, keep.begin()));
-      common.swap(keep);
+  std::array<std::set<int>, 4> here;
+  for (int i = 0; i < 4; ++i)
+    for (const LaneMatch& m : map.lanes_at(c[i])) here[i].insert(m.lane);
+  const auto& lanes = map.map().lanes;
+  auto same_or_linked = [&](int a, int b) {
+    if (a == b) return true;
+    const auto& s = lanes[a].successors;
+    const auto& p = lanes[a].predecessors;
+    return std::find(s.begin(), s.end(), b) != s.end() || std::find(p.begin(), p.end(), b) != p.end();
+  };
+  for (int i = 0; i < 4; ++i)
+    for (int l : here[i]) {
+      bool holds_all = true;
+      for (int k = 0; k < 4 && holds_all; ++k)
+        holds_all = std::any_of(here[k].begin(), here[k].end(), [&](int m) { return same_or_linked(l, m); });
+      if (holds_all) return false;
     }
-  }
-  return common.empty();
+  return true;
 }
 
 double speed_of(const AgentState& s) { return std::sqrt(double(s.vx) * s.vx + double(s.vy) * s.vy); }
@@ -82,6 +90,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
 
   // --- collisions (each agent counted once, at its first contact) ---
   std::vector<uint8_t> collided(others.size(), 0);
+  std::vector<int> collided_at(others.size(), -1);
   for (int t = 0; t < H; ++t) {
     const OrientedBox eb = box_of(ego[t], L, W);
     const double ego_speed = speed_of(ego[t]);
@@ -92,6 +101,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       const double r = eb.radius() + ab.radius();
       if ((eb.center - ab.center).squared_norm() > r * r || !boxes_overlap(eb, ab)) continue;
       collided[i] = 1;
+      collided_at[i] = t;
       CollisionEvent ev;
       ev.step = t;
       ev.agent = static_cast<int>(i);
@@ -103,11 +113,13 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       } else if (a.type == AgentType::kStatic || speed_of(a.states[t]) <= o.collision_stopped_speed) {
         ev.type = CollisionType::kStoppedTrack;
         ev.at_fault = true;
+      } else if (Pose2(eb.center, eb.heading).inverse_transform(ab.center).x < -0.5 * L + 1.0) {
+        // nuPlan's order: an agent whose centre is behind the ego's rear
+        // axle (about 1 m in front of the rear bumper) ran into the ego.
+        ev.type = CollisionType::kActiveRear;
       } else if (segment_hits_box(c[0], c[3], ab)) {
         ev.type = CollisionType::kActiveFront;
         ev.at_fault = true;
-      } else if (segment_hits_box(c[1], c[2], ab)) {
-        ev.type = CollisionType::kActiveRear;
       } else {
         ev.type = CollisionType::kActiveLateral;
         ev.at_fault = ego_in_multiple_lanes(map, eb);
@@ -175,6 +187,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
     for (size_t i = 0; i < others.size(); ++i) {
       const Agent& a = others[i];
       if (t >= static_cast<int>(a.valid.size()) || !a.valid[t]) continue;
+      if (collided_at[i] >= 0 && t >= collided_at[i]) continue;  // already collided: out of TTC
       const AgentState& s = a.states[t];
       const OrientedBox ab = a.box_at(t);
       const double r = reach + speed_of(s) * o.ttc_horizon + ab.radius();
@@ -184,9 +197,10 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       const int n_tau = static_cast<int>(std::lround(o.ttc_horizon / o.ttc_step));
       for (int k = 1; k <= n_tau && k * o.ttc_step < m.min_ttc_s; ++k) {
         const double tau = k * o.ttc_step;
+        // Constant speed along each heading, as nuplan-devkit projects.
         OrientedBox ef = eb, af = ab;
-        ef.center += Vec2(ego[t].vx, ego[t].vy) * tau;
-        af.center += Vec2(s.vx, s.vy) * tau;
+        ef.center += unit_from_angle(ego[t].heading) * (ego_speed * tau);
+        af.center += unit_from_angle(s.heading) * (speed_of(s) * tau);
         if (boxes_overlap(ef, af)) {
           m.min_ttc_s = tau;
           break;

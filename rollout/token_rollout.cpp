@@ -211,6 +211,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   rec.tokens.assign(slots * T, -1);
   rec.log_probs.assign(slots * T, 0.f);
   rec.alive.assign(slots, 0);
+  rec.present.assign(slots * T, 0);
   rec.ego_collision.assign(size_t(B) * T, 0.f);
   rec.ego_offroad.assign(size_t(B) * T, 0.f);
   rec.ego_progress.assign(size_t(B) * T, 0.f);
@@ -229,7 +230,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
     const int h = scene.history_steps;
     if (start >= 0 && h != start) throw std::invalid_argument("rollout: scenes of one batch must share history_steps");
     start = h;
-    if (h + kStepsPerToken * T >= scene.num_steps + 1)
+    if (h + kStepsPerToken * T >= scene.num_steps)
       throw std::invalid_argument("rollout: scene " + std::to_string(scene.seed) + " is too short for " +
                                   std::to_string(T) + " tokens");
     if (!maps.count(batch.scenes[b])) maps[batch.scenes[b]] = std::make_unique<MapIndex>(scene.map);
@@ -269,8 +270,10 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
     }
     const std::vector<uint8_t> alive_before = state.alive;
     transition(vocab, tokens, &state, &sub);
-    for (size_t s = 0; s < slots; ++s)
+    for (size_t s = 0; s < slots; ++s) {
       for (int j = 0; j < kStepsPerToken; ++j) rec.states[s * K + 1 + kStepsPerToken * t + j] = sub[s * kStepsPerToken + j];
+      rec.present[s * T + t] = state.alive[s];
+    }
     // Per-step costs of the ego (slot 0 of each rollout).
     for (int b = 0; b < B; ++b) {
       const size_t e = size_t(b) * N;
@@ -289,7 +292,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
           if (map.distance_outside_drivable(p) > 0.3) rec.ego_offroad[size_t(b) * T + t] = 1.f;
         for (int i = 1; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
           const size_t s = e + i;
-          if (!alive_before[s]) continue;
+          if (!alive_before[s] || !state.alive[s]) continue;  // absent, or left during this token
           const AgentState& o = sub[s * kStepsPerToken + j];
           const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[i].length, scene.agents[i].width};
           const double r = eb.radius() + ob.radius();

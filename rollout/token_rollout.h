@@ -115,7 +115,8 @@ struct RolloutRecord {
   std::vector<AgentState> states;      ///< [B, N, 5T + 1]
   std::vector<int32_t> tokens;         ///< [B, N, T]
   std::vector<float> log_probs;        ///< [B, N, T]
-  std::vector<uint8_t> alive;          ///< [B, N]
+  std::vector<uint8_t> alive;          ///< [B, N] present at the start
+  std::vector<uint8_t> present;        ///< [B, N, T] still in the scene at the end of token t
   std::vector<float> ego_collision;    ///< [B, T] 1 when the ego box overlaps an agent during token t
   std::vector<float> ego_offroad;      ///< [B, T] 1 when an ego corner leaves the drivable area (0.3 m)
   std::vector<float> ego_progress;     ///< [B, T] ego displacement along its heading, m

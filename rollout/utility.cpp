@@ -77,7 +77,7 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
         const OrientedBox eb{{e.x, e.y}, e.heading, ego.length, ego.width};
         bool close = false;
         for (int a = 1; a < rec.N && a < static_cast<int>(scene.agents.size()) && !close; ++a) {
-          if (!rec.alive[size_t(b) * rec.N + a]) continue;
+          if (!rec.present[(size_t(b) * rec.N + a) * rec.T + t]) continue;  // gone: no ghost obstacles
           const AgentState& o = rec.state(b, a, k_end);
           const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[a].length, scene.agents[a].width};
           if (boxes_overlap(eb, ob) || e.pose().inverse_transform(ob.center).x < -0.5 * ego.length) continue;

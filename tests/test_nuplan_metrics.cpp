@@ -224,3 +224,40 @@ TEST(NuplanMetrics, SplitScoreIsTheMeanOverTypes) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(NuplanMetrics, RearEndersFromTheSideAndLaneSeams) {
+  // An agent whose centre is behind the ego's rear axle that clips its side:
+  // rear collision, not at fault (nuPlan checks this before the front edge).
+  Scene s = road_scene(21);
+  const auto ego = drive(21, 50, 0, 5.0);
+  const Agent clipper = agent_from(drive(21, 47.0, 1.9, 8.0), AgentType::kVehicle, 4.f, 2.f);
+  const ScenarioMetrics m = run(s, ego, drive(21, 50, 0.0, 5.0), {clipper});
+  ASSERT_EQ(m.collisions.size(), 1u);
+  EXPECT_EQ(m.collisions[0].type, CollisionType::kActiveRear);
+  EXPECT_FALSE(m.collisions[0].at_fault);
+
+  // A side contact while the ego spans two consecutive pieces of one lane
+  // is not a lane change: not at fault.
+  Scene seam = road_scene(21);
+  Lane first = seam.map.lanes[0], second = seam.map.lanes[0];
+  first.centerline.clear();
+  second.centerline.clear();
+  for (const Vec2f& p : seam.map.lanes[0].centerline) (p.x <= 50.f ? first : second).centerline.push_back(p);
+  second.centerline.insert(second.centerline.begin(), first.centerline.back());
+  first.left_boundary = first.right_boundary = first.centerline;
+  second.left_boundary = second.right_boundary = second.centerline;
+  first.successors = {2};
+  second.predecessors = {0};
+  seam.map.lanes = {first, seam.map.lanes[1], second};
+  const Agent side = agent_from(drive(21, 50, 2.9, 5.0, kPi), AgentType::kVehicle, 3.f, 2.f);
+  const ScenarioMetrics at_seam = run(seam, ego, drive(21, 50, 1.0, 5.0), {side});
+  ASSERT_EQ(at_seam.collisions.size(), 1u);
+  EXPECT_EQ(at_seam.collisions[0].type, CollisionType::kActiveLateral);
+  EXPECT_FALSE(at_seam.collisions[0].at_fault);
+}
+
+}  // namespace
+}  // namespace awm
