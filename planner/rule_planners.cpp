@@ -30,16 +30,8 @@ class Forecasts {
       if (!a.valid[now] || a.type == AgentType::kPedestrian || a.states[now].speed() < 0.5) continue;
       const LaneMatch m = map.locate(a.states[now].pose(), 0.0);
       if (m.lane < 0 || std::abs(m.heading_error) > 0.5) continue;
-      std::vector<Vec2> pts;
-      const Polyline& c = map.centerlines()[m.lane];
-      pts.push_back({a.states[now].x, a.states[now].y});
-      for (size_t i = 0; i < c.size(); ++i)
-        if (c.arc_lengths()[i] > m.s + 0.5) pts.push_back(c.points()[i]);
-      const auto& succ = world.map.lanes[m.lane].successors;
-      if (!succ.empty())
-        for (const Vec2& p : map.centerlines()[succ.front()].points())
-          if ((p - pts.back()).norm() > 0.2) pts.push_back(p);
-      if (pts.size() >= 2) paths_[j] = Polyline(pts);
+      Polyline path = map.path_ahead({a.states[now].x, a.states[now].y}, m);
+      if (path.size() >= 2) paths_[j] = std::move(path);
     }
   }
   /// Boxes at tau = k * step for k = 1 .. count, computed once and shared by

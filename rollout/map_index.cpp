@@ -84,6 +84,18 @@ LaneMatch MapIndex::locate(const Pose2& pose, double slack) const {
   return best;
 }
 
+Polyline MapIndex::path_ahead(const Vec2& from, const LaneMatch& m) const {
+  std::vector<Vec2> pts{from};
+  const Polyline& c = centerlines_[m.lane];
+  for (size_t k = 0; k < c.size(); ++k)
+    if (c.arc_lengths()[k] > m.s + 0.5) pts.push_back(c.points()[k]);
+  const auto& succ = map_->lanes[m.lane].successors;
+  if (!succ.empty())
+    for (const Vec2& p : centerlines_[succ.front()].points())
+      if ((p - pts.back()).norm() > 0.2) pts.push_back(p);
+  return Polyline(std::move(pts));
+}
+
 double MapIndex::distance_outside_drivable(const Vec2& p, double max_distance) const {
   double best = max_distance;
   std::unordered_set<int> seen;

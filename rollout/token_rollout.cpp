@@ -135,17 +135,8 @@ void IdmTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& 
       const LaneMatch m = map.locate(pose, 0.5);
       Pose2 target(pose.position() + state.velocity[slot] * horizon, pose.heading);
       if (m.lane >= 0 && std::abs(m.heading_error) < 0.8) {
-        // The lane ahead as one path.
-        std::vector<Vec2> pts{pose.position()};
-        const Polyline& c = map.centerlines()[m.lane];
-        for (size_t k = 0; k < c.size(); ++k)
-          if (c.arc_lengths()[k] > m.s + 0.5) pts.push_back(c.points()[k]);
-        const auto& succ = scene.map.lanes[m.lane].successors;
-        if (!succ.empty())
-          for (const Vec2& p : map.centerlines()[succ.front()].points())
-            if ((p - pts.back()).norm() > 0.2) pts.push_back(p);
-        if (pts.size() < 2) pts.push_back(pose.transform({50.0, 0.0}));
-        const Polyline path(pts);
+        Polyline path = map.path_ahead(pose.position(), m);
+        if (path.size() < 2) path = Polyline({pose.position(), pose.transform({50.0, 0.0})});
         double gap = 1e9, v_lead = 0.0;
         const double half_len = 0.5 * scene.agents[i].length;
         for (int j = 0; j < batch.N; ++j) {
