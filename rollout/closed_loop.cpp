@@ -68,8 +68,10 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
   const int n = static_cast<int>(traj.states.size());
   k = std::clamp(k, 0, n - 1);
   const double v_ref = speed_of(traj.states[k]);
-  const double v_next = speed_of(traj.states[std::min(n - 1, k + 1)]);
-  const double a_ff = (v_next - v_ref) / traj.dt;
+  // The planned acceleration over [t, t + 1]: from the previous planned
+  // speed (the current speed when the plan was just made) to v_ref.
+  const double v_prev = k > 0 ? speed_of(traj.states[k - 1]) : *v;
+  const double a_ff = (v_ref - v_prev) / traj.dt;
   const Pose2 pose(*x, *y, *h);
   // Along-track position error: where the plan is one step ahead versus
   // where the ego gets at the planned speed.
