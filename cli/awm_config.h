@@ -29,6 +29,7 @@ struct EvalConfig {
   int replan_interval = 1;
   bool perfect_tracking = false;
   int threads = 0;
+  bool save_runs = false;
 
   template <class V>
   void visit(V& v) {
@@ -41,6 +42,7 @@ struct EvalConfig {
     v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");
     v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
+    v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
   }
 };
 

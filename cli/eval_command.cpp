@@ -56,8 +56,9 @@ int run_eval(const AwmConfig& cfg) {
 
   ProgressBar bar("eval " + ec.planner, static_cast<long>(n));
   const auto t0 = std::chrono::steady_clock::now();
-  const std::vector<ScenarioResult> results =
-      evaluate_planner(reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); });
+  std::vector<Scene> runs;
+  const std::vector<ScenarioResult> results = evaluate_planner(
+      reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr);
   bar.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -78,6 +79,11 @@ int run_eval(const AwmConfig& cfg) {
   const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + ec.planner + ".csv");
   write_csv(csv, results);
   Log::info("per-scenario results: {}", csv);
+  if (ec.save_runs) {
+    const std::string file = run.file("runs_" + ec.split + "_" + ec.mode + "_" + ec.planner + ".h5");
+    write_dataset(file, runs);
+    Log::info("closed-loop runs: {} (draw one with scripts/render.py {} --scene N --step K --out run.png)", file, file);
+  }
   run.log_metrics("eval",
                   {{"score", s.score},
                    {"no_at_fault_collisions", s.no_at_fault_collisions},

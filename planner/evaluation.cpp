@@ -13,10 +13,11 @@ namespace awm {
 
 std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,
-                                             const std::function<void(long)>& progress) {
+                                             const std::function<void(long)>& progress, std::vector<Scene>* runs) {
   make_rule_planner(planner);  // fails early on a bad name
   count = std::min(count, reader.size());
   std::vector<ScenarioResult> results(count);
+  if (runs) runs->assign(count, Scene{});
   std::vector<std::string> errors;
   std::mutex mutex;
   std::atomic<size_t> next{0}, done{0};
@@ -33,7 +34,25 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
     for (size_t i; (i = next.fetch_add(1)) < count;) {
       try {
         const Scene scene = reader.read(i);
-        results[i] = {scene.seed, scene.type, run_closed_loop(scene, *p, local).metrics};
+        const ClosedLoopRun run = run_closed_loop(scene, *p, local);
+        results[i] = {scene.seed, scene.type, run.metrics};
+        if (runs) {
+          // The log up to the history end, the simulation after it.
+          Scene out = scene;
+          const int start = scene.history_steps;
+          const int steps = static_cast<int>(run.ego.size());
+          for (int k = 0; k < steps; ++k) {
+            out.agents[0].states[start + k] = run.ego[k];
+            out.agents[0].valid[start + k] = 1;
+            for (size_t a = 0; a < run.others.size(); ++a) {
+              out.agents[a + 1].states[start + k] = run.others[a].states[k];
+              out.agents[a + 1].valid[start + k] = run.others[a].valid[k];
+            }
+          }
+          for (Agent& a : out.agents)
+            for (int t = start + steps; t < out.num_steps; ++t) a.valid[t] = 0;
+          (*runs)[i] = std::move(out);
+        }
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex);
         errors.push_back(reader.path() + " scene " + std::to_string(i) + ": " + e.what());

@@ -16,9 +16,13 @@ namespace awm {
 /// `reader`. In policy-host mode without a world policy, every worker hosts
 /// an IdmTokenPolicy on options.world_vocab. `progress(done)` is called from the calling thread. Throws
 /// std::runtime_error naming the first failed scene.
+/// With `runs`, also returns each scene with its closed-loop window (from the
+/// history end) replaced by the simulated ego and agents, ready to be saved
+/// and drawn by scripts/render.py.
 std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,
-                                             const std::function<void(long)>& progress = {});
+                                             const std::function<void(long)>& progress = {},
+                                             std::vector<Scene>* runs = nullptr);
 
 /// Indices of the `per_type` lowest-scoring scenarios of each scenario type
 /// (ties: lower index first), in ascending index order: how Test14-hard was

@@ -78,11 +78,14 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
 
   // Closed-loop evaluation of a rule-based planner, reactive agents.
   const Result ev = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +
-                        " --set eval.planner=idm --set eval.mode=r --set eval.split=test14-random");
+                        " --set eval.planner=idm --set eval.mode=r --set eval.split=test14-random --set eval.save_runs=true");
   ASSERT_EQ(ev.code, 0) << ev.output;
   EXPECT_NE(ev.output.find("real time"), std::string::npos) << ev.output;
   EXPECT_TRUE(fs::exists(run_dir / "eval_test14-random_r_idm.csv"));
   EXPECT_NE(slurp(run_dir / "eval_test14-random_r_idm.csv").find("seed,scenario_type,score"), std::string::npos);
+  const Result saved = run("dataset info " + (run_dir / "runs_test14-random_r_idm.h5").string());
+  ASSERT_EQ(saved.code, 0) << saved.output;
+  EXPECT_TRUE(std::regex_search(saved.output, std::regex("scenes +14\n"))) << saved.output;
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.output.find("expected one of: log-replay, idm, pdm-closed"), std::string::npos) << bad.output;
