@@ -153,10 +153,12 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
   }
   m.drivable_area_compliance = m.max_offroad_m > o.drivable_tolerance ? 0.0 : 1.0;
   const int window = std::max(1, static_cast<int>(std::lround(1.0 / o.dt)));
+  // As nuPlan: the net (signed) progress along the lane over each 1 s
+  // window; the worst backward net progress decides.
   for (int t = 0; t < H; ++t) {
-    double wrong = 0.0;
-    for (int k = t; k < std::min(H, t + window); ++k) wrong += std::max(0.0, -forward[k]);
-    m.max_wrong_way_m = std::max(m.max_wrong_way_m, wrong);
+    double net = 0.0;
+    for (int k = t; k < std::min(H, t + window); ++k) net += forward[k];
+    m.max_wrong_way_m = std::max(m.max_wrong_way_m, -net);
   }
   m.driving_direction_compliance = m.max_wrong_way_m < 2.0 ? 1.0 : m.max_wrong_way_m < 6.0 ? 0.5 : 0.0;
   const double duration = (H - 1) * o.dt;

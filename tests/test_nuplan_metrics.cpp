@@ -261,3 +261,26 @@ TEST(NuplanMetrics, RearEndersFromTheSideAndLaneSeams) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(NuplanMetrics, DrivingDirectionUsesNetProgress) {
+  // Back 1.5 m then forward again within a second: the net backward progress
+  // over any 1 s window stays small, so no violation even though 3 m were
+  // driven backwards over the run.
+  Scene s = road_scene(41);
+  std::vector<AgentState> wobble(41);
+  for (int t = 0; t < 41; ++t) {
+    const double phase = std::fmod(t * kDt, 1.0);
+    const double v = phase < 0.5 ? -3.0 : 3.0;
+    const double x = 100.0 - 3.0 * (phase < 0.5 ? phase : 1.0 - phase);
+    wobble[t] = {float(x), 0.f, 0.f, float(v), 0.f};
+  }
+  const ScenarioMetrics m = run(s, drive(41, 100, 0, 5.0), wobble);
+  EXPECT_LT(m.max_wrong_way_m, 2.0);
+  EXPECT_DOUBLE_EQ(m.driving_direction_compliance, 1.0);
+}
+
+}  // namespace
+}  // namespace awm
