@@ -11,7 +11,6 @@ namespace awm {
 
 namespace {
 
-double speed_of(const AgentState& s) { return std::sqrt(double(s.vx) * s.vx + double(s.vy) * s.vy); }
 
 double idm(const IdmParams& p, double v, double v0, double gap, double v_lead) {
   return std::clamp(idm_acceleration(v, v0, gap, v_lead, p.accel, p.decel, p.min_gap, p.headway), -p.max_decel, p.accel);
@@ -72,18 +71,9 @@ class Forecasts {
 
 // True when `other` touches the front edge of `ego`.
 bool front_edge_hits(const OrientedBox& ego, const OrientedBox& other) {
-  Vec2 c[4], o[4];
+  Vec2 c[4];
   ego.corners(c);
-  other.corners(o);
-  const Pose2 frame(other.center, other.heading);
-  auto inside = [&](const Vec2& p) {
-    const Vec2 l = frame.inverse_transform(p);
-    return std::abs(l.x) <= 0.5 * other.length && std::abs(l.y) <= 0.5 * other.width;
-  };
-  if (inside(c[0]) || inside(c[3])) return true;
-  for (int i = 0; i < 4; ++i)
-    if (segments_intersect(c[0], c[3], o[i], o[(i + 1) % 4])) return true;
-  return false;
+  return segment_hits_box(c[0], c[3], other);  // front-left to front-right
 }
 
 }  // namespace
@@ -132,7 +122,7 @@ PlannedTrajectory IdmPlanner::plan(const PlannerInput& in) {
   const Agent& ego = in.world.ego();
   const AgentState& e = ego.states[in.now];
   const double s0 = path_.line().project({e.x, e.y}).s;
-  return idm_rollout(path_, in.world, in.now, s0, speed_of(e), 0.0, params_, ego.length, ego.width, 80, in.world.dt);
+  return idm_rollout(path_, in.world, in.now, s0, e.speed(), 0.0, params_, ego.length, ego.width, 80, in.world.dt);
 }
 
 void PdmClosedPlanner::reset(const Scene& log) {
@@ -145,7 +135,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   const AgentState& e = ego.states[in.now];
   const double dt = in.world.dt;
   const PolylineProjection pr = path_.line().project({e.x, e.y});
-  const double v0 = speed_of(e);
+  const double v0 = e.speed();
 
   struct Proposal {
     PlannedTrajectory traj;

@@ -11,7 +11,6 @@ namespace awm {
 
 namespace {
 
-double speed_of(const AgentState& s) { return std::sqrt(double(s.vx) * s.vx + double(s.vy) * s.vy); }
 
 AgentState make_state(double x, double y, double h, double v) {
   return {float(x), float(y), float(wrap_angle(h)), float(v * std::cos(h)), float(v * std::sin(h))};
@@ -39,7 +38,7 @@ ReactiveAgent make_reactive(const Scene& scene, const MapIndex& map, const Agent
     if (!a.valid[t]) continue;
     const Vec2 p(a.states[t].x, a.states[t].y);
     if (pts.empty() || (p - pts.back()).norm() > 0.5) pts.push_back(p);
-    vmax = std::max(vmax, speed_of(a.states[t]));
+    vmax = std::max(vmax, a.states[t].speed());
   }
   // Continue straight beyond the log so agents never run out of path.
   const double h = a.states[start].heading;
@@ -48,7 +47,7 @@ ReactiveAgent make_reactive(const Scene& scene, const MapIndex& map, const Agent
   if (pts.empty()) pts.push_back(last);
   for (int k = 1; k <= 20; ++k) pts.push_back(last + unit_from_angle(h_end) * (10.0 * k));
   r.path = Polyline(pts);
-  r.v = speed_of(a.states[start]);
+  r.v = a.states[start].speed();
   r.v0 = std::max(3.0, vmax);
   // Signalised connectors along the path.
   int previous = -1;
@@ -67,10 +66,10 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
            double* v, double* steer) {
   const int n = static_cast<int>(traj.states.size());
   k = std::clamp(k, 0, n - 1);
-  const double v_ref = speed_of(traj.states[k]);
+  const double v_ref = traj.states[k].speed();
   // The planned acceleration over [t, t + 1]: from the previous planned
   // speed (the current speed when the plan was just made) to v_ref.
-  const double v_prev = k > 0 ? speed_of(traj.states[k - 1]) : *v;
+  const double v_prev = k > 0 ? traj.states[k - 1].speed() : *v;
   const double a_ff = (v_ref - v_prev) / traj.dt;
   const Pose2 pose(*x, *y, *h);
   // Along-track position error: where the plan is one step ahead versus
@@ -142,7 +141,7 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
   if (o.mode == AgentMode::kReactive)
     for (size_t i = 1; i < scene.agents.size(); ++i) {
       const Agent& a = scene.agents[i];
-      if (a.type == AgentType::kVehicle && a.valid[start] && speed_of(a.states[start]) >= 0.0)
+      if (a.type == AgentType::kVehicle && a.valid[start])
         reactive.push_back(make_reactive(scene, map, a, start, static_cast<int>(i)));
     }
 
@@ -157,7 +156,7 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
 
   const BicycleModel& bm = o.bicycle;
   const AgentState& e0 = scene.ego().states[start];
-  double x = e0.x, y = e0.y, h = e0.heading, v = speed_of(e0), steer = 0.0;
+  double x = e0.x, y = e0.y, h = e0.heading, v = e0.speed(), steer = 0.0;
   PlannedTrajectory traj;
   int planned_at = start;
   const double dt = scene.dt;
@@ -175,7 +174,7 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
       x = next.x;
       y = next.y;
       h = next.heading;
-      v = speed_of(next);
+      v = next.speed();
     } else {
       track(traj, k, bm, dt, &x, &y, &h, &v, &steer);
       next = make_state(x, y, h, v);
@@ -238,7 +237,7 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
         const double g = pr.s - r.s - 0.5 * (me.length + world.agents[j].length);
         if (g < gap) {
           gap = g;
-          v_lead = speed_of(o_state) * std::cos(wrap_angle(o_state.heading - r.path.heading_at(pr.s)));
+          v_lead = o_state.speed() * std::cos(wrap_angle(o_state.heading - r.path.heading_at(pr.s)));
         }
       }
       for (const auto& [s_light, k_light] : r.lights) {

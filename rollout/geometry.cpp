@@ -177,6 +177,20 @@ void OrientedBox::corners(Vec2 out[4]) const {
   out[3] = center + f - l;
 }
 
+bool OrientedBox::contains(const Vec2& p) const {
+  const Vec2 l = Pose2(center, heading).inverse_transform(p);
+  return std::abs(l.x) <= 0.5 * length && std::abs(l.y) <= 0.5 * width;
+}
+
+bool segment_hits_box(const Vec2& a, const Vec2& b, const OrientedBox& box) {
+  if (box.contains(a) || box.contains(b)) return true;
+  Vec2 c[4];
+  box.corners(c);
+  for (int i = 0; i < 4; ++i)
+    if (segments_intersect(a, b, c[i], c[(i + 1) % 4])) return true;
+  return false;
+}
+
 namespace {
 
 // Projects the corners onto `axis` and returns [min, max].

@@ -129,7 +129,12 @@ struct OrientedBox {
   void corners(Vec2 out[4]) const;
   /// Radius of the circumscribed circle.
   double radius() const { return 0.5 * std::sqrt(length * length + width * width); }
+  /// True when p is inside or on the boundary.
+  bool contains(const Vec2& p) const;
 };
+
+/// True when the segment [a, b] touches the box (an end inside, or crossing an edge).
+bool segment_hits_box(const Vec2& a, const Vec2& b, const OrientedBox& box);
 
 /// Separating-axis test: true when the boxes share interior or boundary.
 bool boxes_overlap(const OrientedBox& a, const OrientedBox& b);

@@ -15,20 +15,6 @@ OrientedBox box_of(const AgentState& s, double length, double width) {
   return {{s.x, s.y}, s.heading, length, width};
 }
 
-bool point_in_box(const Vec2& p, const OrientedBox& b) {
-  const Vec2 l = Pose2(b.center, b.heading).inverse_transform(p);
-  return std::abs(l.x) <= 0.5 * b.length && std::abs(l.y) <= 0.5 * b.width;
-}
-
-bool segment_hits_box(const Vec2& a, const Vec2& b, const OrientedBox& box) {
-  if (point_in_box(a, box) || point_in_box(b, box)) return true;
-  Vec2 c[4];
-  box.corners(c);
-  for (int i = 0; i < 4; ++i)
-    if (segments_intersect(a, b, c[i], c[(i + 1) % 4])) return true;
-  return false;
-}
-
 CollisionClass class_of(AgentType t) {
   switch (t) {
     case AgentType::kVehicle: return CollisionClass::kVehicle;
@@ -65,7 +51,6 @@ bool ego_in_multiple_lanes(const MapIndex& map, const OrientedBox& ego) {
   return true;
 }
 
-double speed_of(const AgentState& s) { return std::sqrt(double(s.vx) * s.vx + double(s.vy) * s.vy); }
 
 }  // namespace
 
@@ -93,7 +78,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
   std::vector<int> collided_at(others.size(), -1);
   for (int t = 0; t < H; ++t) {
     const OrientedBox eb = box_of(ego[t], L, W);
-    const double ego_speed = speed_of(ego[t]);
+    const double ego_speed = ego[t].speed();
     for (size_t i = 0; i < others.size(); ++i) {
       const Agent& a = others[i];
       if (collided[i] || t >= static_cast<int>(a.valid.size()) || !a.valid[t]) continue;
@@ -110,7 +95,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       eb.corners(c);
       if (ego_speed <= o.collision_stopped_speed) {
         ev.type = CollisionType::kStoppedEgo;
-      } else if (a.type == AgentType::kStatic || speed_of(a.states[t]) <= o.collision_stopped_speed) {
+      } else if (a.type == AgentType::kStatic || a.states[t].speed() <= o.collision_stopped_speed) {
         ev.type = CollisionType::kStoppedTrack;
         ev.at_fault = true;
       } else if (Pose2(eb.center, eb.heading).inverse_transform(ab.center).x < -0.5 * L + 1.0) {
@@ -143,7 +128,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
     const LaneMatch lane = map.locate(ego[t].pose(), 0.0);
     if (lane.lane >= 0 && t > 0) {
       // Integrated over the H - 1 intervals, at each interval's end.
-      const double over = std::max(0.0, speed_of(ego[t]) - scene.map.lanes[lane.lane].speed_limit);
+      const double over = std::max(0.0, ego[t].speed() - scene.map.lanes[lane.lane].speed_limit);
       m.overspeed_integral += over * o.dt;
       {
         const Vec2 dir = unit_from_angle(map.centerlines()[lane.lane].heading_at(lane.s));
@@ -181,7 +166,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
 
   // --- time to collision at constant velocity ---
   for (int t = 0; t < H && !any_at_fault; ++t) {
-    const double ego_speed = speed_of(ego[t]);
+    const double ego_speed = ego[t].speed();
     if (ego_speed <= o.stopped_speed) continue;
     const Pose2 ego_pose = ego[t].pose();
     const OrientedBox eb = box_of(ego[t], L, W);
@@ -192,7 +177,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       if (collided_at[i] >= 0 && t >= collided_at[i]) continue;  // already collided: out of TTC
       const AgentState& s = a.states[t];
       const OrientedBox ab = a.box_at(t);
-      const double r = reach + speed_of(s) * o.ttc_horizon + ab.radius();
+      const double r = reach + s.speed() * o.ttc_horizon + ab.radius();
       if ((eb.center - ab.center).squared_norm() > r * r || boxes_overlap(eb, ab)) continue;
       // Agents behind the ego do not count (they are the follower's business).
       if (ego_pose.inverse_transform(ab.center).x < -0.5 * L) continue;
@@ -202,7 +187,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
         // Constant speed along each heading, as nuplan-devkit projects.
         OrientedBox ef = eb, af = ab;
         ef.center += unit_from_angle(ego[t].heading) * (ego_speed * tau);
-        af.center += unit_from_angle(s.heading) * (speed_of(s) * tau);
+        af.center += unit_from_angle(s.heading) * (s.speed() * tau);
         if (boxes_overlap(ef, af)) {
           m.min_ttc_s = tau;
           break;

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "rollout/map_builder.h"
+#include "rollout/map_index.h"
 #include "rollout/random.h"
 #include "rollout/scenario_checks.h"
 #include "rollout/traffic_sim.h"
@@ -878,36 +879,12 @@ int agents_near_ego(const Scene& scene, int step, double radius) {
 }
 
 bool ego_in_drivable_area(const Scene& scene, double tolerance) {
-  struct Bounded {
-    std::vector<Vec2> poly;
-    Vec2 lo, hi;
-  };
-  std::vector<Bounded> polys;
-  for (const auto& p : scene.map.drivable_area) {
-    Bounded b{to_vec2(p), {1e18, 1e18}, {-1e18, -1e18}};
-    for (const Vec2& v : b.poly) {
-      b.lo = {std::min(b.lo.x, v.x - tolerance), std::min(b.lo.y, v.y - tolerance)};
-      b.hi = {std::max(b.hi.x, v.x + tolerance), std::max(b.hi.y, v.y + tolerance)};
-    }
-    polys.push_back(std::move(b));
-  }
+  const MapIndex map(scene.map);
   const Agent& ego = scene.agents[0];
   for (int t = 0; t < scene.num_steps; ++t) {
     if (!ego.valid[t]) continue;
-    for (const Vec2& c : box_corners(ego, t)) {
-      bool inside = false;
-      double nearest = 1e9;
-      for (const Bounded& b : polys) {
-        if (c.x < b.lo.x || c.x > b.hi.x || c.y < b.lo.y || c.y > b.hi.y) continue;
-        const std::vector<Vec2>& poly = b.poly;
-        if (point_in_polygon(c, poly)) {
-          inside = true;
-          break;
-        }
-        nearest = std::min(nearest, point_polygon_boundary_distance(c, poly));
-      }
-      if (!inside && nearest > tolerance) return false;
-    }
+    for (const Vec2& c : box_corners(ego, t))
+      if (map.distance_outside_drivable(c, tolerance + 1.0) > tolerance) return false;
   }
   return true;
 }
