@@ -12,6 +12,10 @@ const char* embedded_config(const std::string& name) {
   return nullptr;
 }
 
+std::string data_file(const AwmConfig& cfg, const std::string& name, const std::string& explicit_path) {
+  return explicit_path.empty() ? cfg.generate.output_dir + "/" + name + ".h5" : explicit_path;
+}
+
 AwmConfig load_config(const std::string& file, const std::vector<std::string>& overrides) {
   AwmConfig cfg;
   if (file.empty() || file[0] == '@') {

@@ -80,6 +80,10 @@ struct AwmConfig {
 /// Embedded configs by name ("quickstart", "smoke", "paper"); nullptr if unknown.
 const char* embedded_config(const std::string& name);
 
+/// Where the suite's files live: `explicit_path` when set, else
+/// <generate.output_dir>/<name>.h5 (a split, "tokens", ...).
+std::string data_file(const AwmConfig& cfg, const std::string& name, const std::string& explicit_path = "");
+
 /// Defaults, then the YAML file (or `@name` for an embedded config; empty
 /// means the embedded quickstart), then `--set` overrides.
 AwmConfig load_config(const std::string& file, const std::vector<std::string>& overrides);

@@ -33,7 +33,7 @@ void write_csv(const std::string& path, const std::vector<ScenarioResult>& resul
 
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
-  const std::string file = ec.file.empty() ? cfg.generate.output_dir + "/" + ec.split + ".h5" : ec.file;
+  const std::string file = data_file(cfg, ec.split, ec.file);
   if (ec.max_scenes < 0) throw config::ConfigError("eval.max_scenes must be >= 0, got " + std::to_string(ec.max_scenes));
   if (ec.replan_interval < 1) throw config::ConfigError("eval.replan_interval must be >= 1");
   make_rule_planner(ec.planner);  // fails early on a bad name
@@ -46,7 +46,7 @@ int run_eval(const AwmConfig& cfg) {
   options.mode = agent_mode_from_name(ec.mode);
   TokenVocabulary vocab;
   if (options.mode == AgentMode::kPolicyHost) {
-    const std::string tokens = cfg.tokens.output.empty() ? cfg.generate.output_dir + "/tokens.h5" : cfg.tokens.output;
+    const std::string tokens = data_file(cfg, "tokens", cfg.tokens.output);
     vocab = load_vocabulary(tokens);
     options.world_vocab = &vocab;
     Log::info("hosting an IDM token policy on {}", tokens);

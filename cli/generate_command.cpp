@@ -69,7 +69,7 @@ int run_generate(const AwmConfig& cfg) {
       scenes = generate_split(g, split, [&](int done, int) { bar.update(done); }, &stats);
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const std::string file = g.output_dir + "/" + name + ".h5";
+    const std::string file = data_file(cfg, name);
     write_dataset(file, scenes);
     SplitReport r = describe_split(name, scenes, g.agent_radius);
     r.file = file;

@@ -11,8 +11,8 @@ namespace awm {
 int run_select_hard(const AwmConfig& cfg) {
   const SelectHardConfig& sc = cfg.select_hard;
   if (sc.per_type < 1) throw config::ConfigError("select_hard.per_type must be >= 1, got " + std::to_string(sc.per_type));
-  const std::string pool_file = cfg.generate.output_dir + "/test14-hard-pool.h5";
-  const std::string out_file = cfg.generate.output_dir + "/test14-hard.h5";
+  const std::string pool_file = data_file(cfg, "test14-hard-pool");
+  const std::string out_file = data_file(cfg, "test14-hard");
   const DatasetReader pool(pool_file);
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
   Log::info("awm select-hard: {} (mode {}) on {} ({} scenes), keeping the {} worst per type", sc.planner, sc.mode,

@@ -9,25 +9,15 @@
 
 namespace awm {
 
-namespace {
-
-const char* const kTokenTypeNames[kNumTokenTypes] = {"vehicle", "pedestrian", "cyclist"};
-
-std::string or_default(const std::string& value, const std::string& dir, const char* name) {
-  return value.empty() ? dir + "/" + name : value;
-}
-
-}  // namespace
-
 int run_tokenize(const AwmConfig& cfg) {
   const TokenizerConfig& tc = cfg.tokens;
   if (tc.vocab_size < 1) throw config::ConfigError("tokens.vocab_size must be >= 1, got " + std::to_string(tc.vocab_size));
   if (tc.max_samples < tc.vocab_size)
     throw config::ConfigError("tokens.max_samples (" + std::to_string(tc.max_samples) +
                               ") must be >= tokens.vocab_size (" + std::to_string(tc.vocab_size) + ")");
-  const std::string train = or_default(tc.train_file, cfg.generate.output_dir, "train.h5");
-  const std::string eval = or_default(tc.eval_file, cfg.generate.output_dir, "val14.h5");
-  const std::string output = or_default(tc.output, cfg.generate.output_dir, "tokens.h5");
+  const std::string train = data_file(cfg, "train", tc.train_file);
+  const std::string eval = data_file(cfg, "val14", tc.eval_file);
+  const std::string output = data_file(cfg, "tokens", tc.output);
   const DatasetReader train_reader(train);
   const DatasetReader eval_reader(eval);
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
@@ -55,7 +45,7 @@ int run_tokenize(const AwmConfig& cfg) {
   Log::info("{:<11} {:>7} {:>11} {:>10} {:>15} {:>9} {:>9} {:>8}", "type", "tokens", "segments", "intervals",
             "corner err [m]", "ADE 8s", "FDE 8s", "agents");
   for (int t = 0; t < kNumTokenTypes; ++t) {
-    Log::info("{:<11} {:>7} {:>11} {:>10} {:>15.3f} {:>9.3f} {:>9.3f} {:>8}", kTokenTypeNames[t], vocab.size(t),
+    Log::info("{:<11} {:>7} {:>11} {:>10} {:>15.3f} {:>9.3f} {:>9.3f} {:>8}", token_type_name(t), vocab.size(t),
               sampler.seen()[t], err.tokens[t], err.corner[t], err.ade[t], err.fde[t], err.agents[t]);
     run.log_metrics("tokenize",
                     {{"vocab_size", double(vocab.size(t))},
@@ -64,9 +54,9 @@ int run_tokenize(const AwmConfig& cfg) {
                      {"ade_8s", err.ade[t]},
                      {"fde_8s", err.fde[t]},
                      {"agents", double(err.agents[t])}},
-                    {{"type", kTokenTypeNames[t]}, {"eval_file", eval}});
+                    {{"type", token_type_name(t)}, {"eval_file", eval}});
     if (vocab.size(t) < tc.vocab_size)
-      Log::info("note: only {} distinct {} tokens in {} (asked for {})", vocab.size(t), kTokenTypeNames[t], train,
+      Log::info("note: only {} distinct {} tokens in {} (asked for {})", vocab.size(t), token_type_name(t), train,
                 tc.vocab_size);
   }
   Log::info("built in {}, evaluated in {}; vocabulary written to {}", format_duration(build_seconds),

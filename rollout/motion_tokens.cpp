@@ -14,7 +14,6 @@ namespace awm {
 
 namespace {
 
-const char* const kTypeNames[kNumTokenTypes] = {"vehicle", "pedestrian", "cyclist"};
 constexpr const char* kFormat = "awm-tokens";
 constexpr int kVersion = 1;
 
@@ -265,9 +264,9 @@ void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
       SpaceH sp(H5Screate_simple(3, dims, nullptr));
       PlistH dcpl(H5Pcreate(H5P_DATASET_CREATE));
       H5Pset_obj_track_times(dcpl.get(), 0);
-      DatasetH ds(H5Dcreate2(file.get(), kTypeNames[t], H5T_IEEE_F32LE, sp.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
+      DatasetH ds(H5Dcreate2(file.get(), token_type_name(t), H5T_IEEE_F32LE, sp.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
       if (!ds.valid() || (!data.empty() && H5Dwrite(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0))
-        fail(std::string("dataset ") + kTypeNames[t]);
+        fail(std::string("dataset ") + token_type_name(t));
       const hsize_t two = 2;
       SpaceH asp(H5Screate_simple(1, &two, nullptr));
       AttrH a(H5Acreate2(ds.get(), "box_length_width", H5T_IEEE_F64LE, asp.get(), H5P_DEFAULT, H5P_DEFAULT));
@@ -310,18 +309,18 @@ TokenVocabulary load_vocabulary(const std::string& path) {
     throw fail("format version " + std::to_string(version) + " is not supported (supported: " + std::to_string(kVersion) + ")");
   TokenVocabulary vocab;
   for (int t = 0; t < kNumTokenTypes; ++t) {
-    if (H5Lexists(file.get(), kTypeNames[t], H5P_DEFAULT) <= 0) throw fail(std::string("missing dataset /") + kTypeNames[t]);
-    DatasetH ds(H5Dopen2(file.get(), kTypeNames[t], H5P_DEFAULT));
+    if (H5Lexists(file.get(), token_type_name(t), H5P_DEFAULT) <= 0) throw fail(std::string("missing dataset /") + token_type_name(t));
+    DatasetH ds(H5Dopen2(file.get(), token_type_name(t), H5P_DEFAULT));
     SpaceH sp(H5Dget_space(ds.get()));
     hsize_t dims[3] = {0, 0, 0};
     if (H5Sget_simple_extent_ndims(sp.get()) != 3 || H5Sget_simple_extent_dims(sp.get(), dims, nullptr) < 0 ||
         dims[1] != kStepsPerToken || dims[2] != 3)
-      throw fail(std::string("/") + kTypeNames[t] + " must have shape [K, 5, 3]");
+      throw fail(std::string("/") + token_type_name(t) + " must have shape [K, 5, 3]");
     std::vector<float> data(dims[0] * dims[1] * dims[2]);
     if (!data.empty() && H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
-      throw fail(std::string("cannot read /") + kTypeNames[t]);
+      throw fail(std::string("cannot read /") + token_type_name(t));
     for (float v : data)
-      if (!std::isfinite(v)) throw fail(std::string("non-finite value in /") + kTypeNames[t]);
+      if (!std::isfinite(v)) throw fail(std::string("non-finite value in /") + token_type_name(t));
     vocab.tokens[t].resize(dims[0]);
     for (hsize_t k = 0; k < dims[0]; ++k)
       for (int j = 0; j < kStepsPerToken; ++j) {

@@ -23,6 +23,8 @@ constexpr int kStepsPerToken = 5;
 constexpr int kNumTokenTypes = 3;
 /// Index into the per-type tables, or -1 for types without tokens (static).
 inline int token_type_index(AgentType t) { return t == AgentType::kStatic ? -1 : static_cast<int>(t); }
+/// "vehicle", "pedestrian", "cyclist" for token type indices 0, 1, 2.
+inline const char* token_type_name(int type) { return agent_type_name(static_cast<AgentType>(type)); }
 
 /// One primitive: relative (x, y, heading) after each of its 5 sub-steps.
 struct MotionToken {
