@@ -13,18 +13,29 @@ namespace awm {
 
 namespace {
 
+// The comfort bounds a run broke, '|'-separated ("" when comfortable).
+std::string failed_comfort_bounds(const ComfortResult& c) {
+  std::string out;
+  const std::pair<bool, const char*> bounds[] = {{c.lon_accel, "lon_accel"}, {c.lat_accel, "lat_accel"},
+                                                 {c.jerk, "jerk"},           {c.lon_jerk, "lon_jerk"},
+                                                 {c.yaw_rate, "yaw_rate"},   {c.yaw_accel, "yaw_accel"}};
+  for (const auto& [ok, name] : bounds)
+    if (!ok) out += (out.empty() ? "" : "|") + std::string(name);
+  return out;
+}
+
 void write_csv(const std::string& path, const std::vector<ScenarioResult>& results) {
   std::string out =
       "seed,scenario_type,score,no_at_fault_collisions,drivable_area_compliance,driving_direction_compliance,"
       "making_progress,progress,ttc,speed_limit,comfort,ego_progress_m,expert_progress_m,min_ttc_s,"
-      "at_fault_vehicle,at_fault_vru,at_fault_object\n";
+      "at_fault_vehicle,at_fault_vru,at_fault_object,comfort_failed\n";
   for (const ScenarioResult& r : results) {
     const ScenarioMetrics& m = r.metrics;
-    out += fmt::format("{},{},{:.6f},{},{},{},{},{:.6f},{},{:.6f},{},{:.3f},{:.3f},{:.2f},{},{},{}\n", r.seed,
+    out += fmt::format("{},{},{:.6f},{},{},{},{},{:.6f},{},{:.6f},{},{:.3f},{:.3f},{:.2f},{},{},{},{}\n", r.seed,
                        scenario_type_name(r.type), m.score, m.no_at_fault_collisions, m.drivable_area_compliance,
                        m.driving_direction_compliance, m.making_progress, m.progress, m.ttc, m.speed_limit, m.comfort,
                        m.ego_progress_m, m.expert_progress_m, std::min(m.min_ttc_s, 99.0), m.at_fault_collisions[0],
-                       m.at_fault_collisions[1], m.at_fault_collisions[2]);
+                       m.at_fault_collisions[1], m.at_fault_collisions[2], failed_comfort_bounds(m.comfort_bounds));
   }
   write_file_atomic(path, out);
 }

@@ -17,7 +17,10 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
     const Polyline c(to_vec2(lane.centerline));
     const bool lateral_next = k + 1 < route.size() && (lane.left == route[k + 1] || lane.right == route[k + 1]);
     double s_begin = 0.0;
-    if (k == 0) s_begin = c.project(start.position()).s;
+    if (k == 0) {
+      // Start 5 m behind the ego so it always projects inside the path.
+      s_begin = std::max(0.0, c.project(start.position()).s - 5.0);
+    }
     if (skip_until > 0.0) s_begin = std::max(s_begin, skip_until);
     double s_end = c.length();
     if (lateral_next) {
@@ -30,12 +33,19 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
       skip_until = -1.0;
     }
     lane_of_point.push_back({pts.size(), route[k]});
+    if (k == 0) pts.push_back(c.point_at(s_begin));
     for (size_t i = 0; i < lane.centerline.size(); ++i) {
       const double s = c.arc_lengths()[i];
       if (s < s_begin - 1e-6 || s > s_end + 1e-6) continue;
       const Vec2 p = to_vec2(lane.centerline[i]);
       if (pts.empty() || (p - pts.back()).norm() > 0.2) pts.push_back(p);
     }
+  }
+  if (pts.size() >= 2 && Polyline(pts).project(start.position()).s < 2.0) {
+    // The first route lane begins at (or ahead of) the ego: extend it back.
+    const Vec2 back = pts[0] - (pts[1] - pts[0]) * (5.0 / std::max(1e-6, (pts[1] - pts[0]).norm()));
+    pts.insert(pts.begin(), back);
+    for (auto& lp : lane_of_point) lp.first += lp.first > 0 ? 1 : 0;
   }
   if (pts.size() < 2) {
     pts = {start.position(), start.transform({50.0, 0.0})};

@@ -6,6 +6,7 @@
 
 #include "rollout/comfort.h"
 #include "rollout/idm.h"
+#include "rollout/nuplan_metrics.h"
 
 namespace awm {
 
@@ -68,13 +69,6 @@ class Forecasts {
   double step_ = 0.05;
   std::vector<std::vector<OrientedBox>> boxes_;
 };
-
-// True when `other` touches the front edge of `ego`.
-bool front_edge_hits(const OrientedBox& ego, const OrientedBox& other) {
-  Vec2 c[4];
-  ego.corners(c);
-  return segment_hits_box(c[0], c[3], other);  // front-left to front-right
-}
 
 }  // namespace
 
@@ -196,10 +190,10 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
         if (boxes_overlap(eb, ab)) {
-          // Only contacts the ego would be at fault for, as nuPlan judges
-          // them: with its front edge, or with an agent standing still.
-          const bool stopped = a.type == AgentType::kStatic || a.states[in.now].speed() < 0.05;
-          if (!stopped && !front_edge_hits(eb, ab)) continue;
+          // Only contacts the ego would be at fault for, as nuPlan judges them.
+          bool at_fault = false;
+          classify_collision(map, eb, st[k].speed(), ab, a.type, a.states[in.now].speed(), 0.05, &at_fault);
+          if (!at_fault) continue;
           prop.multiplier = 0.0;
           prop.first_infraction = std::min(prop.first_infraction, tau);
         }

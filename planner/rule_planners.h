@@ -18,7 +18,11 @@ struct IdmParams {
   double min_gap = 2.5;
   double headway = 1.5;
   double speed_fraction = 1.0;  ///< desired speed / speed limit
-  double max_decel = 6.0;
+  double max_decel = 6.0;       ///< the acceleration is clamped to [-max_decel, accel]
+
+  /// nuplan-devkit's IDMPlanner baseline (idm_planner.yaml): accel_max 1,
+  /// decel_max 3 (also the clamp), min gap 1 m, headway 1.5 s.
+  static IdmParams nuplan_baseline() { return {1.0, 3.0, 1.0, 1.5, 1.0, 3.0}; }
 };
 
 /// Integrates IDM along `path` at lateral offset `lateral` for `steps` of
@@ -31,7 +35,7 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
 
 class IdmPlanner : public Planner {
  public:
-  explicit IdmPlanner(IdmParams params = {}) : params_(params) {}
+  explicit IdmPlanner(IdmParams params = IdmParams::nuplan_baseline()) : params_(params) {}
   std::string name() const override { return "idm"; }
   void reset(const Scene& log) override;
   PlannedTrajectory plan(const PlannerInput& input) override;

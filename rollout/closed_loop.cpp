@@ -156,7 +156,14 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
 
   const BicycleModel& bm = o.bicycle;
   const AgentState& e0 = scene.ego().states[start];
-  double x = e0.x, y = e0.y, h = e0.heading, v = e0.speed(), steer = 0.0;
+  double x = e0.x, y = e0.y, h = e0.heading, v = e0.speed();
+  // The wheel angle the expert was holding (from its last logged yaw rate),
+  // as nuPlan starts the ego from the logged dynamic state.
+  double steer = 0.0;
+  if (start > 0 && scene.ego().valid[start - 1] && v > 0.5) {
+    const double yaw_rate = wrap_angle(e0.heading - scene.ego().states[start - 1].heading) / scene.dt;
+    steer = std::clamp(std::atan(bm.wheelbase * yaw_rate / v), -bm.max_steer, bm.max_steer);
+  }
   PlannedTrajectory traj;
   int planned_at = start;
   const double dt = scene.dt;

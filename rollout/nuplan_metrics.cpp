@@ -65,6 +65,29 @@ const char* collision_type_name(CollisionType t) {
   return "invalid";
 }
 
+CollisionType classify_collision(const MapIndex& map, const OrientedBox& ego, double ego_speed,
+                                 const OrientedBox& agent, AgentType agent_type, double agent_speed,
+                                 double stopped_speed, bool* at_fault) {
+  *at_fault = false;
+  if (ego_speed <= stopped_speed) return CollisionType::kStoppedEgo;
+  if (agent_type == AgentType::kStatic || agent_speed <= stopped_speed) {
+    *at_fault = true;
+    return CollisionType::kStoppedTrack;
+  }
+  // nuPlan's order: an agent whose centre is behind the ego's rear axle
+  // (about 1 m in front of the rear bumper) ran into the ego.
+  if (Pose2(ego.center, ego.heading).inverse_transform(agent.center).x < -0.5 * ego.length + 1.0)
+    return CollisionType::kActiveRear;
+  Vec2 c[4];
+  ego.corners(c);
+  if (segment_hits_box(c[0], c[3], agent)) {  // front-left to front-right
+    *at_fault = true;
+    return CollisionType::kActiveFront;
+  }
+  *at_fault = ego_in_multiple_lanes(map, ego);
+  return CollisionType::kActiveLateral;
+}
+
 ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int start,
                                   const std::vector<AgentState>& ego, const std::vector<Agent>& others,
                                   const MetricOptions& o) {
@@ -91,24 +114,8 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       ev.step = t;
       ev.agent = static_cast<int>(i);
       ev.cls = class_of(a.type);
-      Vec2 c[4];
-      eb.corners(c);
-      if (ego_speed <= o.collision_stopped_speed) {
-        ev.type = CollisionType::kStoppedEgo;
-      } else if (a.type == AgentType::kStatic || a.states[t].speed() <= o.collision_stopped_speed) {
-        ev.type = CollisionType::kStoppedTrack;
-        ev.at_fault = true;
-      } else if (Pose2(eb.center, eb.heading).inverse_transform(ab.center).x < -0.5 * L + 1.0) {
-        // nuPlan's order: an agent whose centre is behind the ego's rear
-        // axle (about 1 m in front of the rear bumper) ran into the ego.
-        ev.type = CollisionType::kActiveRear;
-      } else if (segment_hits_box(c[0], c[3], ab)) {
-        ev.type = CollisionType::kActiveFront;
-        ev.at_fault = true;
-      } else {
-        ev.type = CollisionType::kActiveLateral;
-        ev.at_fault = ego_in_multiple_lanes(map, eb);
-      }
+      ev.type = classify_collision(map, eb, ego_speed, ab, a.type, a.states[t].speed(), o.collision_stopped_speed,
+                                   &ev.at_fault);
       if (ev.at_fault) ++m.at_fault_collisions[static_cast<int>(ev.cls)];
       m.collisions.push_back(ev);
     }
@@ -199,7 +206,8 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
   if (any_at_fault) m.min_ttc_s = 0.0;
 
   // --- comfort, on the closed-loop trajectory as nuPlan does ---
-  m.comfort = check_comfort(ego, o.dt).comfortable() ? 1.0 : 0.0;
+  m.comfort_bounds = check_comfort(ego, o.dt);
+  m.comfort = m.comfort_bounds.comfortable() ? 1.0 : 0.0;
 
   m.score = m.no_at_fault_collisions * m.drivable_area_compliance * m.driving_direction_compliance * m.making_progress *
             (5.0 * m.progress + 5.0 * m.ttc + 4.0 * m.speed_limit + 2.0 * m.comfort) / 16.0;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "rollout/comfort.h"
 #include "rollout/map_index.h"
 #include "rollout/scene.h"
 
@@ -24,6 +25,14 @@ enum class CollisionType : uint8_t {
   kActiveLateral,  ///< side contact: at fault when the ego straddles lanes or is off its lane
 };
 const char* collision_type_name(CollisionType t);
+
+/// nuPlan's classification of a contact between the ego and an agent, in
+/// nuPlan's order (stopped ego, stopped track, rear, front, lateral);
+/// `at_fault` receives whether the ego is to blame. Speeds at or below
+/// `stopped_speed` count as standing still.
+CollisionType classify_collision(const MapIndex& map, const OrientedBox& ego, double ego_speed,
+                                 const OrientedBox& agent, AgentType agent_type, double agent_speed,
+                                 double stopped_speed, bool* at_fault);
 
 /// Collision classes with their own thresholds: vehicles, VRUs
 /// (pedestrians, cyclists), objects (static).
@@ -55,6 +64,7 @@ struct ScenarioMetrics {
   double max_wrong_way_m = 0.0;
   double max_offroad_m = 0.0;
   double overspeed_integral = 0.0;  ///< sum of overspeed * dt, m
+  ComfortResult comfort_bounds;     ///< which comfort bound held
   std::array<int, 3> at_fault_collisions = {0, 0, 0};  ///< per CollisionClass
   std::vector<CollisionEvent> collisions;
 };

@@ -109,7 +109,8 @@ class Composer {
   int add_ego(int lane, double s, double speed, int destination, DriverProfile p);
   /// A vehicle `gap_ahead` metres ahead of the ego in its lane chain.
   int add_lead(double gap_ahead, double speed, double length = 4.6, double width = 1.9,
-               AgentType t = AgentType::kVehicle, double stop_time = -1.0, double max_speed = 1e9);
+               AgentType t = AgentType::kVehicle, double stop_time = -1.0, double max_speed = 1e9,
+               double stop_decel = 1.6);
   /// (lane, s) `ahead` metres down the ego's lane chain from its start.
   std::pair<int, double> along_from_ego(double ahead) const;
   void fill_traffic(double spacing, Temper temper, double radius);
@@ -296,10 +297,11 @@ std::pair<int, double> Composer::along_from_ego(double ahead) const {
 }
 
 int Composer::add_lead(double gap, double speed, double length, double width, AgentType t,
-                       double stop_time, double max_speed) {
+                       double stop_time, double max_speed, double stop_decel) {
   const auto [l, s] = along_from_ego(gap + 0.5 * (4.9 + length));
   VehicleSpec spec;
   spec.stop_time = stop_time;
+  spec.stop_decel = stop_decel;
   spec.stop_duration = 1e9;
   spec.type = t;
   spec.length = length;
@@ -511,6 +513,10 @@ void Composer::compose_type() {
                                                 type_ == T::kLowMagnitudeSpeed ? 0.1 : rng_.uniform(0.6, 0.95));
       place_ego(last(chain));
       reserve_ahead(70.0);
+      // Urban kerb lanes: cars parked along the kerb, now and then one
+      // double-parked half in the lane, which traffic passes with a nudge.
+      const bool kerb_parking = lim <= 17.0 && lane == n - 1 && type_ != T::kHighLateralAcceleration && rng_.bernoulli(0.6);
+      if (kerb_parking) bg_nudge_ = true;
       if (type_ == T::kLowMagnitudeSpeed) {
         // Crawling queue ahead.
         // A crawling queue ahead (congestion).
@@ -522,8 +528,19 @@ void Composer::compose_type() {
         add_lead(rng_.uniform(12.0, 30.0), ego_v_ * 0.9, rng_.uniform(10.0, 17.0), 2.6);
       } else if (type_ != T::kHighLateralAcceleration || rng_.bernoulli(0.5)) {
         const double stop_time = type_ == T::kStoppingWithLead ? rng_.uniform(2.5, 6.0) : -1.0;
+        // Some leads stop hard (a sudden obstacle for them), most gently.
+        const double stop_decel = rng_.bernoulli(0.4) ? rng_.uniform(3.5, 5.0) : 1.6;
         add_lead(rng_.uniform(15.0, 40.0), ego_v_ * rng_.uniform(0.8, 1.0), 4.6, 1.9,
-                 AgentType::kVehicle, stop_time);
+                 AgentType::kVehicle, stop_time, 1e9, stop_decel);
+      }
+      if (kerb_parking) {
+        const bool double_parked = rng_.bernoulli(0.5);
+        double ahead = rng_.uniform(30.0, 70.0);
+        for (int i = 0, k = rng_.uniform_int(1, 3); i < k; ++i, ahead += rng_.uniform(7.0, 12.0)) {
+          const auto [l, s] = along_from_ego(ahead);
+          add_parked(l, std::min(s, mb_.centerline(l).length() - 3.0),
+                     double_parked && i == 0 ? rng_.uniform(0.6, 1.2) : rng_.uniform(0.0, 0.4));
+        }
       }
       break;
     }
@@ -548,6 +565,7 @@ void Composer::compose_type() {
           ego_lane_change_after_ = rng_.uniform(2.5, 6.0);
           place_ego(dest);
           reserve_ahead(40.0);
+          spacing = rng_.uniform(10.0, 24.0);  // into a gap in moving traffic
         } else if (type_ == T::kConstructionZone) {
           const int side = lane == 0 ? 1 : lane == n - 1 ? -1 : (rng_.bernoulli(0.5) ? 1 : -1);
           dest = last(main_.fwd[lane + side]);
@@ -573,6 +591,12 @@ void Composer::compose_type() {
         } else {
           if (type_ == T::kDenseLaneChanges) temper_ = Temper::kAssertive;
           spacing = type_ == T::kNearMultipleVehicles ? rng_.uniform(7.0, 11.0) : rng_.uniform(12.0, 20.0);
+          if (type_ == T::kNearMultipleVehicles && rng_.bernoulli(0.5)) {
+            // Half of them work their way to a neighbouring lane (an exit ahead).
+            const int side = lane == 0 ? 1 : lane == n - 1 ? -1 : (rng_.bernoulli(0.5) ? 1 : -1);
+            dest = last(main_.fwd[lane + side]);
+            ego_lane_change_after_ = rng_.uniform(1.0, 5.0);
+          }
           place_ego(dest);
           reserve_ahead(25.0);
         }
@@ -619,8 +643,12 @@ void Composer::compose_type() {
             sim_->add_vehicle(q);
           }
           reserved_.push_back({ego_lane_, {0.0, 1e9}});
-        } else if (signalised && left && type_ != T::kLeftTurnYield) {
+        } else if (signalised && left && type_ != T::kLeftTurnYield && rng_.bernoulli(0.5)) {
           green_at(0, rng_.uniform(0.5, 4.0));  // a protected left arrow
+        } else if (type_ == T::kStartingLeftTurn) {
+          // Or a permissive green: the ego turns through a gap in the
+          // oncoming traffic.
+          green_at(1, rng_.uniform(-6.0, 2.0));
         } else if (type_ == T::kLeftTurnYield) {
           // The permissive green is already running: the ego turns through a
           // gap or clears at the change, as drivers do.
@@ -702,9 +730,11 @@ void Composer::compose_type() {
               bg_nudge_ = true;
               spacing = rng_.uniform(10.0, 18.0);  // one lane each way: denser to reach min_agents
             } else {
+              // A row at the kerb; the first one double-parked half in the
+              // lane (the pickup), which the ego passes with a nudge.
               for (int i = 0, k = rng_.uniform_int(2, 4); i < k; ++i) {
                 const double si = std::min(s + i * rng_.uniform(7.0, 10.0), mb_.centerline(l).length() - 3.0);
-                add_parked(l, si, rng_.uniform(0.0, 0.4));
+                add_parked(l, si, i == 0 ? rng_.uniform(0.6, 1.2) : rng_.uniform(0.0, 0.4));
               }
               bg_nudge_ = true;
               add_sidewalk_pedestrians(rng_.uniform_int(3, 6));

@@ -556,7 +556,7 @@ void TrafficSim::step_vehicle(Vehicle& veh) {
   if (veh.spec.can_nudge) update_nudge(veh);
   if (veh.spec.stop_time >= 0.0 && time_ >= veh.spec.stop_time) {
     if (veh.stop_wall < 0.0 && time_ < veh.spec.stop_time + veh.spec.stop_duration)
-      veh.stop_wall = veh.odometer + 0.5 * veh.spec.length + 2.0 + veh.v * veh.v / (2.0 * 1.6);
+      veh.stop_wall = veh.odometer + 0.5 * veh.spec.length + 2.0 + veh.v * veh.v / (2.0 * veh.spec.stop_decel);
     if (time_ >= veh.spec.stop_time + veh.spec.stop_duration) veh.stop_wall = -1.0;
   }
 

@@ -51,6 +51,7 @@ struct VehicleSpec {
   double lane_change_after = 0.0;  ///< planned lane changes wait until this time
   double stop_time = -1.0;    ///< scripted: brake to a stop at this time...
   double stop_duration = 0.0; ///< ...and hold for this long
+  double stop_decel = 1.6;    ///< ...braking at about this rate, m/s^2
   bool can_nudge = false;     ///< shifts within the lane around parked obstacles
 };
 

@@ -1,8 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "planner/evaluation.h"
 #include "planner/rule_planners.h"
 #include "rollout/closed_loop.h"
+#include "rollout/comfort.h"
 #include "rollout/scenario_generator.h"
 
 namespace awm {
@@ -41,6 +44,65 @@ Scene stopped_lead_scene() {
   lead.valid.assign(200, 1);
   s.agents = {ego, lead};
   return s;
+}
+
+// The ego driving a circle of radius 50 m at 10 m/s (yaw rate 0.2 rad/s)
+// from the first point of its lane.
+Scene circle_scene() {
+  Scene s;
+  s.num_steps = 200;
+  s.history_steps = 20;
+  const double r = 50.0, w = 0.2;
+  Lane lane;
+  for (int k = 0; k <= 180; ++k) {
+    const double a = k * 2.0 / r - M_PI / 2;  // a point every 2 m
+    lane.centerline.push_back({float(r * std::cos(a)), float(r + r * std::sin(a))});
+  }
+  lane.left_boundary = lane.right_boundary = lane.centerline;
+  lane.width = 3.5f;
+  lane.speed_limit = 15.f;
+  s.map.lanes = {lane};
+  s.map.drivable_area = {{{-60.f, -60.f}, {60.f, -60.f}, {60.f, 160.f}, {-60.f, 160.f}}};
+  s.route = {0};
+  Agent ego;
+  ego.length = 4.9f;
+  ego.width = 2.0f;
+  for (int t = 0; t < 200; ++t) {
+    const double h = w * (t - 20) * 0.1;  // at the lane start when the closed loop begins
+    ego.states.push_back({float(r * std::sin(h)), float(r - r * std::cos(h)), float(h),
+                          float(10.0 * std::cos(h)), float(10.0 * std::sin(h))});
+  }
+  ego.valid.assign(200, 1);
+  s.agents = {ego};
+  return s;
+}
+
+TEST(ClosedLoop, TrackingStartsWithTheExpertsWheelAngle) {
+  // With a slow steering rack (0.1 rad/s) a straight wheel at the start
+  // would need about 0.6 s to reach the circle's 0.058 rad: the first step
+  // would turn by 0.004 rad instead of the expert's 0.02.
+  const Scene s = circle_scene();
+  LogReplayPlanner replay;
+  ClosedLoopOptions o;
+  o.bicycle.max_steer_rate = 0.1;
+  const ClosedLoopRun r = run_closed_loop(s, replay, o);
+  EXPECT_NEAR(wrap_angle(r.ego[1].heading - r.ego[0].heading), 0.02, 0.004);
+  EXPECT_TRUE(check_comfort(r.ego, 0.1).yaw_accel);
+  EXPECT_DOUBLE_EQ(r.metrics.comfort, 1.0);
+}
+
+TEST(RoutePathTest, StartsBehindAnEgoAtTheStartOfItsLane) {
+  // The ego stands on the first point of its first route lane: the path
+  // reaches back behind it, so it projects inside the path, on the centre.
+  const Scene s = circle_scene();
+  const RoutePath path(s, s.ego().states[s.history_steps].pose());
+  const PolylineProjection p = path.line().project({s.ego().states[20].x, s.ego().states[20].y});
+  EXPECT_GT(p.s, 4.0);
+  EXPECT_NEAR(p.lateral, 0.0, 1e-3);
+  IdmPlanner idm;
+  const ClosedLoopRun r = run_closed_loop(s, idm, {});
+  EXPECT_DOUBLE_EQ(r.metrics.comfort, 1.0);
+  EXPECT_DOUBLE_EQ(r.metrics.drivable_area_compliance, 1.0);
 }
 
 TEST(ClosedLoop, PerfectlyTrackedLogReplayReproducesTheExpert) {
