@@ -5,6 +5,8 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
+#include "planner/rule_planners.h"
+#include "rollout/closed_loop.h"
 #include "rollout/dataset.h"
 #include "rollout/progress.h"
 #include "rollout/token_rollout.h"
@@ -69,6 +71,63 @@ double transition_rate(int agents) {
   return double(reps) * batch.B * agents * 16 * kStepsPerToken / seconds_since(t0);
 }
 
+// A 5-lane straight road in 50 m lane pieces (as generated maps are) with
+// `agents` vehicles (the ego included) in platoons at 10 m/s, their logs
+// straight on.
+Scene crowded_road(int agents) {
+  Scene scene;
+  scene.num_steps = 200;
+  scene.history_steps = 20;
+  const int pieces = 60, x0 = -200;
+  for (int k = 0; k < 5; ++k) {
+    const float y = 3.5f * (k - 2);
+    for (int p = 0; p < pieces; ++p) {
+      Lane lane;
+      for (int x = x0 + 50 * p; x <= x0 + 50 * (p + 1); x += 2) {
+        lane.centerline.push_back({float(x), y});
+        lane.left_boundary.push_back({float(x), y + 1.75f});
+        lane.right_boundary.push_back({float(x), y - 1.75f});
+      }
+      lane.width = 3.5f;
+      lane.speed_limit = 12.f;
+      const int id = k * pieces + p;
+      if (p > 0) lane.predecessors = {id - 1};
+      if (p + 1 < pieces) lane.successors = {id + 1};
+      scene.map.lanes.push_back(lane);
+      if (k == 2 && p >= 4) scene.route.push_back(id);  // from the piece holding x = 0
+    }
+  }
+  scene.map.drivable_area = {{{float(x0), -8.75f}, {float(x0 + 50 * pieces), -8.75f},
+                              {float(x0 + 50 * pieces), 8.75f}, {float(x0), 8.75f}}};
+  for (int i = 0; i < agents; ++i) {
+    // The ego (i = 0) in the middle lane; the others 14 m apart per lane,
+    // half of them behind it.
+    const int lane = i == 0 ? 2 : i % 5, slot = i == 0 ? 0 : i / 5 + (lane == 2 ? 1 : 0);
+    const float x0 = i == 0 ? 0.f : float(14.0 * (slot - agents / 10));
+    Agent a;
+    for (int t = 0; t < scene.num_steps; ++t)
+      a.states.push_back({x0 + float(t - scene.history_steps), 3.5f * (lane - 2), 0.f, 10.f, 0.f});
+    a.valid.assign(scene.num_steps, 1);
+    scene.agents.push_back(a);
+  }
+  return scene;
+}
+
+// Simulated scenario-seconds per wall-second of one closed-loop run (one
+// thread), repeated for at least a second.
+double closed_loop_rate(const Scene& scene, const std::string& planner_name, AgentMode mode) {
+  ClosedLoopOptions o;
+  o.mode = mode;
+  const auto planner = make_rule_planner(planner_name);
+  const auto t0 = std::chrono::steady_clock::now();
+  int runs = 0;
+  while (seconds_since(t0) < 1.0 || runs == 0) {
+    run_closed_loop(scene, *planner, o);
+    ++runs;
+  }
+  return runs * o.horizon_steps * scene.dt / seconds_since(t0);
+}
+
 }  // namespace
 
 int run_bench(const AwmConfig& cfg, int num_scenes) {
@@ -123,6 +182,16 @@ int run_bench(const AwmConfig& cfg, int num_scenes) {
   for (int agents : {20, 100})
     Log::info("{:<44} {:>14.3g} {:>12}", fmt::format("{} agents per scene, 16 scenes", agents), transition_rate(agents),
               ">= 2e6");
+  Log::info("");
+  Log::info("{:<44} {:>14} {:>12}", "closed loop, 15 s scenes (1 thread)", "x real time", "target");
+  for (int agents : {20, 100}) {
+    const Scene scene = crowded_road(agents);
+    for (const char* planner : {"idm", "pdm-closed"})
+      for (const AgentMode mode : {AgentMode::kNonReactive, AgentMode::kReactive})
+        Log::info("{:<44} {:>14.0f} {:>12}",
+                  fmt::format("{} agents, {}, {}", agents, planner, mode == AgentMode::kReactive ? "R" : "NR"),
+                  closed_loop_rate(scene, planner, mode), std::string(planner) == "idm" ? ">= 1000" : ">= 100");
+  }
   return 0;
 }
 

@@ -23,11 +23,19 @@ double idm(const IdmParams& p, double v, double v0, double gap, double v_lead) {
 // sweep oncoming traffic into the ego's lane.
 class Forecasts {
  public:
-  Forecasts(const Scene& world, const MapIndex& map, int now) : world_(world), now_(now) {
+  /// Agents that cannot come within `reach` metres plus their own travel
+  /// over `horizon` seconds of `ego` are left out (relevant() is false).
+  Forecasts(const Scene& world, const MapIndex& map, int now, const Vec2& ego, double reach, double horizon)
+      : world_(world), now_(now) {
     paths_.resize(world.agents.size());
+    relevant_.assign(world.agents.size(), 0);
     for (size_t j = 1; j < world.agents.size(); ++j) {
       const Agent& a = world.agents[j];
-      if (!a.valid[now] || a.type == AgentType::kPedestrian || a.states[now].speed() < 0.5) continue;
+      if (!a.valid[now]) continue;
+      const AgentState& s = a.states[now];
+      const double r = reach + s.speed() * horizon + 0.5 * std::hypot(a.length, a.width);
+      relevant_[j] = (Vec2(s.x, s.y) - ego).squared_norm() <= r * r;
+      if (!relevant_[j] || a.type == AgentType::kPedestrian || s.speed() < 0.5) continue;
       const LaneMatch m = map.locate(a.states[now].pose(), 0.0);
       if (m.lane < 0 || std::abs(m.heading_error) > 0.5) continue;
       Polyline path = map.path_ahead({a.states[now].x, a.states[now].y}, m);
@@ -40,7 +48,7 @@ class Forecasts {
     step_ = step;
     boxes_.assign(world_.agents.size(), {});
     for (size_t j = 1; j < world_.agents.size(); ++j) {
-      if (!world_.agents[j].valid[now_]) continue;
+      if (!relevant_[j]) continue;
       boxes_[j].reserve(count);
       for (int k = 1; k <= count; ++k) boxes_[j].push_back(at(j, k * step));
     }
@@ -62,9 +70,12 @@ class Forecasts {
     return {{s.x + s.vx * tau, s.y + s.vy * tau}, s.heading, a.length, a.width};
   }
 
+  bool relevant(size_t j) const { return relevant_[j]; }
+
  private:
   const Scene& world_;
   int now_;
+  std::vector<uint8_t> relevant_;
   std::vector<Polyline> paths_;
   double step_ = 0.05;
   std::vector<std::vector<OrientedBox>> boxes_;
@@ -166,9 +177,13 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     }
 
   const MapIndex& map = in.map;
-  Forecasts forecasts(in.world, map, in.now);
-  // Every proposal step (0.1 s) and its TTC look-ahead (+0.95 s) on a 0.05 s grid.
-  forecasts.precompute(0.05, static_cast<int>(std::lround((options_.proposal_steps * dt + 1.0) / 0.05)));
+  // Every proposal step (0.1 s) and its TTC look-ahead (+0.95 s) on a 0.05 s
+  // grid, for the agents that can come near the ego in that time (the
+  // proposals' IDM accelerates by at most 1.5 m/s^2).
+  const double horizon = options_.proposal_steps * dt + 1.0;
+  const double reach = (v0 + 1.5 * horizon) * horizon + 0.5 * std::hypot(ego.length, ego.width) + 1.0;
+  Forecasts forecasts(in.world, map, in.now, {e.x, e.y}, reach, horizon);
+  forecasts.precompute(0.05, static_cast<int>(std::lround(horizon / 0.05)));
   double best_progress = 0.0;
   for (Proposal& prop : proposals) {
     const auto& st = prop.traj.states;
@@ -185,7 +200,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
         }
       for (size_t j = 1; j < in.world.agents.size(); ++j) {
         const Agent& a = in.world.agents[j];
-        if (!a.valid[in.now]) continue;
+        if (!forecasts.relevant(j)) continue;
         const OrientedBox& ab = forecasts.cached(j, tau);
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
@@ -201,8 +216,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
       // TTC: the same check one second ahead at constant velocity.
       if (prop.ttc > 0.0 && tau <= 3.0)
         for (size_t j = 1; j < in.world.agents.size(); ++j) {
-          const Agent& a = in.world.agents[j];
-          if (!a.valid[in.now]) continue;
+          if (!forecasts.relevant(j)) continue;
           OrientedBox ef = eb;
           ef.center += Vec2(st[k].vx, st[k].vy) * 0.95;
           const OrientedBox& af = forecasts.cached(j, tau + 0.95);

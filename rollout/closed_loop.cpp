@@ -51,7 +51,7 @@ ReactiveAgent make_reactive(const Scene& scene, const MapIndex& map, const Agent
   r.v0 = std::max(3.0, vmax);
   // Signalised connectors along the path.
   int previous = -1;
-  for (double s = 0.0; s < r.path.length(); s += 2.0) {
+  for (double s = 0.0; !scene.traffic_lights.empty() && s < r.path.length(); s += 2.0) {
     const LaneMatch m = map.locate(r.path.pose_at(s), 0.0);
     if (m.lane < 0 || m.lane == previous) continue;
     previous = m.lane;
@@ -230,18 +230,34 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
         world.agents[i].valid[t + 1] = scene.agents[i].valid[t + 1];
       }
     }
+    std::vector<std::pair<double, int>> ahead;  // (distance ahead, agent)
     for (ReactiveAgent& r : reactive) {
       const Agent& me = scene.agents[r.index];
       const Pose2 pose = r.path.pose_at(r.s);
-      double gap = 1e9, v_lead = 0.0;
+      const Vec2 forward = unit_from_angle(pose.heading);
+      ahead.clear();
       for (size_t j = 0; j < world.agents.size(); ++j) {
         if (static_cast<int>(j) == r.index || !world.agents[j].valid[t]) continue;
         const AgentState& o_state = world.agents[j].states[t];
-        const Vec2 rel = pose.inverse_transform({o_state.x, o_state.y});
-        if (rel.x <= 0.0 || rel.x > 80.0) continue;
-        const PolylineProjection pr = r.path.project({o_state.x, o_state.y});
-        if (pr.s <= r.s || std::abs(pr.lateral) > 0.5 * (me.width + world.agents[j].width) + 0.3) continue;
-        const double g = pr.s - r.s - 0.5 * (me.length + world.agents[j].length);
+        const Vec2 d = Vec2(o_state.x, o_state.y) - pose.position();
+        const double along = d.dot(forward), across = d.x * forward.y - d.y * forward.x;
+        if (along > 0.0 && along <= 80.0 && std::abs(across) <= 40.0) ahead.push_back({along, static_cast<int>(j)});
+      }
+      // Nearest first. The path's arc length to a leader is at least its
+      // distance ahead less its lateral offset, so once a gap is known most
+      // agents further on need no projection.
+      std::sort(ahead.begin(), ahead.end());
+      double gap = 1e9, v_lead = 0.0;
+      for (const auto& [dx, j] : ahead) {
+        const Agent& other = world.agents[j];
+        const double lateral_tolerance = 0.5 * (me.width + other.width) + 0.3;
+        if (dx - lateral_tolerance - 0.5 * (me.length + other.length) >= gap) continue;
+        const AgentState& o_state = other.states[t];
+        // Only the stretch of path ahead can hold a leader.
+        const PolylineProjection pr =
+            r.path.project({o_state.x, o_state.y}, r.path.segment_at(r.s), r.path.segment_at(r.s + 90.0));
+        if (pr.s <= r.s || std::abs(pr.lateral) > lateral_tolerance) continue;
+        const double g = pr.s - r.s - 0.5 * (me.length + other.length);
         if (g < gap) {
           gap = g;
           v_lead = o_state.speed() * std::cos(wrap_angle(o_state.heading - r.path.heading_at(pr.s)));
