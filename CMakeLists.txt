@@ -22,6 +22,7 @@ find_package(Threads REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(fmt REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Torch REQUIRED)
 
 # awm_add_library(NAME SOURCES... [DEPS ...]): one static library per folder.
 function(awm_add_library name)
@@ -32,6 +33,7 @@ function(awm_add_library name)
 endfunction()
 
 add_subdirectory(rollout)
+add_subdirectory(models)
 add_subdirectory(planner)
 add_subdirectory(cli)
 

@@ -1,0 +1,10 @@
+# awm_models: the shared torch::nn template (world model and planner) and the
+# tensors it reads. The only folder besides losses/ that includes torch.
+awm_add_library(awm_models
+  SOURCES
+    model_inputs.cpp
+    token_model.cpp
+  DEPS
+    awm_rollout
+    "${TORCH_LIBRARIES}")
+target_include_directories(awm_models SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

@@ -1,0 +1,191 @@
+#include "models/model_inputs.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <set>
+
+#include <torch/types.h>
+
+#include "rollout/token_rollout.h"
+
+namespace awm {
+
+namespace {
+
+struct Polygon {
+  std::vector<Vec2> points;
+  int type = 0;
+  float speed = 0.f;
+  int route = 0;
+};
+
+// Splits a polyline into pieces of kPolygonPoints points sharing their ends.
+void add_pieces(const std::vector<Vec2f>& line, int type, float speed, int route, std::vector<Polygon>* out) {
+  if (line.size() < 2) return;
+  for (size_t begin = 0; begin + 1 < line.size(); begin += kPolygonPoints - 1) {
+    Polygon p;
+    p.type = type;
+    p.speed = speed;
+    p.route = route;
+    for (size_t i = begin; i < std::min(line.size(), begin + kPolygonPoints); ++i) p.points.push_back(to_vec2(line[i]));
+    out->push_back(std::move(p));
+  }
+}
+
+}  // namespace
+
+ModelInputs allocate_inputs(int B, int N, int T, int P) {
+  ModelInputs in;
+  const auto f = torch::dtype(torch::kFloat32), l = torch::dtype(torch::kInt64), b = torch::dtype(torch::kBool);
+  in.agent_pose = torch::zeros({B, N, T, 3}, f);
+  in.agent_speed = torch::zeros({B, N, T}, f);
+  in.agent_size = torch::zeros({B, N, 2}, f);
+  in.agent_type = torch::zeros({B, N}, l);
+  in.agent_token = torch::full({B, N, T}, -1, l);
+  in.agent_valid = torch::zeros({B, N, T}, b);
+  in.role = torch::full({B, N}, static_cast<int64_t>(Role::kBackground), l);
+  in.map_points = torch::zeros({B, P, kPolygonPoints, 2}, f);
+  in.map_pose = torch::zeros({B, P, 3}, f);
+  in.map_type = torch::zeros({B, P}, l);
+  in.map_speed = torch::zeros({B, P}, f);
+  in.map_route = torch::zeros({B, P}, l);
+  in.map_valid = torch::zeros({B, P}, b);
+  return in;
+}
+
+void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* in) {
+  std::vector<Polygon> polys;
+  const std::set<int32_t> route(scene.route.begin(), scene.route.end());
+  for (size_t l = 0; l < scene.map.lanes.size(); ++l) {
+    const Lane& lane = scene.map.lanes[l];
+    const int on_route = route.count(static_cast<int32_t>(l)) ? 1 : 0;
+    add_pieces(lane.centerline, lane.is_connector ? 1 : 0, lane.speed_limit, on_route, &polys);
+    add_pieces(lane.left_boundary, 2, 0.f, 0, &polys);
+    add_pieces(lane.right_boundary, 2, 0.f, 0, &polys);
+  }
+  for (const Crosswalk& c : scene.map.crosswalks) {
+    Polygon p;
+    p.type = 3;
+    for (const Vec2f& v : c.polygon) p.points.push_back(to_vec2(v));
+    if (p.points.size() > static_cast<size_t>(kPolygonPoints)) p.points.resize(kPolygonPoints);
+    if (p.points.size() >= 2) polys.push_back(std::move(p));
+  }
+  for (const Agent& a : scene.agents)
+    if (a.type == AgentType::kStatic && a.valid[step]) {
+      Polygon p;
+      p.type = 4;
+      Vec2 c[4];
+      a.box_at(step).corners(c);
+      p.points.assign(c, c + 4);
+      polys.push_back(std::move(p));
+    }
+  // Nearest polygons (by their nearest point) to the ego.
+  const AgentState& e = scene.ego().states[step];
+  const Vec2 ego(e.x, e.y);
+  std::vector<double> dist(polys.size(), 1e18);
+  for (size_t i = 0; i < polys.size(); ++i)
+    for (const Vec2& p : polys[i].points) dist[i] = std::min(dist[i], (p - ego).squared_norm());
+  std::vector<size_t> order(polys.size());
+  std::iota(order.begin(), order.end(), 0);
+  const size_t P = std::min<size_t>(polys.size(), static_cast<size_t>(options.max_polygons));
+  std::partial_sort(order.begin(), order.begin() + P, order.end(),
+                    [&](size_t a, size_t c) { return dist[a] < dist[c] || (dist[a] == dist[c] && a < c); });
+  auto points = in->map_points.accessor<float, 4>();
+  auto pose = in->map_pose.accessor<float, 3>();
+  auto type = in->map_type.accessor<int64_t, 2>();
+  auto speed = in->map_speed.accessor<float, 2>();
+  auto on_route = in->map_route.accessor<int64_t, 2>();
+  auto valid = in->map_valid.accessor<bool, 2>();
+  for (size_t k = 0; k < P; ++k) {
+    const Polygon& p = polys[order[k]];
+    // Frame: the polygon's middle point, heading along the polygon.
+    const Vec2 mid = p.points[p.points.size() / 2];
+    const Vec2 dir = p.points.back() - p.points.front();
+    const Pose2 frame(mid.x, mid.y, dir.norm() > 1e-6 ? dir.angle() : 0.0);
+    pose[b][k][0] = float(frame.x);
+    pose[b][k][1] = float(frame.y);
+    pose[b][k][2] = float(frame.heading);
+    for (int j = 0; j < kPolygonPoints; ++j) {
+      const Vec2 local = frame.inverse_transform(p.points[std::min<size_t>(j, p.points.size() - 1)]);
+      points[b][k][j][0] = float(local.x);
+      points[b][k][j][1] = float(local.y);
+    }
+    type[b][k] = p.type;
+    speed[b][k] = p.speed;
+    on_route[b][k] = p.route;
+    valid[b][k] = true;
+  }
+}
+
+TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const TokenVocabulary& vocab,
+                            const InputOptions& options) {
+  const int B = static_cast<int>(scenes.size());
+  int T = 0;
+  std::vector<std::vector<int>> slots(B);  // scene agent index per slot
+  for (int b = 0; b < B; ++b) {
+    const Scene& s = *scenes[b];
+    if (s.agents.empty()) throw std::invalid_argument("scene " + std::to_string(s.seed) + " has no agents");
+    T = std::max(T, s.num_steps / kStepsPerToken);
+    const int h = s.history_steps;
+    const AgentState& e = s.ego().states[h];
+    std::vector<std::pair<double, int>> others;
+    for (size_t i = 1; i < s.agents.size(); ++i) {
+      const Agent& a = s.agents[i];
+      if (token_type_index(a.type) < 0) continue;
+      const int t = a.valid[h] ? h : static_cast<int>(std::find(a.valid.begin(), a.valid.end(), 1) - a.valid.begin());
+      if (t >= s.num_steps) continue;
+      others.push_back({std::hypot(a.states[t].x - e.x, a.states[t].y - e.y), static_cast<int>(i)});
+    }
+    std::sort(others.begin(), others.end());
+    slots[b].push_back(0);
+    for (const auto& [d, i] : others)
+      if (static_cast<int>(slots[b].size()) < options.max_agents) slots[b].push_back(i);
+  }
+  int N = 1;
+  for (const auto& s : slots) N = std::max<int>(N, static_cast<int>(s.size()));
+  TokenBatch batch;
+  batch.inputs = allocate_inputs(B, N, T, options.max_polygons);
+  batch.target = torch::full({B, N, T}, -1, torch::kInt64);
+  batch.is_ego = torch::zeros({B, N}, torch::kBool);
+  ModelInputs& in = batch.inputs;
+  auto pose = in.agent_pose.accessor<float, 4>();
+  auto speed = in.agent_speed.accessor<float, 3>();
+  auto size = in.agent_size.accessor<float, 3>();
+  auto type = in.agent_type.accessor<int64_t, 2>();
+  auto token = in.agent_token.accessor<int64_t, 3>();
+  auto valid = in.agent_valid.accessor<bool, 3>();
+  auto role = in.role.accessor<int64_t, 2>();
+  auto target = batch.target.accessor<int64_t, 3>();
+  for (int b = 0; b < B; ++b) {
+    const Scene& s = *scenes[b];
+    batch.is_ego[b][0] = true;
+    role[b][0] = static_cast<int64_t>(Role::kEgo);
+    for (size_t n = 0; n < slots[b].size(); ++n) {
+      const Agent& a = s.agents[slots[b][n]];
+      const int ty = token_type_index(a.type);
+      type[b][n] = std::max(0, ty);
+      size[b][n][0] = a.length;
+      size[b][n][1] = a.width;
+      if (ty < 0) continue;  // a static ego cannot happen in generated scenes; keep it invalid
+      const TokenizedAgent tok = tokenize_agent(vocab, a, 0);
+      const int steps = s.num_steps / kStepsPerToken;
+      for (int t = 0; t < steps; ++t) {
+        const int k = t * kStepsPerToken;
+        if (!a.valid[k]) continue;
+        const Pose2& p = tok.reconstructed[k];
+        pose[b][n][t][0] = float(p.x);
+        pose[b][n][t][1] = float(p.y);
+        pose[b][n][t][2] = float(p.heading);
+        speed[b][n][t] = float(a.states[k].speed());
+        valid[b][n][t] = true;
+        if (t > 0) token[b][n][t] = tok.tokens[t - 1];
+        if (t < static_cast<int>(tok.tokens.size())) target[b][n][t] = tok.tokens[t];
+      }
+    }
+    fill_map_inputs(s, s.history_steps, options, b, &in);
+  }
+  return batch;
+}
+
+}  // namespace awm

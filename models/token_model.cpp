@@ -1,0 +1,221 @@
+#include "models/token_model.h"
+
+#include <cmath>
+
+#include <torch/nn/functional/activation.h>
+#include <torch/nn/modules/activation.h>
+
+#include "rollout/token_rollout.h"
+
+namespace awm {
+
+namespace F = torch::nn::functional;
+
+namespace {
+
+torch::nn::Sequential mlp(int in, int hidden, int out) {
+  return torch::nn::Sequential(torch::nn::Linear(in, hidden), torch::nn::ReLU(), torch::nn::Linear(hidden, out));
+}
+
+// rows [G, Q] of `table` [G, K, H] picked by index [G, Q, Kn] -> [G, Q, Kn, H].
+torch::Tensor gather_rows(const torch::Tensor& table, const torch::Tensor& index) {
+  const auto G = table.size(0), K = table.size(1), H = table.size(2);
+  const auto Q = index.size(1), Kn = index.size(2);
+  const torch::Tensor flat = index.reshape({G, Q * Kn, 1}).expand({G, Q * Kn, H});
+  (void)K;
+  return table.gather(1, flat).reshape({G, Q, Kn, H});
+}
+
+// The `count` nearest of `key_pose` [G, K, 3] to each of `query_pose`
+// [G, Q, 3] among valid keys within `radius` (never the query itself when
+// `exclude_self`): index [G, Q, count], rel [G, Q, count, 5], mask.
+void nearest(const torch::Tensor& query_pose, const torch::Tensor& query_valid, const torch::Tensor& key_pose,
+             const torch::Tensor& key_valid, int count, double radius, bool exclude_self, torch::Tensor* index,
+             torch::Tensor* rel, torch::Tensor* mask) {
+  const auto G = query_pose.size(0), Q = query_pose.size(1), K = key_pose.size(1);
+  const int n = static_cast<int>(std::min<int64_t>(count, K));
+  torch::Tensor d = torch::cdist(query_pose.narrow(-1, 0, 2).contiguous(), key_pose.narrow(-1, 0, 2).contiguous());
+  torch::Tensor usable = key_valid.unsqueeze(1).expand({G, Q, K});
+  if (exclude_self) usable = usable & ~torch::eye(Q, torch::dtype(torch::kBool)).unsqueeze(0);
+  d = d.masked_fill(~usable, std::numeric_limits<float>::infinity());
+  auto [dist, idx] = d.topk(n, /*dim=*/-1, /*largest=*/false, /*sorted=*/true);
+  *index = idx;
+  *mask = (dist <= radius) & query_valid.unsqueeze(-1);
+  const torch::Tensor kp = key_pose.gather(1, idx.reshape({G, Q * n, 1}).expand({G, Q * n, 3})).reshape({G, Q, n, 3});
+  *rel = relative_pose_features(query_pose.unsqueeze(2), kp);
+}
+
+}  // namespace
+
+torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j) {
+  const torch::Tensor dx = pose_j.select(-1, 0) - pose_i.select(-1, 0);
+  const torch::Tensor dy = pose_j.select(-1, 1) - pose_i.select(-1, 1);
+  const torch::Tensor c = torch::cos(pose_i.select(-1, 2)), s = torch::sin(pose_i.select(-1, 2));
+  const torch::Tensor dh = pose_j.select(-1, 2) - pose_i.select(-1, 2);
+  const torch::Tensor lx = (c * dx + s * dy) / 10.0, ly = (c * dy - s * dx) / 10.0;
+  return torch::stack({lx, ly, torch::cos(dh), torch::sin(dh), torch::sqrt(lx * lx + ly * ly + 1e-12)}, -1);
+}
+
+RelativeAttentionImpl::RelativeAttentionImpl(int hidden, int heads) : heads_(heads) {
+  TORCH_CHECK(hidden % heads == 0, "hidden size ", hidden, " is not a multiple of the ", heads, " heads");
+  q_ = register_module("q", torch::nn::Linear(hidden, hidden));
+  k_ = register_module("k", torch::nn::Linear(hidden, hidden));
+  v_ = register_module("v", torch::nn::Linear(hidden, hidden));
+  out_ = register_module("out", torch::nn::Linear(hidden, hidden));
+  rel_ = register_module("rel", mlp(5, hidden, 2 * hidden));
+}
+
+torch::Tensor RelativeAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
+                                             const torch::Tensor& rel, const torch::Tensor& mask) {
+  const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = rel.size(2);
+  const int64_t d = H / heads_;
+  const torch::Tensor q = q_(query).view({G, Q, 1, heads_, d});
+  const auto r = rel_->forward(rel).chunk(2, -1);  // [G, Q, K, H] each
+  torch::Tensor kb = k_(key), vb = v_(key);
+  if (key.dim() == 3) {
+    kb = kb.unsqueeze(1);
+    vb = vb.unsqueeze(1);
+  }
+  const torch::Tensor kk = (kb + r[0]).view({G, Q, K, heads_, d});
+  const torch::Tensor vv = (vb + r[1]).view({G, Q, K, heads_, d});
+  torch::Tensor scores = (q * kk).sum(-1) / std::sqrt(double(d));  // [G, Q, K, heads]
+  const torch::Tensor m = mask.unsqueeze(-1);
+  scores = scores.masked_fill(~m, -1e30);
+  const torch::Tensor attn = torch::softmax(scores, 2) * m.to(scores.dtype());
+  return out_((attn.unsqueeze(-1) * vv).sum(2).reshape({G, Q, H}));
+}
+
+MapEncoderImpl::MapEncoderImpl(int hidden) {
+  point_mlp_ = register_module("point_mlp", mlp(2, hidden, hidden));
+  speed_mlp_ = register_module("speed_mlp", mlp(1, hidden, hidden));
+  type_ = register_module("type", torch::nn::Embedding(kNumMapTypes, hidden));
+  route_ = register_module("route", torch::nn::Embedding(2, hidden));
+}
+
+torch::Tensor MapEncoderImpl::forward(const ModelInputs& in) {
+  // Short polygons repeat their last point, which leaves the max unchanged.
+  const torch::Tensor pts = point_mlp_->forward(in.map_points / 10.0);  // [B, P, K, H]
+  torch::Tensor poly = std::get<0>(pts.max(2));
+  poly = poly + type_(in.map_type) + route_(in.map_route) + speed_mlp_->forward((in.map_speed / 10.0).unsqueeze(-1));
+  return poly * in.map_valid.unsqueeze(-1).to(poly.dtype());
+}
+
+InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
+  temporal_ = register_module("temporal", RelativeAttention(o.hidden, o.heads));
+  map_ = register_module("map", RelativeAttention(o.hidden, o.heads));
+  agents_ = register_module("agents", RelativeAttention(o.hidden, o.heads));
+  n1_ = register_module("n1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})));
+  n2_ = register_module("n2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})));
+  n3_ = register_module("n3", torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})));
+  n4_ = register_module("n4", torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})));
+  nm_ = register_module("nm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})));
+  mlp_ = register_module("mlp", mlp(o.hidden, 4 * o.hidden, o.hidden));
+}
+
+torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h,
+                                            const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask,
+                                            const torch::Tensor& map_index, const torch::Tensor& map_rel,
+                                            const torch::Tensor& map_mask, const torch::Tensor& agent_index,
+                                            const torch::Tensor& agent_rel, const torch::Tensor& agent_mask) {
+  const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
+  torch::Tensor x = h.reshape({B * N, T, H});
+  torch::Tensor y = n1_(x);
+  x = x + temporal_(y, y, temporal_rel, temporal_mask);
+  x = x.reshape({B, N * T, H});
+  y = n2_(x);
+  x = x + map_(y, gather_rows(nm_(map_h), map_index), map_rel, map_mask);
+  x = x.reshape({B, N, T, H}).permute({0, 2, 1, 3}).reshape({B * T, N, H});
+  y = n3_(x);
+  x = x + agents_(y, gather_rows(y, agent_index), agent_rel, agent_mask);
+  x = x.reshape({B, T, N, H}).permute({0, 2, 1, 3});
+  return x + mlp_->forward(n4_(x));
+}
+
+Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o) {
+  const auto B = in.agent_pose.size(0), N = in.agent_pose.size(1), T = in.agent_pose.size(2);
+  Neighbourhoods nb;
+  const torch::Tensor pose = in.agent_pose.reshape({B * N, T, 3});
+  const torch::Tensor valid = in.agent_valid.reshape({B * N, T});
+  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), pose.unsqueeze(1));
+  const torch::Tensor causal = torch::ones({T, T}, torch::dtype(torch::kBool)).tril();
+  nb.temporal_mask = causal.unsqueeze(0) & valid.unsqueeze(2) & valid.unsqueeze(1);
+  nearest(in.agent_pose.reshape({B, N * T, 3}), in.agent_valid.reshape({B, N * T}), in.map_pose, in.map_valid,
+          o.map_neighbours, o.map_radius, false, &nb.map_index, &nb.map_rel, &nb.map_mask);
+  const torch::Tensor step_pose = in.agent_pose.permute({0, 2, 1, 3}).reshape({B * T, N, 3});
+  const torch::Tensor step_valid = in.agent_valid.permute({0, 2, 1}).reshape({B * T, N});
+  nearest(step_pose, step_valid, step_pose, step_valid, o.agent_neighbours, o.agent_radius, true, &nb.agent_index,
+          &nb.agent_rel, &nb.agent_mask);
+  return nb;
+}
+
+InteractionBackboneImpl::InteractionBackboneImpl(const TokenModelOptions& o) {
+  blocks_ = register_module("blocks", torch::nn::ModuleList());
+  for (int i = 0; i < o.blocks; ++i) blocks_->push_back(InteractionBlock(o));
+}
+
+torch::Tensor InteractionBackboneImpl::forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb) {
+  for (const auto& block : *blocks_)
+    h = block->as<InteractionBlock>()->forward(h, map_h, nb.temporal_rel, nb.temporal_mask, nb.map_index, nb.map_rel,
+                                                nb.map_mask, nb.agent_index, nb.agent_rel, nb.agent_mask);
+  return h;
+}
+
+RoleEmbeddedDecoderImpl::RoleEmbeddedDecoderImpl(const TokenModelOptions& o) : use_roles_(o.role_embeddings) {
+  if (use_roles_) {
+    e_agent_ = register_module("e_agent", torch::nn::Embedding(kNumRoles, o.hidden));
+    e_dec_ = register_module("e_dec", torch::nn::Embedding(kNumRoles, o.hidden));
+    torch::NoGradGuard no_grad;
+    const int bg = static_cast<int>(Role::kBackground);
+    e_agent_->weight[bg].zero_();
+    e_dec_->weight[bg].zero_();
+  }
+  d_ = register_module("d", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({o.hidden})),
+                                                   torch::nn::Linear(o.hidden, o.hidden), torch::nn::ReLU()));
+  heads_ = register_module("heads", torch::nn::ModuleList());
+  for (int t = 0; t < kNumTokenTypes; ++t) heads_->push_back(torch::nn::Linear(o.hidden, o.vocab_size));
+}
+
+torch::Tensor RoleEmbeddedDecoderImpl::embed_agent(const torch::Tensor& h, const torch::Tensor& role) {
+  return use_roles_ ? h + e_agent_(role).unsqueeze(2) : h;
+}
+
+torch::Tensor RoleEmbeddedDecoderImpl::decode(const torch::Tensor& k, const torch::Tensor& role,
+                                              const torch::Tensor& type) {
+  const torch::Tensor l = d_->forward(use_roles_ ? k + e_dec_(role).unsqueeze(2) : k);
+  std::vector<torch::Tensor> per_type;
+  for (const auto& head : *heads_) per_type.push_back(head->as<torch::nn::Linear>()->forward(l));
+  const torch::Tensor all = torch::stack(per_type, 0);  // [3, B, N, T, V]
+  const auto V = all.size(-1);
+  const torch::Tensor idx = type.view({1, type.size(0), type.size(1), 1, 1}).expand({1, k.size(0), k.size(1), k.size(2), V});
+  return all.gather(0, idx).squeeze(0);
+}
+
+TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
+  TORCH_CHECK(o.hidden > 0 && o.heads > 0 && o.blocks > 0 && o.vocab_size > 0, "model sizes must be positive");
+  map_encoder_ = register_module("map_encoder", MapEncoder(o.hidden));
+  token_embedding_ = register_module("token_embedding", torch::nn::Embedding(kNumTokenTypes * (o.vocab_size + 1), o.hidden));
+  type_embedding_ = register_module("type_embedding", torch::nn::Embedding(kNumTokenTypes, o.hidden));
+  motion_mlp_ = register_module("motion_mlp", mlp(3, o.hidden, o.hidden));
+  backbone_ = register_module("backbone", InteractionBackbone(o));
+  decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));
+}
+
+torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
+  const auto T = in.agent_pose.size(2);
+  const torch::Tensor map_h = map_encoder_(in);
+  const Neighbourhoods nb = find_neighbourhoods(in, options_);
+  // Token ids per type: type * (V + 1) + token + 1, where 0 is "no token yet".
+  const torch::Tensor type = in.agent_type.unsqueeze(2);
+  const torch::Tensor ids = type * (options_.vocab_size + 1) + in.agent_token.clamp_min(-1) + 1;
+  const torch::Tensor motion = torch::stack(
+      {in.agent_speed / 10.0, (in.agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(in.agent_speed),
+       (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed)},
+      -1);
+  torch::Tensor h = token_embedding_(ids) + motion_mlp_->forward(motion) + type_embedding_(in.agent_type).unsqueeze(2);
+  (void)T;
+  h = decoder_->embed_agent(h, in.role);
+  h = backbone_(h, map_h, nb);
+  return decoder_->decode(h, in.role, in.agent_type);
+}
+
+}  // namespace awm

@@ -1,0 +1,174 @@
+// The shared network template of AWM (paper Eq. 1, App. B.1; DESIGN.md 4.5):
+// one architecture for the benign world model pi_pred and the nominal
+// planner, with separate parameters. MapEncoder embeds map polygons,
+// InteractionBackbone runs stacked blocks of causal temporal attention,
+// map->agent and agent<->agent attention with relative-pose encodings, and
+// RoleEmbeddedDecoder adds the role embeddings and projects to per-type
+// token logits.
+#pragma once
+
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/modulelist.h>
+#include <torch/nn/modules/container/sequential.h>
+#include <torch/nn/modules/embedding.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+#include <torch/nn/pimpl.h>
+
+#include "rollout/motion_tokens.h"
+
+namespace awm {
+
+/// Sizes of the template. Reference (Plan-R1): hidden 128, 8 heads, 6 blocks.
+struct TokenModelOptions {
+  int hidden = 128;
+  int heads = 8;
+  int blocks = 6;
+  int vocab_size = 1024;   ///< tokens per agent type
+  int map_neighbours = 16; ///< polygons each agent step attends to (nearest, within map_radius)
+  int agent_neighbours = 16;
+  double map_radius = 30.0;
+  double agent_radius = 60.0;
+  bool role_embeddings = true;
+};
+
+/// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps
+/// (0.5 s); map: [B, P] polygons of K points.
+struct ModelInputs {
+  torch::Tensor agent_pose;   ///< [B, N, T, 3] float: x, y, heading at each token step (global)
+  torch::Tensor agent_speed;  ///< [B, N, T] float, m/s
+  torch::Tensor agent_size;   ///< [B, N, 2] float: length, width
+  torch::Tensor agent_type;   ///< [B, N] int64: 0 vehicle, 1 pedestrian, 2 cyclist (padding: 0)
+  torch::Tensor agent_token;  ///< [B, N, T] int64: the token that ended at this step, -1 if none
+  torch::Tensor agent_valid;  ///< [B, N, T] bool
+  torch::Tensor role;         ///< [B, N] int64: 0 ego, 1 bg, 2 atk
+  torch::Tensor map_points;   ///< [B, P, K, 2] float: points in the polygon's own frame
+  torch::Tensor map_pose;     ///< [B, P, 3] float: polygon frame (first point, direction)
+  torch::Tensor map_type;     ///< [B, P] int64: 0 lane, 1 connector, 2 lane boundary, 3 crosswalk, 4 static object
+  torch::Tensor map_speed;    ///< [B, P] float: speed limit, m/s (0 if none)
+  torch::Tensor map_route;    ///< [B, P] int64: 1 on the ego route
+  torch::Tensor map_valid;    ///< [B, P] bool
+};
+
+constexpr int kNumMapTypes = 5;
+constexpr int kNumRoles = 3;
+
+/// Relative pose of element j in element i's frame: [..., 5] = (dx, dy,
+/// cos dtheta, sin dtheta, distance), lengths in units of 10 m, from poses
+/// [..., 3] (broadcast).
+torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j);
+
+/// Multi-head attention of Q queries over K keys per group whose keys and
+/// values carry a relative-pose encoding of each (query, key) pair:
+/// k_ij = W_k h_j + R_k(r_ij), v_ij = W_v h_j + R_v(r_ij).
+class RelativeAttentionImpl : public torch::nn::Module {
+ public:
+  RelativeAttentionImpl(int hidden, int heads);
+  /// query [G, Q, H], key [G, K, H] or per pair [G, Q, K, H], rel [G, Q, K, 5],
+  /// mask [G, Q, K] bool (true: attend) -> [G, Q, H]; rows without keys give 0.
+  torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& rel,
+                        const torch::Tensor& mask);
+
+ private:
+  int heads_;
+  torch::nn::Linear q_{nullptr}, k_{nullptr}, v_{nullptr}, out_{nullptr};
+  torch::nn::Sequential rel_{nullptr};
+};
+TORCH_MODULE(RelativeAttention);
+
+/// Polygon embeddings [B, P, H]: a point MLP max-pooled over valid points,
+/// plus type, speed-limit and route-membership embeddings.
+class MapEncoderImpl : public torch::nn::Module {
+ public:
+  explicit MapEncoderImpl(int hidden);
+  torch::Tensor forward(const ModelInputs& in);
+
+ private:
+  torch::nn::Sequential point_mlp_{nullptr}, speed_mlp_{nullptr};
+  torch::nn::Embedding type_{nullptr}, route_{nullptr};
+};
+TORCH_MODULE(MapEncoder);
+
+/// One interaction block: causal temporal self-attention over each agent's
+/// own steps, map->agent cross-attention over the nearest polygons within
+/// map_radius, agent<->agent attention over the nearest agents within
+/// agent_radius at the same step, each pre-norm with a residual, then an MLP.
+class InteractionBlockImpl : public torch::nn::Module {
+ public:
+  explicit InteractionBlockImpl(const TokenModelOptions& o);
+  /// h [B, N, T, H]; the neighbour tables come from InteractionBackbone.
+  torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const torch::Tensor& temporal_rel,
+                        const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
+                        const torch::Tensor& map_rel, const torch::Tensor& map_mask, const torch::Tensor& agent_index,
+                        const torch::Tensor& agent_rel, const torch::Tensor& agent_mask);
+
+ private:
+  RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
+  torch::nn::LayerNorm n1_{nullptr}, n2_{nullptr}, n3_{nullptr}, n4_{nullptr}, nm_{nullptr};
+  torch::nn::Sequential mlp_{nullptr};
+};
+TORCH_MODULE(InteractionBlock);
+
+/// Neighbour tables of one batch, computed once and shared by all blocks.
+struct Neighbourhoods {
+  torch::Tensor temporal_rel;   ///< [B*N, T, T, 5]
+  torch::Tensor temporal_mask;  ///< [B*N, T, T] causal and valid
+  torch::Tensor map_index;      ///< [B, N*T, Km] int64 polygon indices
+  torch::Tensor map_rel;        ///< [B, N*T, Km, 5]
+  torch::Tensor map_mask;       ///< [B, N*T, Km]
+  torch::Tensor agent_index;    ///< [B*T, N, Ka] int64 agent slots
+  torch::Tensor agent_rel;      ///< [B*T, N, Ka, 5]
+  torch::Tensor agent_mask;     ///< [B*T, N, Ka]
+};
+Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o);
+
+class InteractionBackboneImpl : public torch::nn::Module {
+ public:
+  explicit InteractionBackboneImpl(const TokenModelOptions& o);
+  /// h [B, N, T, H] agent-step features -> [B, N, T, H].
+  torch::Tensor forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb);
+
+ private:
+  torch::nn::ModuleList blocks_{nullptr};
+};
+TORCH_MODULE(InteractionBackbone);
+
+/// Role conditioning (paper App. B.1): h~ = h + E_agent(rho) before the
+/// interaction blocks, l = D(k + E_dec(rho)) before the per-type token
+/// projection. The bg rows start at zero, so an all-bg table reproduces the
+/// role-free model exactly.
+class RoleEmbeddedDecoderImpl : public torch::nn::Module {
+ public:
+  explicit RoleEmbeddedDecoderImpl(const TokenModelOptions& o);
+  torch::Tensor embed_agent(const torch::Tensor& h, const torch::Tensor& role);  ///< [B, N, T, H]
+  /// k [B, N, T, H], role [B, N], type [B, N] -> logits [B, N, T, V] over
+  /// each slot's own type vocabulary.
+  torch::Tensor decode(const torch::Tensor& k, const torch::Tensor& role, const torch::Tensor& type);
+
+ private:
+  bool use_roles_;
+  torch::nn::Embedding e_agent_{nullptr}, e_dec_{nullptr};
+  torch::nn::Sequential d_{nullptr};
+  torch::nn::ModuleList heads_{nullptr};
+};
+TORCH_MODULE(RoleEmbeddedDecoder);
+
+/// Next-token predictor over all agent steps in one causal pass: logits
+/// [B, N, T, V] where step t predicts the token from t to t + 1.
+class TokenModelImpl : public torch::nn::Module {
+ public:
+  explicit TokenModelImpl(const TokenModelOptions& o);
+  torch::Tensor forward(const ModelInputs& in);
+  const TokenModelOptions& options() const { return options_; }
+
+ private:
+  TokenModelOptions options_;
+  MapEncoder map_encoder_{nullptr};
+  torch::nn::Embedding token_embedding_{nullptr}, type_embedding_{nullptr};
+  torch::nn::Sequential motion_mlp_{nullptr};
+  InteractionBackbone backbone_{nullptr};
+  RoleEmbeddedDecoder decoder_{nullptr};
+};
+TORCH_MODULE(TokenModel);
+
+}  // namespace awm

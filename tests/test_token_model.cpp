@@ -1,0 +1,173 @@
+#include <gtest/gtest.h>
+
+#include <torch/nn/functional/loss.h>
+#include <torch/optim/adamw.h>
+
+#include "models/model_inputs.h"
+#include "models/token_model.h"
+#include "rollout/scenario_generator.h"
+#include "rollout/token_rollout.h"
+
+namespace awm {
+namespace {
+
+TokenModelOptions tiny_options() {
+  TokenModelOptions o;
+  o.hidden = 32;
+  o.heads = 4;
+  o.blocks = 2;
+  o.vocab_size = 64;
+  return o;
+}
+
+struct Fixture {
+  std::vector<Scene> scenes;
+  TokenVocabulary vocab;
+  TokenBatch batch;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture x;
+    GeneratorConfig cfg;
+    cfg.num_train = 3;
+    cfg.seed = 5;
+    cfg.threads = 2;
+    x.scenes = generate_split(cfg, Split::kTrain);
+    KDisksOptions k;
+    k.vocab_size = 64;
+    SegmentSampler sampler(k);
+    for (const Scene& s : x.scenes) sampler.add(s);
+    x.vocab = build_vocabulary(sampler.segments(), k);
+    InputOptions io;
+    io.max_agents = 8;
+    io.max_polygons = 64;
+    x.batch = make_token_batch({&x.scenes[0], &x.scenes[1]}, x.vocab, io);
+    return x;
+  }();
+  return f;
+}
+
+ModelInputs clone(const ModelInputs& in) {
+  ModelInputs o = in;
+  for (torch::Tensor* t : {&o.agent_pose, &o.agent_speed, &o.agent_size, &o.agent_type, &o.agent_token, &o.agent_valid,
+                           &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
+    *t = t->clone();
+  return o;
+}
+
+TEST(TokenModel, ShapesAndInputLayout) {
+  const TokenBatch& b = fixture().batch;
+  const int64_t B = 2, N = b.inputs.agent_pose.size(1), T = 40;
+  EXPECT_EQ(b.inputs.agent_pose.sizes(), (std::vector<int64_t>{B, N, T, 3}));
+  EXPECT_EQ(b.target.sizes(), (std::vector<int64_t>{B, N, T}));
+  EXPECT_EQ(b.inputs.map_points.sizes(), (std::vector<int64_t>{B, 64, kPolygonPoints, 2}));
+  // The token fed at step t is the target of step t - 1.
+  EXPECT_TRUE(b.inputs.agent_token.narrow(2, 1, T - 1).equal(b.target.narrow(2, 0, T - 1)));
+  EXPECT_EQ(b.inputs.role[0][0].item<int64_t>(), int64_t(Role::kEgo));
+  EXPECT_EQ(b.inputs.role[0][1].item<int64_t>(), int64_t(Role::kBackground));
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  const torch::Tensor logits = model->forward(b.inputs);
+  EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{B, N, T, 64}));
+  EXPECT_TRUE(torch::isfinite(logits).all().item<bool>());
+}
+
+TEST(TokenModel, PaddedAgentsAndPolygonsChangeNothing) {
+  const TokenBatch& b = fixture().batch;
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor ref = model->forward(b.inputs);
+  // Append a padding slot full of junk (not valid) and a junk invalid polygon.
+  ModelInputs in = clone(b.inputs);
+  auto pad = [](const torch::Tensor& t, int dim, double value) {
+    std::vector<int64_t> shape = t.sizes().vec();
+    shape[dim] = 1;
+    return torch::cat({t, torch::full(shape, value, t.options())}, dim);
+  };
+  in.agent_pose = pad(in.agent_pose, 1, 3.0);
+  in.agent_speed = pad(in.agent_speed, 1, 7.0);
+  in.agent_size = pad(in.agent_size, 1, 2.0);
+  in.agent_type = pad(in.agent_type, 1, 1);
+  in.agent_token = pad(in.agent_token, 1, 5);
+  in.agent_valid = pad(in.agent_valid, 1, 0);
+  in.role = pad(in.role, 1, 2);
+  in.map_points = pad(in.map_points, 1, 1.0);
+  in.map_pose = pad(in.map_pose, 1, 0.5);
+  in.map_type = pad(in.map_type, 1, 2);
+  in.map_speed = pad(in.map_speed, 1, 9.0);
+  in.map_route = pad(in.map_route, 1, 1);
+  in.map_valid = pad(in.map_valid, 1, 0);
+  const torch::Tensor out = model->forward(in).narrow(1, 0, ref.size(1));
+  const torch::Tensor valid = b.inputs.agent_valid.unsqueeze(-1).expand_as(ref);
+  EXPECT_LT((out - ref).abs().masked_select(valid).max().item<float>(), 1e-5);
+}
+
+TEST(TokenModel, AllBackgroundRolesGiveTheRoleFreeLogits) {
+  const TokenBatch& b = fixture().batch;
+  torch::manual_seed(0);
+  TokenModel with_roles(tiny_options());
+  TokenModelOptions plain_options = tiny_options();
+  plain_options.role_embeddings = false;
+  TokenModel plain(plain_options);
+  {
+    torch::NoGradGuard no_grad;
+    const auto source = with_roles->named_parameters();
+    for (auto& p : plain->named_parameters()) p.value().copy_(source[p.key()]);
+  }
+  ModelInputs in = clone(b.inputs);
+  in.role.fill_(int64_t(Role::kBackground));
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(with_roles->forward(in).equal(plain->forward(in)));
+  // And the roles do matter once they differ from bg.
+  in.role.fill_(int64_t(Role::kAttacker));
+  {
+    torch::NoGradGuard g;
+    for (auto& p : with_roles->named_parameters())
+      if (p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos) p.value().normal_();
+  }
+  EXPECT_FALSE(with_roles->forward(in).equal(plain->forward(in)));
+}
+
+TEST(TokenModel, AFutureTokenCannotChangeAnEarlierLogit) {
+  const TokenBatch& b = fixture().batch;
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor ref = model->forward(b.inputs);
+  const int64_t t0 = 20;
+  ModelInputs in = clone(b.inputs);
+  // Change everything of every agent from step t0 on.
+  in.agent_token.narrow(2, t0, in.agent_token.size(2) - t0).fill_(3);
+  in.agent_pose.narrow(2, t0, in.agent_pose.size(2) - t0).add_(2.5);
+  in.agent_speed.narrow(2, t0, in.agent_speed.size(2) - t0).add_(4.0);
+  const torch::Tensor out = model->forward(in);
+  EXPECT_LT((out.narrow(2, 0, t0) - ref.narrow(2, 0, t0)).abs().max().item<float>(), 1e-5);
+  EXPECT_GT((out.narrow(2, t0, 1) - ref.narrow(2, t0, 1)).abs().max().item<float>(), 1e-3);
+}
+
+TEST(TokenModel, LossDecreasesOnATinyFixedBatch) {
+  const TokenBatch& b = fixture().batch;
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  torch::optim::AdamW opt(model->parameters(), torch::optim::AdamWOptions(3e-3));
+  const torch::Tensor target = b.target.reshape({-1});
+  double first = 0.0, last = 0.0;
+  for (int step = 0; step < 30; ++step) {
+    const torch::Tensor logits = model->forward(b.inputs).reshape({target.size(0), -1});
+    const torch::Tensor loss = torch::nn::functional::cross_entropy(
+        logits, target, torch::nn::functional::CrossEntropyFuncOptions().ignore_index(-1));
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    if (step == 0) first = loss.item<double>();
+    last = loss.item<double>();
+  }
+  EXPECT_LT(last, 0.7 * first);
+}
+
+}  // namespace
+}  // namespace awm
