@@ -533,6 +533,19 @@ void Composer::compose_type() {
         add_lead(rng_.uniform(15.0, 40.0), ego_v_ * rng_.uniform(0.8, 1.0), 4.6, 1.9,
                  AgentType::kVehicle, stop_time, 1e9, stop_decel);
       }
+      // Urban streets: now and then someone crosses mid-block ahead, timed to
+      // meet the ego a few seconds in (cautious walkers wait for a gap).
+      if (lim <= 14.0 && type_ != T::kHighLateralAcceleration && rng_.bernoulli(0.3)) {
+        const double v = std::max(ego_v_, 3.0);
+        const double meet = v * v / 6.0 + rng_.uniform(8.0, 20.0);
+        const double trigger = meet + v * 1.6;
+        const double s_ref = 150.0 + trigger + v * 2.5 + rng_.uniform(0.0, 15.0);
+        const int n_bwd = static_cast<int>(main_.bwd.size());
+        Vec2 a = main_.reference.pose_at(s_ref, -(n * kLaneWidth + 2.0)).position();
+        Vec2 c = main_.reference.pose_at(s_ref, n_bwd * kLaneWidth + 2.0).position();
+        if (rng_.bernoulli(0.5)) std::swap(a, c);
+        add_crossing(a, c, trigger, 2.0, rng_.bernoulli(0.5), false, rng_.uniform(1.1, 1.7));
+      }
       if (kerb_parking) {
         const bool double_parked = rng_.bernoulli(0.5);
         double ahead = rng_.uniform(30.0, 70.0);
