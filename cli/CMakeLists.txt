@@ -14,6 +14,7 @@ add_executable(awm
   dataset_command.cpp
   eval_command.cpp
   generate_command.cpp
+  pretrain_command.cpp
   select_hard_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})

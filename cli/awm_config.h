@@ -3,6 +3,7 @@
 
 #include <string>
 
+#include "planner/pretrain.h"
 #include "rollout/motion_tokens.h"
 #include "rollout/scenario_generator.h"
 
@@ -66,6 +67,8 @@ struct AwmConfig {
   TokenizerConfig tokens;
   EvalConfig eval;
   SelectHardConfig select_hard;
+  ModelConfig model;
+  PretrainConfig pretrain;
 
   template <class V>
   void visit(V& v) {
@@ -74,6 +77,8 @@ struct AwmConfig {
     v("tokens", tokens, "motion-token vocabulary (awm tokenize)");
     v("eval", eval, "closed-loop evaluation (awm eval)");
     v("select_hard", select_hard, "test14-hard selection from test14-hard-pool (awm select-hard)");
+    v("model", model, "token-model sizes shared by the world model and the planner");
+    v("pretrain", pretrain, "next-token pretraining (awm pretrain)");
   }
 };
 

@@ -16,6 +16,9 @@ int run_tokenize(const AwmConfig& cfg);
 int run_eval(const AwmConfig& cfg);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
+/// `awm pretrain [--resume]`: next-token pretraining of the world model or
+/// the planner; checkpoints to <run>/checkpoint.pt.
+int run_pretrain(const AwmConfig& cfg, bool resume);
 /// `awm dataset info FILE`.
 int run_dataset_info(const std::string& path);
 /// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.

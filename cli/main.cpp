@@ -54,6 +54,12 @@ int main(int argc, char** argv) {
   CLI::App* select_cmd = app.add_subcommand("select-hard", "select test14-hard: the pool scenarios PDM-Closed scores worst on");
   add_config_options(select_cmd, &select_args);
 
+  ConfigArgs pretrain_args;
+  bool resume = false;
+  CLI::App* pretrain_cmd = app.add_subcommand("pretrain", "next-token pretraining of the world model or the planner");
+  add_config_options(pretrain_cmd, &pretrain_args);
+  pretrain_cmd->add_flag("--resume", resume, "continue the run from <run>/checkpoint.pt");
+
   CLI::App* dataset_cmd = app.add_subcommand("dataset", "inspect scenario datasets");
   dataset_cmd->require_subcommand(1);
   std::string info_path;
@@ -81,6 +87,7 @@ int main(int argc, char** argv) {
     if (*tokenize_cmd) return awm::run_tokenize(awm::load_config(tokenize_args.file, tokenize_args.overrides));
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
     if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
+    if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
     if (*info_cmd) return awm::run_dataset_info(info_path);
     if (*bench_cmd) return awm::run_bench(awm::load_config(bench_args.file, bench_args.overrides), bench_scenes);
   } catch (const std::exception& e) {

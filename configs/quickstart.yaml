@@ -12,3 +12,17 @@ generate:
   interplan_per_template: 10
 tokens:
   vocab_size: 256
+model:
+  hidden: 64
+  heads: 4
+  blocks: 2
+  max_agents: 24
+  max_polygons: 128
+pretrain:
+  steps: 240
+  batch_scenes: 4
+  lr: 2.0e-3
+  warmup_steps: 20
+  val_every: 60
+  val_scenes: 32
+  checkpoint_every: 60

@@ -12,3 +12,16 @@ generate:
 tokens:
   vocab_size: 128
   max_samples: 20000
+model:
+  hidden: 32
+  heads: 4
+  blocks: 1
+  max_agents: 8
+  max_polygons: 64
+pretrain:
+  steps: 4
+  batch_scenes: 2
+  warmup_steps: 2
+  val_every: 2
+  val_scenes: 4
+  checkpoint_every: 2

@@ -2,9 +2,12 @@
 # tensors it reads. The only folder besides losses/ that includes torch.
 awm_add_library(awm_models
   SOURCES
+    checkpoint.cpp
     model_inputs.cpp
+    threads.cpp
     token_model.cpp
   DEPS
     awm_rollout
-    "${TORCH_LIBRARIES}")
+    "${TORCH_LIBRARIES}"
+    ${CMAKE_DL_LIBS})
 target_include_directories(awm_models SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

@@ -113,14 +113,15 @@ InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
 }
 
 torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h,
-                                            const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask,
+                                            const torch::Tensor& temporal_index, const torch::Tensor& temporal_rel,
+                                            const torch::Tensor& temporal_mask,
                                             const torch::Tensor& map_index, const torch::Tensor& map_rel,
                                             const torch::Tensor& map_mask, const torch::Tensor& agent_index,
                                             const torch::Tensor& agent_rel, const torch::Tensor& agent_mask) {
   const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
-  x = x + temporal_(y, y, temporal_rel, temporal_mask);
+  x = x + temporal_(y, gather_rows(y, temporal_index), temporal_rel, temporal_mask);
   x = x.reshape({B, N * T, H});
   y = n2_(x);
   x = x + map_(y, gather_rows(nm_(map_h), map_index), map_rel, map_mask);
@@ -136,9 +137,15 @@ Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOption
   Neighbourhoods nb;
   const torch::Tensor pose = in.agent_pose.reshape({B * N, T, 3});
   const torch::Tensor valid = in.agent_valid.reshape({B * N, T});
-  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), pose.unsqueeze(1));
-  const torch::Tensor causal = torch::ones({T, T}, torch::dtype(torch::kBool)).tril();
-  nb.temporal_mask = causal.unsqueeze(0) & valid.unsqueeze(2) & valid.unsqueeze(1);
+  const int64_t W = std::min<int64_t>(o.temporal_window, T);
+  const torch::Tensor steps = torch::arange(T, torch::kInt64).unsqueeze(1) - torch::arange(W, torch::kInt64).unsqueeze(0);
+  const torch::Tensor inside = steps >= 0;  // [T, W]
+  nb.temporal_index = steps.clamp_min(0).unsqueeze(0).expand({B * N, T, W}).contiguous();
+  const torch::Tensor key_pose = pose.gather(1, nb.temporal_index.reshape({B * N, T * W, 1}).expand({B * N, T * W, 3}))
+                                     .reshape({B * N, T, W, 3});
+  const torch::Tensor key_valid = valid.gather(1, nb.temporal_index.reshape({B * N, T * W})).reshape({B * N, T, W});
+  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), key_pose);
+  nb.temporal_mask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2);
   nearest(in.agent_pose.reshape({B, N * T, 3}), in.agent_valid.reshape({B, N * T}), in.map_pose, in.map_valid,
           o.map_neighbours, o.map_radius, false, &nb.map_index, &nb.map_rel, &nb.map_mask);
   const torch::Tensor step_pose = in.agent_pose.permute({0, 2, 1, 3}).reshape({B * T, N, 3});
@@ -155,7 +162,8 @@ InteractionBackboneImpl::InteractionBackboneImpl(const TokenModelOptions& o) {
 
 torch::Tensor InteractionBackboneImpl::forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb) {
   for (const auto& block : *blocks_)
-    h = block->as<InteractionBlock>()->forward(h, map_h, nb.temporal_rel, nb.temporal_mask, nb.map_index, nb.map_rel,
+    h = block->as<InteractionBlock>()->forward(h, map_h, nb.temporal_index, nb.temporal_rel, nb.temporal_mask,
+                                                nb.map_index, nb.map_rel,
                                                 nb.map_mask, nb.agent_index, nb.agent_rel, nb.agent_mask);
   return h;
 }

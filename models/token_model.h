@@ -27,6 +27,7 @@ struct TokenModelOptions {
   int vocab_size = 1024;   ///< tokens per agent type
   int map_neighbours = 16; ///< polygons each agent step attends to (nearest, within map_radius)
   int agent_neighbours = 16;
+  int temporal_window = 8; ///< own past steps each step attends to (itself included)
   double map_radius = 30.0;
   double agent_radius = 60.0;
   bool role_embeddings = true;
@@ -97,8 +98,8 @@ class InteractionBlockImpl : public torch::nn::Module {
  public:
   explicit InteractionBlockImpl(const TokenModelOptions& o);
   /// h [B, N, T, H]; the neighbour tables come from InteractionBackbone.
-  torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const torch::Tensor& temporal_rel,
-                        const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
+  torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const torch::Tensor& temporal_index,
+                        const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
                         const torch::Tensor& map_rel, const torch::Tensor& map_mask, const torch::Tensor& agent_index,
                         const torch::Tensor& agent_rel, const torch::Tensor& agent_mask);
 
@@ -111,8 +112,9 @@ TORCH_MODULE(InteractionBlock);
 
 /// Neighbour tables of one batch, computed once and shared by all blocks.
 struct Neighbourhoods {
-  torch::Tensor temporal_rel;   ///< [B*N, T, T, 5]
-  torch::Tensor temporal_mask;  ///< [B*N, T, T] causal and valid
+  torch::Tensor temporal_index; ///< [B*N, T, W] int64: steps t, t - 1, ..., t - W + 1 (clamped)
+  torch::Tensor temporal_rel;   ///< [B*N, T, W, 5]
+  torch::Tensor temporal_mask;  ///< [B*N, T, W] inside the window and valid
   torch::Tensor map_index;      ///< [B, N*T, Km] int64 polygon indices
   torch::Tensor map_rel;        ///< [B, N*T, Km, 5]
   torch::Tensor map_mask;       ///< [B, N*T, Km]

@@ -3,7 +3,9 @@
 awm_add_library(awm_planner
   SOURCES
     evaluation.cpp
+    pretrain.cpp
     route_path.cpp
     rule_planners.cpp
   DEPS
+    awm_models
     awm_rollout)

@@ -99,6 +99,22 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_TRUE(std::regex_search(hard.output, std::regex("scenes +14\n"))) << hard.output;
   EXPECT_TRUE(std::regex_search(hard.output, std::regex("\ntest14-hard +14 "))) << hard.output;
 
+  // Next-token pretraining of the world model: stopped after 2 of the 4
+  // steps, then resumed.
+  const std::string pt = smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs;
+  const Result pre = run("pretrain " + pt + " --set pretrain.steps=2");
+  ASSERT_EQ(pre.code, 0) << pre.output;
+  EXPECT_TRUE(fs::exists(run_dir / "checkpoint.pt"));
+  const Result more = run("pretrain " + pt + " --resume");
+  ASSERT_EQ(more.code, 0) << more.output;
+  EXPECT_NE(more.output.find("at step 2"), std::string::npos) << more.output;
+  EXPECT_NE(more.output.find("top-5"), std::string::npos) << more.output;
+  EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"val\""), std::string::npos);
+  const Result bad_model = run("pretrain " + pt + " --set model.heads=3");
+  EXPECT_NE(bad_model.code, 0);
+  EXPECT_NE(bad_model.output.find("model.hidden must be a positive multiple of model.heads"), std::string::npos)
+      << bad_model.output;
+
   // Same config, same seed: byte-identical files.
   const std::string out2 = (dir_ / "data2").string();
   ASSERT_EQ(run("generate " + smoke() + " --set generate.output_dir=" + out2 + " --set run.root=" + runs +

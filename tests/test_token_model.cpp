@@ -6,6 +6,7 @@
 #include "models/model_inputs.h"
 #include "models/token_model.h"
 #include "rollout/scenario_generator.h"
+#include "tests/test_support.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {
@@ -29,16 +30,8 @@ struct Fixture {
 const Fixture& fixture() {
   static const Fixture f = [] {
     Fixture x;
-    GeneratorConfig cfg;
-    cfg.num_train = 3;
-    cfg.seed = 5;
-    cfg.threads = 2;
-    x.scenes = generate_split(cfg, Split::kTrain);
-    KDisksOptions k;
-    k.vocab_size = 64;
-    SegmentSampler sampler(k);
-    for (const Scene& s : x.scenes) sampler.add(s);
-    x.vocab = build_vocabulary(sampler.segments(), k);
+    x.scenes = testing::generated_scenes(3, 5);
+    x.vocab = testing::fitted_vocabulary(x.scenes, 64);
     InputOptions io;
     io.max_agents = 8;
     io.max_polygons = 64;

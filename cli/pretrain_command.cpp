@@ -1,0 +1,41 @@
+#include "cli/commands.h"
+#include "rollout/config.h"
+#include "rollout/dataset.h"
+#include "rollout/progress.h"
+#include "rollout/run_directory.h"
+
+namespace awm {
+
+int run_pretrain(const AwmConfig& cfg, bool resume) {
+  const PretrainConfig& pc = cfg.pretrain;
+  if (pc.steps < 1) throw config::ConfigError("pretrain.steps must be >= 1, got " + std::to_string(pc.steps));
+  if (pc.batch_scenes < 1) throw config::ConfigError("pretrain.batch_scenes must be >= 1");
+  if (pc.val_every < 1 || pc.checkpoint_every < 1)
+    throw config::ConfigError("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
+  if (cfg.model.hidden < 1 || cfg.model.heads < 1 || cfg.model.blocks < 1 || cfg.model.hidden % cfg.model.heads != 0)
+    throw config::ConfigError("model.hidden must be a positive multiple of model.heads, and model.blocks >= 1");
+  const std::string train_file = data_file(cfg, "train", "");
+  const std::string val_file = data_file(cfg, "val14", "");
+  const std::string vocab_file = data_file(cfg, "tokens", cfg.tokens.output);
+  const TokenVocabulary vocab = load_vocabulary(vocab_file);
+  const DatasetReader train_reader(train_file), val_reader(val_file);
+  const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());
+  const std::vector<Scene> val = val_reader.read_range(0, val_reader.size());
+  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  Log::info("awm pretrain: {} model, {} steps of {} scenes from {} ({} scenes); hidden {}, {} heads, {} blocks",
+            pc.target, pc.steps, pc.batch_scenes, train_file, train.size(), cfg.model.hidden, cfg.model.heads,
+            cfg.model.blocks);
+  const PretrainResult r = run_pretraining(pc, cfg.model, vocab, train, val, run, resume);
+  Log::info("");
+  Log::info("{:<28} {:>10} {:>10}", "validation (val14)", "top-1", "top-5");
+  const char* names[] = {"vehicle", "pedestrian", "cyclist"};
+  for (int t = 0; t < 3; ++t)
+    if (r.validation.counted[t] > 0)
+      Log::info("{:<28} {:>10.3f} {:>10.3f}", names[t], r.validation.top1[t], r.validation.top5[t]);
+  Log::info("val loss {:.3f}, final train loss {:.3f}, {} steps in {:.1f}s", r.validation.loss, r.final_loss,
+            r.steps_done, r.seconds);
+  Log::info("checkpoint: {}", r.checkpoint);
+  return 0;
+}
+
+}  // namespace awm

@@ -1,0 +1,110 @@
+#include "models/checkpoint.h"
+
+#include <filesystem>
+
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
+
+namespace awm {
+
+namespace {
+
+std::string shape_of(const torch::Tensor& t) {
+  std::string s = "[";
+  for (int64_t i = 0; i < t.dim(); ++i) s += (i ? ", " : "") + std::to_string(t.size(i));
+  return s + "]";
+}
+
+const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
+    {"hidden", &TokenModelOptions::hidden},
+    {"heads", &TokenModelOptions::heads},
+    {"blocks", &TokenModelOptions::blocks},
+    {"vocab_size", &TokenModelOptions::vocab_size},
+    {"map_neighbours", &TokenModelOptions::map_neighbours},
+    {"agent_neighbours", &TokenModelOptions::agent_neighbours},
+    {"temporal_window", &TokenModelOptions::temporal_window},
+};
+
+torch::serialize::InputArchive open(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw CheckpointError("checkpoint '" + path + "' does not exist");
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path);
+  } catch (const std::exception& e) {
+    throw CheckpointError("checkpoint '" + path + "' is not readable: " + std::string(e.what()).substr(0, 200));
+  }
+  return archive;
+}
+
+}  // namespace
+
+void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step) {
+  torch::serialize::OutputArchive archive;
+  const TokenModelOptions& o = model->options();
+  for (const auto& [name, member] : kIntOptions) archive.write(std::string("meta/") + name, torch::tensor(int64_t(o.*member)));
+  archive.write("meta/map_radius", torch::tensor(o.map_radius, torch::kFloat64));
+  archive.write("meta/agent_radius", torch::tensor(o.agent_radius, torch::kFloat64));
+  archive.write("meta/role_embeddings", torch::tensor(int64_t(o.role_embeddings)));
+  archive.write("meta/step", torch::tensor(step));
+  for (const auto& p : model->named_parameters()) archive.write("param/" + p.key(), p.value().detach());
+  for (const auto& b : model->named_buffers()) archive.write("buffer/" + b.key(), b.value(), /*is_buffer=*/true);
+  if (optimizer) {
+    torch::serialize::OutputArchive opt;
+    optimizer->save(opt);
+    archive.write("optimizer", opt);
+  }
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path().empty()
+                                          ? std::filesystem::path(".")
+                                          : std::filesystem::path(path).parent_path());
+  const std::string tmp = path + ".tmp";
+  archive.save_to(tmp);
+  std::filesystem::rename(tmp, path);
+}
+
+TokenModelOptions read_checkpoint_options(const std::string& path) {
+  torch::serialize::InputArchive archive = open(path);
+  TokenModelOptions o;
+  torch::Tensor t;
+  for (const auto& [name, member] : kIntOptions) {
+    if (!archive.try_read(std::string("meta/") + name, t))
+      throw CheckpointError("checkpoint '" + path + "' has no 'meta/" + name + "': not an awm token-model checkpoint");
+    o.*member = static_cast<int>(t.item<int64_t>());
+  }
+  if (archive.try_read("meta/map_radius", t)) o.map_radius = t.item<double>();
+  if (archive.try_read("meta/agent_radius", t)) o.agent_radius = t.item<double>();
+  if (archive.try_read("meta/role_embeddings", t)) o.role_embeddings = t.item<int64_t>() != 0;
+  return o;
+}
+
+int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer) {
+  torch::serialize::InputArchive archive = open(path);
+  std::string problems;
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> copies;
+  for (const auto& p : model->named_parameters()) {
+    torch::Tensor stored;
+    if (!archive.try_read("param/" + p.key(), stored)) {
+      problems += "\n  " + p.key() + ": missing from the checkpoint";
+      continue;
+    }
+    if (stored.sizes() != p.value().sizes()) {
+      problems += "\n  " + p.key() + ": checkpoint " + shape_of(stored) + ", model " + shape_of(p.value());
+      continue;
+    }
+    copies.push_back({p.value(), stored});
+  }
+  if (!problems.empty())
+    throw CheckpointError("checkpoint '" + path + "' does not fit this model (another size or vocabulary?):" + problems);
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& [dst, src] : copies) dst.copy_(src);
+  }
+  if (optimizer) {
+    torch::serialize::InputArchive opt;
+    if (!archive.try_read("optimizer", opt)) throw CheckpointError("checkpoint '" + path + "' has no optimiser state to resume");
+    optimizer->load(opt);
+  }
+  torch::Tensor step;
+  return archive.try_read("meta/step", step) ? step.item<int64_t>() : 0;
+}
+
+}  // namespace awm

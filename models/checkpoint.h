@@ -1,0 +1,32 @@
+// Checkpoints of a TokenModel: the architecture, every parameter by name
+// and, for training runs, the optimiser state and the step. Written
+// atomically; loading into a model of another architecture fails with a
+// message naming each parameter whose shape differs.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+#include <torch/optim/optimizer.h>
+
+#include "models/token_model.h"
+
+namespace awm {
+
+class CheckpointError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Writes `path` (via a temporary file and a rename). `optimizer` may be null.
+void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step);
+
+/// The architecture stored in a checkpoint.
+TokenModelOptions read_checkpoint_options(const std::string& path);
+
+/// Loads the parameters (and the optimiser state when `optimizer` is not
+/// null) into `model`; returns the stored step. Throws CheckpointError when
+/// the file is missing or unreadable, or when names or shapes differ.
+int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer = nullptr);
+
+}  // namespace awm

@@ -1,0 +1,127 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "models/checkpoint.h"
+#include "models/model_inputs.h"
+#include "planner/pretrain.h"
+#include "rollout/run_directory.h"
+#include "rollout/scenario_generator.h"
+#include "tests/test_support.h"
+
+namespace awm {
+namespace {
+
+struct Data {
+  std::vector<Scene> train, val;
+  TokenVocabulary vocab;
+};
+
+const Data& data() {
+  static const Data d = [] {
+    Data x;
+    x.train = testing::generated_scenes(4, 9);
+    x.val = testing::generated_scenes(1, 9, Split::kVal14);
+    x.val.resize(2);
+    x.vocab = testing::fitted_vocabulary(x.train, 32);
+    return x;
+  }();
+  return d;
+}
+
+ModelConfig tiny_model() {
+  ModelConfig m;
+  m.hidden = 16;
+  m.heads = 2;
+  m.blocks = 1;
+  m.max_agents = 6;
+  m.max_polygons = 32;
+  return m;
+}
+
+PretrainConfig short_run(int steps) {
+  PretrainConfig c;
+  c.steps = steps;
+  c.batch_scenes = 2;
+  c.warmup_steps = 1;
+  c.val_every = 100;
+  c.val_scenes = 2;
+  c.checkpoint_every = 2;
+  c.threads = 1;
+  return c;
+}
+
+std::string temp_root(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / ("awm_test_pretrain_" + name);
+  std::filesystem::remove_all(dir);
+  return dir.string();
+}
+
+TokenModelOptions options_of(const ModelConfig& m) {
+  TokenModelOptions o;
+  o.hidden = m.hidden;
+  o.heads = m.heads;
+  o.blocks = m.blocks;
+  o.vocab_size = 32;
+  return o;
+}
+
+TEST(Pretrain, ResumingGivesTheParametersOfAnUninterruptedRun) {
+  const Data& d = data();
+  const std::string root = temp_root("resume");
+  PretrainResult straight, resumed;
+  {
+    RunDirectory run(root, "straight", "");
+    straight = run_pretraining(short_run(4), tiny_model(), d.vocab, d.train, d.val, run, false);
+  }
+  {
+    RunDirectory run(root, "killed", "");
+    run_pretraining(short_run(2), tiny_model(), d.vocab, d.train, d.val, run, false);
+    resumed = run_pretraining(short_run(4), tiny_model(), d.vocab, d.train, d.val, run, true);
+  }
+  EXPECT_EQ(straight.steps_done, 4);
+  EXPECT_EQ(resumed.steps_done, 4);
+  TokenModel a(options_of(tiny_model())), b(options_of(tiny_model()));
+  EXPECT_EQ(load_checkpoint(straight.checkpoint, a), 4);
+  EXPECT_EQ(load_checkpoint(resumed.checkpoint, b), 4);
+  const auto pb = b->named_parameters();
+  for (const auto& p : a->named_parameters()) EXPECT_TRUE(p.value().equal(pb[p.key()])) << p.key();
+  EXPECT_DOUBLE_EQ(straight.final_loss, resumed.final_loss);
+  std::filesystem::remove_all(root);
+}
+
+TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
+  const Data& d = data();
+  InputOptions io;
+  io.max_agents = 6;
+  io.max_polygons = 32;
+  const TokenBatch batch = make_token_batch({&d.train[0]}, d.vocab, io);
+  const std::string path = temp_root("roundtrip") + "/model.pt";
+  torch::manual_seed(3);
+  TokenModel model(options_of(tiny_model()));
+  save_checkpoint(path, model, nullptr, 7);
+  EXPECT_EQ(read_checkpoint_options(path).hidden, 16);
+  torch::manual_seed(4);
+  TokenModel other(options_of(tiny_model()));
+  EXPECT_EQ(load_checkpoint(path, other), 7);
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(model->forward(batch.inputs).equal(other->forward(batch.inputs)));
+
+  TokenModelOptions bigger = options_of(tiny_model());
+  bigger.hidden = 32;
+  bigger.vocab_size = 64;
+  TokenModel wrong(bigger);
+  try {
+    load_checkpoint(path, wrong);
+    FAIL() << "loading a checkpoint of another size must fail";
+  } catch (const CheckpointError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find("decoder.heads.0.weight: checkpoint [32, 16], model [64, 32]"), std::string::npos) << msg;
+  }
+  EXPECT_THROW(load_checkpoint(path + ".missing", other), CheckpointError);
+  std::filesystem::remove_all(std::filesystem::path(path).parent_path());
+}
+
+}  // namespace
+}  // namespace awm
