@@ -37,7 +37,7 @@ ReactiveAgent make_reactive(const Scene& scene, const MapIndex& map, const Agent
   for (int t = start; t < scene.num_steps; ++t) {
     if (!a.valid[t]) continue;
     const Vec2 p(a.states[t].x, a.states[t].y);
-    if (pts.empty() || (p - pts.back()).norm() > 0.5) pts.push_back(p);
+    if (pts.empty() || (p - pts.back()).norm() > 2.0) pts.push_back(p);  // the lanes' spacing
     vmax = std::max(vmax, a.states[t].speed());
   }
   // Continue straight beyond the log so agents never run out of path.
