@@ -3,6 +3,7 @@
 awm_add_library(awm_models
   SOURCES
     checkpoint.cpp
+    learned_policy.cpp
     model_inputs.cpp
     threads.cpp
     token_model.cpp

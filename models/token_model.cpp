@@ -132,6 +132,25 @@ torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch:
   return x + mlp_->forward(n4_(x));
 }
 
+torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, const torch::Tensor& map_h,
+                                                 torch::Tensor* history, const torch::Tensor& temporal_rel,
+                                                 const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
+                                                 const torch::Tensor& map_rel, const torch::Tensor& map_mask,
+                                                 const torch::Tensor& agent_index, const torch::Tensor& agent_rel,
+                                                 const torch::Tensor& agent_mask) {
+  const auto B = h.size(0), N = h.size(1), H = h.size(2);
+  torch::Tensor x = h.reshape({B * N, 1, H});
+  torch::Tensor y = n1_(x);
+  *history = torch::cat({history->narrow(1, 1, history->size(1) - 1), y}, 1);
+  x = x + temporal_(y, history->unsqueeze(1), temporal_rel, temporal_mask);
+  x = x.reshape({B, N, H});
+  y = n2_(x);
+  x = x + map_(y, gather_rows(nm_(map_h), map_index), map_rel, map_mask);
+  y = n3_(x);
+  x = x + agents_(y, gather_rows(y, agent_index), agent_rel, agent_mask);
+  return x + mlp_->forward(n4_(x));
+}
+
 Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o) {
   const auto B = in.agent_pose.size(0), N = in.agent_pose.size(1), T = in.agent_pose.size(2);
   Neighbourhoods nb;
@@ -208,10 +227,7 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
   decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));
 }
 
-torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
-  const auto T = in.agent_pose.size(2);
-  const torch::Tensor map_h = map_encoder_(in);
-  const Neighbourhoods nb = find_neighbourhoods(in, options_);
+torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
   // Token ids per type: type * (V + 1) + token + 1, where 0 is "no token yet".
   const torch::Tensor type = in.agent_type.unsqueeze(2);
   const torch::Tensor ids = type * (options_.vocab_size + 1) + in.agent_token.clamp_min(-1) + 1;
@@ -219,11 +235,52 @@ torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
       {in.agent_speed / 10.0, (in.agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(in.agent_speed),
        (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed)},
       -1);
-  torch::Tensor h = token_embedding_(ids) + motion_mlp_->forward(motion) + type_embedding_(in.agent_type).unsqueeze(2);
-  (void)T;
-  h = decoder_->embed_agent(h, in.role);
-  h = backbone_(h, map_h, nb);
+  const torch::Tensor h =
+      token_embedding_(ids) + motion_mlp_->forward(motion) + type_embedding_(in.agent_type).unsqueeze(2);
+  return decoder_->embed_agent(h, in.role);
+}
+
+torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
+  const torch::Tensor map_h = map_encoder_(in);
+  const Neighbourhoods nb = find_neighbourhoods(in, options_);
+  const torch::Tensor h = backbone_(embed_steps(in), map_h, nb);
   return decoder_->decode(h, in.role, in.agent_type);
+}
+
+StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots) {
+  StepCache c;
+  c.map_h = map_encoder_(in);
+  c.map_pose = in.map_pose;
+  c.map_valid = in.map_valid;
+  const int64_t BN = in.map_pose.size(0) * num_slots, W = options_.temporal_window;
+  for (int64_t i = 0; i < backbone_->size(); ++i) c.history.push_back(torch::zeros({BN, W, options_.hidden}));
+  c.pose = torch::zeros({BN, W, 3});
+  c.valid = torch::zeros({BN, W}, torch::kBool);
+  return c;
+}
+
+torch::Tensor TokenModelImpl::step(const ModelInputs& in, StepCache* c) {
+  TORCH_CHECK(in.agent_pose.size(2) == 1, "TokenModel::step takes one step at a time, got T = ", in.agent_pose.size(2));
+  const auto B = in.agent_pose.size(0), N = in.agent_pose.size(1), W = c->pose.size(1);
+  const torch::Tensor pose = in.agent_pose.reshape({B * N, 1, 3});
+  const torch::Tensor valid = in.agent_valid.reshape({B * N, 1});
+  c->pose = torch::cat({c->pose.narrow(1, 1, W - 1), pose}, 1);
+  c->valid = torch::cat({c->valid.narrow(1, 1, W - 1), valid}, 1);
+  const torch::Tensor temporal_rel = relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1));  // [BN, 1, W, 5]
+  const torch::Tensor temporal_mask = (c->valid & valid).unsqueeze(1);
+  torch::Tensor map_index, map_rel, map_mask, agent_index, agent_rel, agent_mask;
+  const torch::Tensor now = in.agent_pose.reshape({B, N, 3});
+  const torch::Tensor alive = in.agent_valid.reshape({B, N});
+  nearest(now, alive, c->map_pose, c->map_valid, options_.map_neighbours, options_.map_radius, false, &map_index,
+          &map_rel, &map_mask);
+  nearest(now, alive, now, alive, options_.agent_neighbours, options_.agent_radius, true, &agent_index, &agent_rel,
+          &agent_mask);
+  torch::Tensor h = embed_steps(in).reshape({B, N, options_.hidden});
+  for (int64_t i = 0; i < backbone_->size(); ++i)
+    h = backbone_->block(i)->forward_step(h, c->map_h, &c->history[i], temporal_rel, temporal_mask, map_index, map_rel,
+                                          map_mask, agent_index, agent_rel, agent_mask);
+  ++c->steps;
+  return decoder_->decode(h.unsqueeze(2), in.role, in.agent_type).squeeze(2);
 }
 
 }  // namespace awm

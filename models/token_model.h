@@ -102,6 +102,14 @@ class InteractionBlockImpl : public torch::nn::Module {
                         const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
                         const torch::Tensor& map_rel, const torch::Tensor& map_mask, const torch::Tensor& agent_index,
                         const torch::Tensor& agent_rel, const torch::Tensor& agent_mask);
+  /// One new step h [B, N, H] against `history` [B*N, W, H], this block's
+  /// normalised inputs of the last W steps (oldest first), which it shifts
+  /// by one and appends to: the cache that keeps each step's cost constant.
+  torch::Tensor forward_step(const torch::Tensor& h, const torch::Tensor& map_h, torch::Tensor* history,
+                             const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask,
+                             const torch::Tensor& map_index, const torch::Tensor& map_rel, const torch::Tensor& map_mask,
+                             const torch::Tensor& agent_index, const torch::Tensor& agent_rel,
+                             const torch::Tensor& agent_mask);
 
  private:
   RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
@@ -129,6 +137,8 @@ class InteractionBackboneImpl : public torch::nn::Module {
   explicit InteractionBackboneImpl(const TokenModelOptions& o);
   /// h [B, N, T, H] agent-step features -> [B, N, T, H].
   torch::Tensor forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb);
+  int64_t size() const { return static_cast<int64_t>(blocks_->size()); }
+  InteractionBlock block(int64_t i) const { return InteractionBlock(blocks_->ptr<InteractionBlockImpl>(i)); }
 
  private:
   torch::nn::ModuleList blocks_{nullptr};
@@ -155,6 +165,18 @@ class RoleEmbeddedDecoderImpl : public torch::nn::Module {
 };
 TORCH_MODULE(RoleEmbeddedDecoder);
 
+/// Incremental-inference state over a batch (a KV cache for attention with
+/// relative poses): the encoded map and, per block, the normalised inputs
+/// of each slot's last W steps with their poses and validity.
+struct StepCache {
+  torch::Tensor map_h;                 ///< [B, P, H]
+  torch::Tensor map_pose, map_valid;   ///< [B, P, 3], [B, P]
+  std::vector<torch::Tensor> history;  ///< per block [B*N, W, H], oldest first
+  torch::Tensor pose;                  ///< [B*N, W, 3]
+  torch::Tensor valid;                 ///< [B*N, W]
+  int64_t steps = 0;
+};
+
 /// Next-token predictor over all agent steps in one causal pass: logits
 /// [B, N, T, V] where step t predicts the token from t to t + 1.
 class TokenModelImpl : public torch::nn::Module {
@@ -163,7 +185,15 @@ class TokenModelImpl : public torch::nn::Module {
   torch::Tensor forward(const ModelInputs& in);
   const TokenModelOptions& options() const { return options_; }
 
+  /// Starts incremental inference on the map half of `in` for B x N slots.
+  StepCache begin_steps(const ModelInputs& in, int64_t num_slots);
+  /// The next step of every slot: `in` holds the agent fields with T = 1
+  /// (map fields unused); returns logits [B, N, V], equal to forward() on
+  /// the whole history at that step.
+  torch::Tensor step(const ModelInputs& in, StepCache* cache);
+
  private:
+  torch::Tensor embed_steps(const ModelInputs& in);
   TokenModelOptions options_;
   MapEncoder map_encoder_{nullptr};
   torch::nn::Embedding token_embedding_{nullptr}, type_embedding_{nullptr};

@@ -3,6 +3,7 @@
 #include <torch/nn/functional/loss.h>
 #include <torch/optim/adamw.h>
 
+#include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "models/token_model.h"
 #include "rollout/scenario_generator.h"
@@ -160,6 +161,60 @@ TEST(TokenModel, LossDecreasesOnATinyFixedBatch) {
     last = loss.item<double>();
   }
   EXPECT_LT(last, 0.7 * first);
+}
+
+}  // namespace
+}  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
+  const TokenBatch& b = fixture().batch;
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor full = model->forward(b.inputs);  // [B, N, T, V]
+  const int64_t N = b.inputs.agent_pose.size(1), T = full.size(2);
+  StepCache cache = model->begin_steps(b.inputs, N);
+  double worst = 0.0;
+  for (int64_t t = 0; t < T; ++t) {
+    ModelInputs in = b.inputs;
+    in.agent_pose = b.inputs.agent_pose.narrow(2, t, 1);
+    in.agent_speed = b.inputs.agent_speed.narrow(2, t, 1);
+    in.agent_token = b.inputs.agent_token.narrow(2, t, 1);
+    in.agent_valid = b.inputs.agent_valid.narrow(2, t, 1);
+    const torch::Tensor logits = model->step(in, &cache);  // [B, N, V]
+    const torch::Tensor valid = in.agent_valid.squeeze(2).unsqueeze(-1).expand_as(logits);
+    worst = std::max(worst, (logits - full.select(2, t)).abs().masked_select(valid).max().item<double>());
+  }
+  EXPECT_LT(worst, 1e-4);
+}
+
+TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
+  const Fixture& f = fixture();
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  InputOptions io;
+  io.max_polygons = 64;
+  LearnedTokenPolicy policy(model, f.vocab, io);
+  const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 2);
+  const RolloutRecord a = rollout(batch, f.vocab, policy, policy, 8, 11);
+  const RolloutRecord again = rollout(batch, f.vocab, policy, policy, 8, 11);
+  EXPECT_EQ(a.tokens, again.tokens);
+  EXPECT_EQ(a.log_probs, again.log_probs);
+  // Every alive vehicle got a token of its vocabulary with a log-probability.
+  int sampled = 0;
+  for (size_t i = 0; i < a.tokens.size(); ++i)
+    if (a.tokens[i] >= 0) {
+      ++sampled;
+      EXPECT_LT(a.tokens[i], 64);
+      EXPECT_LE(a.log_probs[i], 0.f);
+    }
+  EXPECT_GT(sampled, 20);
+  // The two samples of a scene differ somewhere (sampling, not argmax).
+  EXPECT_NE(a.tokens, rollout(batch, f.vocab, policy, policy, 8, 12).tokens);
 }
 
 }  // namespace
