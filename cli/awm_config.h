@@ -23,6 +23,7 @@ struct RunConfig {
 /// `awm eval`: closed-loop evaluation of a planner on one split.
 struct EvalConfig {
   std::string planner = "pdm-closed";
+  std::string world_model;
   std::string split = "val14";
   std::string mode = "nr";
   std::string file;             ///< empty: <generate.output_dir>/<split>.h5
@@ -34,7 +35,8 @@ struct EvalConfig {
 
   template <class V>
   void visit(V& v) {
-    v.choice("planner", planner, {"log-replay", "idm", "pdm-closed"}, "planner to evaluate");
+    v("planner", planner, "planner to evaluate: log-replay, idm, pdm-closed, or ckpt:PATH (a pretrained token planner)");
+    v("world_model", world_model, "ckpt planners: world-model checkpoint that drives the other agents inside each plan (empty: constant velocity)");
     v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");
     v.choice("mode", mode, {"nr", "r", "host"},
              "non-ego agents: nr = log replay, r = reactive IDM, host = IDM token policy on the motion tokens");

@@ -1,9 +1,12 @@
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 
 #include "cli/commands.h"
 #include "planner/evaluation.h"
+#include "models/threads.h"
 #include "planner/rule_planners.h"
+#include "planner/token_planner.h"
 #include "rollout/config.h"
 #include "rollout/dataset.h"
 #include "rollout/progress.h"
@@ -47,7 +50,26 @@ int run_eval(const AwmConfig& cfg) {
   const std::string file = data_file(cfg, ec.split, ec.file);
   if (ec.max_scenes < 0) throw config::ConfigError("eval.max_scenes must be >= 0, got " + std::to_string(ec.max_scenes));
   if (ec.replan_interval < 1) throw config::ConfigError("eval.replan_interval must be >= 1");
-  make_rule_planner(ec.planner);  // fails early on a bad name
+  const bool learned = ec.planner.rfind("ckpt:", 0) == 0;
+  TokenVocabulary vocab;
+  PlannerResources resources;
+  if (learned) {
+    vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
+    resources.vocab = &vocab;
+    resources.world_model = ec.world_model;
+    resources.max_agents = cfg.model.max_agents;
+    resources.max_polygons = cfg.model.max_polygons;
+    configure_torch_threads(1);  // the scenarios run in parallel instead
+  }
+  try {
+    make_planner(ec.planner, resources);  // fails early on a bad name or checkpoint
+  } catch (const std::invalid_argument& e) {
+    throw config::ConfigError(std::string("eval.planner: ") + e.what());
+  }
+  // File-name form of the planner ("ckpt:runs/a/checkpoint.pt" -> "ckpt_runs_a_checkpoint_pt").
+  std::string label = ec.planner;
+  for (char& ch : label)
+    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
   const DatasetReader reader(file);
   const size_t n = ec.max_scenes > 0 ? std::min<size_t>(reader.size(), ec.max_scenes) : reader.size();
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
@@ -55,10 +77,9 @@ int run_eval(const AwmConfig& cfg) {
 
   ClosedLoopOptions options;
   options.mode = agent_mode_from_name(ec.mode);
-  TokenVocabulary vocab;
   if (options.mode == AgentMode::kPolicyHost) {
     const std::string tokens = data_file(cfg, "tokens", cfg.tokens.output);
-    vocab = load_vocabulary(tokens);
+    if (!learned) vocab = load_vocabulary(tokens);
     options.world_vocab = &vocab;
     Log::info("hosting an IDM token policy on {}", tokens);
   }
@@ -69,7 +90,8 @@ int run_eval(const AwmConfig& cfg) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<Scene> runs;
   const std::vector<ScenarioResult> results = evaluate_planner(
-      reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr);
+      reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr,
+      resources);
   bar.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -87,11 +109,11 @@ int run_eval(const AwmConfig& cfg) {
             s.making_progress, s.progress, s.ttc, s.speed_limit, s.comfort);
   const double sim_seconds = n * options.horizon_steps * 0.1;
   Log::info("{} scenarios in {} ({:.0f}x real time)", n, format_duration(seconds), sim_seconds / std::max(seconds, 1e-9));
-  const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + ec.planner + ".csv");
+  const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + label + ".csv");
   write_csv(csv, results);
   Log::info("per-scenario results: {}", csv);
   if (ec.save_runs) {
-    const std::string file = run.file("runs_" + ec.split + "_" + ec.mode + "_" + ec.planner + ".h5");
+    const std::string file = run.file("runs_" + ec.split + "_" + ec.mode + "_" + label + ".h5");
     write_dataset(file, runs);
     Log::info("closed-loop runs: {} (draw one with scripts/render.py {} --scene N --step K --out run.png)", file, file);
   }

@@ -3,6 +3,7 @@
 awm_add_library(awm_models
   SOURCES
     checkpoint.cpp
+    export.cpp
     learned_policy.cpp
     model_inputs.cpp
     threads.cpp
@@ -10,5 +11,6 @@ awm_add_library(awm_models
   DEPS
     awm_rollout
     "${TORCH_LIBRARIES}"
+    fmt::fmt
     ${CMAKE_DL_LIBS})
 target_include_directories(awm_models SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

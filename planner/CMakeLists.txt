@@ -6,6 +6,7 @@ awm_add_library(awm_planner
     pretrain.cpp
     route_path.cpp
     rule_planners.cpp
+    token_planner.cpp
   DEPS
     awm_models
     awm_rollout)

@@ -13,8 +13,9 @@ namespace awm {
 
 std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,
-                                             const std::function<void(long)>& progress, std::vector<Scene>* runs) {
-  make_rule_planner(planner);  // fails early on a bad name
+                                             const std::function<void(long)>& progress, std::vector<Scene>* runs,
+                                             const PlannerResources& resources) {
+  make_planner(planner, resources);  // fails early on a bad name or checkpoint
   count = std::min(count, reader.size());
   std::vector<ScenarioResult> results(count);
   if (runs) runs->assign(count, Scene{});
@@ -23,7 +24,7 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
   std::atomic<size_t> next{0}, done{0};
   const int workers = std::max(1, threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency()));
   auto work = [&](bool report) {
-    std::unique_ptr<Planner> p = make_rule_planner(planner);
+    std::unique_ptr<Planner> p = make_planner(planner, resources);
     // Policy-host mode: each worker hosts its own IDM token policy (they cache maps).
     ClosedLoopOptions local = options;
     std::unique_ptr<TokenPolicy> host;

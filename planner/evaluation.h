@@ -9,10 +9,11 @@
 #include "rollout/closed_loop.h"
 #include "rollout/dataset.h"
 #include "rollout/nuplan_metrics.h"
+#include "planner/token_planner.h"
 
 namespace awm {
 
-/// Evaluates `planner` (a make_rule_planner name) on scenes [0, count) of
+/// Evaluates `planner` (a make_planner name) on scenes [0, count) of
 /// `reader`. In policy-host mode without a world policy, every worker hosts
 /// an IdmTokenPolicy on options.world_vocab. `progress(done)` is called from the calling thread. Throws
 /// std::runtime_error naming the first failed scene.
@@ -22,7 +23,7 @@ namespace awm {
 std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress = {},
-                                             std::vector<Scene>* runs = nullptr);
+                                             std::vector<Scene>* runs = nullptr, const PlannerResources& resources = {});
 
 /// Indices of the `per_type` lowest-scoring scenarios of each scenario type
 /// (ties: lower index first), in ascending index order: how Test14-hard was

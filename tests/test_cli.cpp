@@ -88,7 +88,9 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_TRUE(std::regex_search(saved.output, std::regex("scenes +14\n"))) << saved.output;
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
   EXPECT_NE(bad.code, 0);
-  EXPECT_NE(bad.output.find("expected one of: log-replay, idm, pdm-closed"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("eval.planner: unknown planner 'pdm' (valid: log-replay, idm, pdm-closed, ckpt:PATH)"),
+            std::string::npos)
+      << bad.output;
 
   // test14-hard: the pool scenario PDM-Closed scores worst on, per type.
   const Result sel = run("select-hard " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +

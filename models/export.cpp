@@ -1,0 +1,216 @@
+#include "models/export.h"
+
+#include <filesystem>
+
+#include <fmt/format.h>
+
+namespace awm {
+
+namespace {
+
+std::string attr(const std::string& name) {
+  std::string s = "p_" + name;
+  for (char& c : s)
+    if (c == '.') c = '_';
+  return s;
+}
+std::string P(const std::string& name) { return "self." + attr(name); }
+// A TorchScript float literal.
+std::string real(double v) {
+  std::string s = fmt::format("{:.17g}", v);
+  if (s.find_first_of(".en") == std::string::npos) s += ".0";
+  return s;
+}
+std::string lin(const std::string& x, const std::string& m) {
+  return fmt::format("torch.linear({}, {}, {})", x, P(m + ".weight"), P(m + ".bias"));
+}
+// The models' two-layer MLP: Sequential(Linear, ReLU, Linear).
+std::string mlp2(const std::string& x, const std::string& m) {
+  return fmt::format("self.mlp2({}, {}, {}, {}, {})", x, P(m + ".0.weight"), P(m + ".0.bias"), P(m + ".2.weight"),
+                     P(m + ".2.bias"));
+}
+std::string ln(const std::string& x, const std::string& m, int hidden) {
+  return fmt::format("torch.layer_norm({}, [{}], {}, {}, 1e-05, False)", x, hidden, P(m + ".weight"), P(m + ".bias"));
+}
+std::string emb(const std::string& m, const std::string& idx) {
+  return fmt::format("torch.embedding({}, {}, -1, False, False)", P(m + ".weight"), idx);
+}
+std::string attn(const std::string& m, const std::string& q, const std::string& k, const std::string& rel,
+                 const std::string& mask) {
+  std::string args;
+  for (const char* l : {"q", "k", "v", "out"}) args += ", " + P(m + "." + l + ".weight") + ", " + P(m + "." + l + ".bias");
+  args += ", " + P(m + ".rel.0.weight") + ", " + P(m + ".rel.0.bias") + ", " + P(m + ".rel.2.weight") + ", " +
+          P(m + ".rel.2.bias");
+  return fmt::format("self.attn({}, {}, {}, {}{})", q, k, rel, mask, args);
+}
+
+const char* kHelpers = R"(
+def mlp2(self, x, w0, b0, w1, b1):
+    return torch.linear(torch.relu(torch.linear(x, w0, b0)), w1, b1)
+
+def relpose(self, pi, pj):
+    dx = pj.select(-1, 0) - pi.select(-1, 0)
+    dy = pj.select(-1, 1) - pi.select(-1, 1)
+    c = torch.cos(pi.select(-1, 2))
+    s = torch.sin(pi.select(-1, 2))
+    dh = pj.select(-1, 2) - pi.select(-1, 2)
+    lx = (c * dx + s * dy) / 10.0
+    ly = (c * dy - s * dx) / 10.0
+    return torch.stack([lx, ly, torch.cos(dh), torch.sin(dh), torch.sqrt(lx * lx + ly * ly + 1e-12)], -1)
+
+def gather_rows(self, table, index):
+    G = table.size(0)
+    H = table.size(2)
+    Q = index.size(1)
+    Kn = index.size(2)
+    flat = index.reshape([G, Q * Kn, 1]).expand([G, Q * Kn, H])
+    return table.gather(1, flat).reshape([G, Q, Kn, H])
+
+def nearest(self, qp, qv, kp, kv, count: int, radius: float, exclude_self: bool):
+    G = qp.size(0)
+    Q = qp.size(1)
+    K = kp.size(1)
+    n = min(count, K)
+    d = torch.cdist(qp.narrow(-1, 0, 2).contiguous(), kp.narrow(-1, 0, 2).contiguous())
+    usable = kv.unsqueeze(1).expand([G, Q, K])
+    if exclude_self:
+        usable = usable & ~(torch.eye(Q) > 0.5).unsqueeze(0)
+    d = d.masked_fill(~usable, float('inf'))
+    dist, idx = d.topk(n, -1, False, True)
+    mask = (dist <= radius) & qv.unsqueeze(-1)
+    kp2 = kp.gather(1, idx.reshape([G, Q * n, 1]).expand([G, Q * n, 3])).reshape([G, Q, n, 3])
+    return idx, self.relpose(qp.unsqueeze(2), kp2), mask
+)";
+
+}  // namespace
+
+std::string torchscript_source(const TokenModelOptions& o) {
+  const int H = o.hidden;
+  std::string src = kHelpers;
+  src += fmt::format(R"(
+def attn(self, query, key, rel, mask, qw, qb, kw, kb, vw, vb, ow, ob, r0w, r0b, r1w, r1b):
+    G = query.size(0)
+    Q = query.size(1)
+    H = query.size(2)
+    K = rel.size(2)
+    d = H // {heads}
+    q = torch.linear(query, qw, qb).view([G, Q, 1, {heads}, d])
+    r = self.mlp2(rel, r0w, r0b, r1w, r1b).chunk(2, -1)
+    kb_ = torch.linear(key, kw, kb)
+    vb_ = torch.linear(key, vw, vb)
+    if key.dim() == 3:
+        kb_ = kb_.unsqueeze(1)
+        vb_ = vb_.unsqueeze(1)
+    kk = (kb_ + r[0]).view([G, Q, K, {heads}, d])
+    vv = (vb_ + r[1]).view([G, Q, K, {heads}, d])
+    scores = (q * kk).sum(-1) / (float(d) ** 0.5)
+    m = mask.unsqueeze(-1)
+    scores = scores.masked_fill(~m, -1e30)
+    a = torch.softmax(scores, 2) * m.to(scores.dtype)
+    return torch.linear((a.unsqueeze(-1) * vv).sum(2).reshape([G, Q, H]), ow, ob)
+)",
+                     fmt::arg("heads", o.heads));
+  for (int i = 0; i < o.blocks; ++i) {
+    const std::string b = fmt::format("backbone.blocks.{}", i);
+    src += fmt::format(R"(
+def block{i}(self, h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am):
+    B = h.size(0)
+    N = h.size(1)
+    T = h.size(2)
+    x = h.reshape([B * N, T, {H}])
+    y = {n1}
+    x = x + {temporal}
+    x = x.reshape([B, N * T, {H}])
+    y = {n2}
+    x = x + {map}
+    x = x.reshape([B, N, T, {H}]).permute([0, 2, 1, 3]).reshape([B * T, N, {H}])
+    y = {n3}
+    x = x + {agents}
+    x = x.reshape([B, T, N, {H}]).permute([0, 2, 1, 3])
+    return x + {mlp}
+)",
+                       fmt::arg("i", i), fmt::arg("H", H), fmt::arg("n1", ln("x", b + ".n1", H)),
+                       fmt::arg("temporal", attn(b + ".temporal", "y", "self.gather_rows(y, tindex)", "trel", "tmask")),
+                       fmt::arg("n2", ln("x", b + ".n2", H)),
+                       fmt::arg("map", attn(b + ".map", "y", "self.gather_rows(" + ln("map_h", b + ".nm", H) + ", mi)",
+                                            "mr", "mm")),
+                       fmt::arg("n3", ln("x", b + ".n3", H)),
+                       fmt::arg("agents", attn(b + ".agents", "y", "self.gather_rows(y, ai)", "ar", "am")),
+                       fmt::arg("mlp", mlp2(ln("x", b + ".n4", H), b + ".mlp")));
+  }
+  std::string blocks;
+  for (int i = 0; i < o.blocks; ++i)
+    blocks += fmt::format("    h = self.block{}(h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am)\n", i);
+  src += fmt::format(R"(
+def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
+    pts = {point_mlp}
+    poly = torch.max(pts, 2)[0]
+    poly = poly + {map_type} + {map_route} + {speed_mlp}
+    map_h = poly * map_valid.unsqueeze(-1).to(poly.dtype)
+    B = agent_pose.size(0)
+    N = agent_pose.size(1)
+    T = agent_pose.size(2)
+    pose = agent_pose.reshape([B * N, T, 3])
+    valid = agent_valid.reshape([B * N, T])
+    W = min({window}, T)
+    steps = torch.arange(T).unsqueeze(1) - torch.arange(W).unsqueeze(0)
+    inside = steps >= 0
+    tindex = steps.clamp_min(0).unsqueeze(0).expand([B * N, T, W]).contiguous()
+    key_pose = pose.gather(1, tindex.reshape([B * N, T * W, 1]).expand([B * N, T * W, 3])).reshape([B * N, T, W, 3])
+    key_valid = valid.gather(1, tindex.reshape([B * N, T * W])).reshape([B * N, T, W])
+    trel = self.relpose(pose.unsqueeze(2), key_pose)
+    tmask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2)
+    mi, mr, mm = self.nearest(agent_pose.reshape([B, N * T, 3]), agent_valid.reshape([B, N * T]), map_pose, map_valid, {km}, {rm}, False)
+    sp = agent_pose.permute([0, 2, 1, 3]).reshape([B * T, N, 3])
+    sv = agent_valid.permute([0, 2, 1]).reshape([B * T, N])
+    ai, ar, am = self.nearest(sp, sv, sp, sv, {ka}, {ra}, True)
+    ids = agent_type.unsqueeze(2) * {v1} + agent_token.clamp_min(-1) + 1
+    motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed)], -1)
+    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2)
+{role_in}{blocks}{role_out}    l = torch.relu({d1})
+    heads = torch.stack([{h0}, {h1}, {h2}], 0)
+    idx = agent_type.view([1, B, N, 1, 1]).expand([1, B, N, T, heads.size(-1)])
+    return heads.gather(0, idx).squeeze(0)
+)",
+                     fmt::arg("point_mlp", mlp2("map_points / 10.0", "map_encoder.point_mlp")),
+                     fmt::arg("map_type", emb("map_encoder.type", "map_type")),
+                     fmt::arg("map_route", emb("map_encoder.route", "map_route")),
+                     fmt::arg("speed_mlp", mlp2("(map_speed / 10.0).unsqueeze(-1)", "map_encoder.speed_mlp")),
+                     fmt::arg("window", o.temporal_window), fmt::arg("km", o.map_neighbours),
+                     fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),
+                     fmt::arg("ra", real(o.agent_radius)), fmt::arg("v1", o.vocab_size + 1),
+                     fmt::arg("token_emb", emb("token_embedding", "ids")),
+                     fmt::arg("motion_mlp", mlp2("motion", "motion_mlp")),
+                     fmt::arg("type_emb", emb("type_embedding", "agent_type")),
+                     fmt::arg("role_in", o.role_embeddings ? "    h = h + " + emb("decoder.e_agent", "role") + ".unsqueeze(2)\n" : ""),
+                     fmt::arg("blocks", blocks),
+                     fmt::arg("role_out", o.role_embeddings ? "    h = h + " + emb("decoder.e_dec", "role") + ".unsqueeze(2)\n" : ""),
+                     fmt::arg("d1", lin(ln("h", "decoder.d.0", H), "decoder.d.1")),
+                     fmt::arg("h0", lin("l", "decoder.heads.0")), fmt::arg("h1", lin("l", "decoder.heads.1")),
+                     fmt::arg("h2", lin("l", "decoder.heads.2")));
+  return src;
+}
+
+torch::jit::Module export_torchscript(TokenModel& model) {
+  torch::jit::Module m("AwmTokenModel");
+  for (const auto& p : model->named_parameters()) m.register_parameter(attr(p.key()), p.value().detach().clone(), false);
+  m.define(torchscript_source(model->options()));
+  m.eval();
+  return m;
+}
+
+void save_torchscript(TokenModel& model, const std::string& path) {
+  torch::jit::Module m = export_torchscript(model);
+  const std::string tmp = path + ".tmp";
+  m.save(tmp);
+  std::filesystem::rename(tmp, path);
+}
+
+torch::Tensor run_torchscript(torch::jit::Module& module, const ModelInputs& in) {
+  return module
+      .forward({in.agent_pose, in.agent_speed, in.agent_size, in.agent_type, in.agent_token, in.agent_valid, in.role,
+                in.map_points, in.map_pose, in.map_type, in.map_speed, in.map_route, in.map_valid})
+      .toTensor();
+}
+
+}  // namespace awm

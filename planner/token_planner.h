@@ -1,0 +1,43 @@
+// The learned planner in the closed loop (paper Sec. 2.1, App. B.4): every
+// replanning it rolls out 16 tokens (8 s) from the last token boundary, the
+// planner model driving the ego and a world policy the other agents, and
+// hands the ego's rolled-out states to the tracker.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "models/learned_policy.h"
+#include "rollout/closed_loop.h"
+
+namespace awm {
+
+class TokenPlanner : public Planner {
+ public:
+  /// `world` drives the other agents inside the plan (the benign world model,
+  /// or constant velocity when null). Both sample greedily.
+  TokenPlanner(TokenModel planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
+               InputOptions inputs, std::string name);
+  std::string name() const override { return name_; }
+  PlannedTrajectory plan(const PlannerInput& input) override;
+
+ private:
+  LearnedTokenPolicy policy_;
+  std::shared_ptr<TokenPolicy> world_;
+  const TokenVocabulary& vocab_;
+  std::string name_;
+};
+
+/// Where learned planners come from.
+struct PlannerResources {
+  const TokenVocabulary* vocab = nullptr;  ///< required for "ckpt:" planners
+  std::string world_model;                 ///< checkpoint of the world model inside plans; empty: constant velocity
+  int max_agents = 32, max_polygons = 256;
+};
+
+/// "log-replay", "idm", "pdm-closed", or "ckpt:PATH" (a TokenModel
+/// checkpoint of a planner). Throws std::invalid_argument on a bad name and
+/// CheckpointError on a bad checkpoint.
+std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& resources = {});
+
+}  // namespace awm

@@ -1,0 +1,97 @@
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include <unistd.h>
+
+#include "models/export.h"
+#include "models/model_inputs.h"
+#include "tests/test_support.h"
+
+namespace awm {
+namespace {
+
+struct Fixture {
+  std::vector<Scene> scenes;
+  TokenVocabulary vocab;
+  TokenBatch batch;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture x;
+    x.scenes = testing::generated_scenes(2, 13);
+    x.vocab = testing::fitted_vocabulary(x.scenes, 48);
+    InputOptions io;
+    io.max_agents = 8;
+    io.max_polygons = 48;
+    x.batch = make_token_batch({&x.scenes[0], &x.scenes[1]}, x.vocab, io);
+    return x;
+  }();
+  return f;
+}
+
+TokenModelOptions small(bool roles) {
+  TokenModelOptions o;
+  o.hidden = 32;
+  o.heads = 4;
+  o.blocks = 2;
+  o.vocab_size = 48;
+  o.role_embeddings = roles;
+  return o;
+}
+
+TEST(Export, TorchScriptGivesTheNativeLogits) {
+  for (bool roles : {true, false}) {
+    torch::manual_seed(1);
+    TokenModel model(small(roles));
+    model->eval();
+    torch::NoGradGuard no_grad;
+    {
+      // Non-zero role rows, so that the role path is exercised too.
+      for (auto& p : model->named_parameters())
+        if (p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos) p.value().normal_();
+    }
+    const ModelInputs& in = fixture().batch.inputs;
+    const torch::Tensor native = model->forward(in);
+    torch::jit::Module scripted = export_torchscript(model);
+    EXPECT_LT((run_torchscript(scripted, in) - native).abs().max().item<float>(), 1e-5) << "roles " << roles;
+    // Saved and loaded again.
+    const std::string path = (std::filesystem::temp_directory_path() / "awm_test_export.pt").string();
+    save_torchscript(model, path);
+    torch::jit::Module loaded = torch::jit::load(path);
+    EXPECT_LT((run_torchscript(loaded, in) - native).abs().max().item<float>(), 1e-5);
+    std::filesystem::remove(path);
+  }
+}
+
+TEST(Export, PythonLoadsTheModuleAndGetsTheSameLogits) {
+  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "Debian's python3-torch is not installed";
+  torch::manual_seed(2);
+  TokenModel model(small(true));
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const ModelInputs& in = fixture().batch.inputs;
+  const auto dir = std::filesystem::temp_directory_path() / ("awm_test_export_py_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  save_torchscript(model, (dir / "policy.pt").string());
+  torch::jit::Module parity("Parity");
+  const std::pair<const char*, const torch::Tensor*> fields[] = {
+      {"agent_pose", &in.agent_pose}, {"agent_speed", &in.agent_speed}, {"agent_size", &in.agent_size},
+      {"agent_type", &in.agent_type}, {"agent_token", &in.agent_token}, {"agent_valid", &in.agent_valid},
+      {"role", &in.role},             {"map_points", &in.map_points},   {"map_pose", &in.map_pose},
+      {"map_type", &in.map_type},     {"map_speed", &in.map_speed},     {"map_route", &in.map_route},
+      {"map_valid", &in.map_valid}};
+  for (const auto& [name, t] : fields) parity.register_buffer(name, *t);
+  parity.register_buffer("logits", model->forward(in));
+  parity.save((dir / "parity.pt").string());
+  const std::string cmd = "/usr/bin/python3 " + std::string(AWM_SOURCE_DIR) + "/scripts/check_torchscript.py " +
+                          (dir / "policy.pt").string() + " " + (dir / "parity.pt").string();
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace awm
