@@ -13,6 +13,7 @@ add_executable(awm
   bench_command.cpp
   dataset_command.cpp
   eval_command.cpp
+  export_command.cpp
   generate_command.cpp
   pretrain_command.cpp
   select_hard_command.cpp

@@ -5,7 +5,10 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
+#include "models/learned_policy.h"
+#include "models/threads.h"
 #include "planner/rule_planners.h"
+#include "rollout/scenario_generator.h"
 #include "rollout/closed_loop.h"
 #include "rollout/dataset.h"
 #include "rollout/progress.h"
@@ -128,7 +131,121 @@ double closed_loop_rate(const Scene& scene, const std::string& planner_name, Age
   return runs * o.horizon_steps * scene.dt / seconds_since(t0);
 }
 
+// fp32 GEMM rate of this machine through torch (OpenBLAS), FLOP/s.
+double sgemm_rate() {
+  const torch::Tensor a = torch::randn({1024, 1024}), b = torch::randn({1024, 1024});
+  torch::mm(a, b);
+  const auto t0 = std::chrono::steady_clock::now();
+  int reps = 0;
+  while (seconds_since(t0) < 1.0 || reps < 3) {
+    torch::mm(a, b);
+    ++reps;
+  }
+  return reps * 2.0 * 1024.0 * 1024.0 * 1024.0 / seconds_since(t0);
+}
+
+// Seconds of one incremental step at token step `t` (averaged over `reps`
+// fresh caches) for B scenes of N agents and P polygons.
+struct StepCosts {
+  double step2 = 0.0, step16 = 0.0, agent_tokens_per_second = 0.0;
+};
+StepCosts step_costs(const TokenModelOptions& o, int B, int N, int P) {
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(0);
+  TokenModel model(o);
+  model->eval();
+  ModelInputs in = allocate_inputs(B, N, 1, P);
+  in.map_points.uniform_(-10, 10);
+  in.map_pose.narrow(-1, 0, 2).uniform_(-60, 60);
+  in.map_valid.fill_(true);
+  in.agent_size.fill_(2.0);
+  in.agent_valid.fill_(true);
+  StepCosts c;
+  double total = 0.0;
+  int steps = 0;
+  for (int rep = 0; rep < 2; ++rep) {
+    StepCache cache = model->begin_steps(in, N);
+    for (int t = 0; t < 16; ++t) {
+      in.agent_pose.narrow(-1, 0, 2).uniform_(-50, 50);
+      in.agent_token.random_(0, o.vocab_size);
+      const auto t0 = std::chrono::steady_clock::now();
+      model->step(in, &cache);
+      const double s = seconds_since(t0);
+      if (rep == 1 && t == 1) c.step2 = s;
+      if (rep == 1 && t == 15) c.step16 = s;
+      if (rep == 1) {
+        total += s;
+        ++steps;
+      }
+    }
+  }
+  c.agent_tokens_per_second = double(B) * N * steps / total;
+  return c;
+}
+
+// One 16-token ego plan with the world model rolling out the other agents
+// (two models of options `o`), for `count` copies of `scene` batched.
+double plan_seconds(const TokenModelOptions& o, const Scene& scene, const TokenVocabulary& vocab, int count) {
+  torch::manual_seed(0);
+  InputOptions io;
+  io.max_polygons = 100;
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  LearnedTokenPolicy planner(TokenModel(o), vocab, io, greedy), world(TokenModel(o), vocab, io, greedy);
+  const std::vector<const Scene*> scenes(count, &scene);
+  const RolloutBatch batch = RolloutBatch::make(scenes, 1);
+  rollout(batch, vocab, planner, world, 16, 0);  // warm-up
+  const auto t0 = std::chrono::steady_clock::now();
+  rollout(batch, vocab, planner, world, 16, 0);
+  return seconds_since(t0);
+}
+
 }  // namespace
+
+int run_model_bench(const AwmConfig& cfg) {
+  configure_torch_threads(1);
+  Log::info("awm bench --models: one thread (torch and OpenBLAS)");
+  const double peak = sgemm_rate();
+  Log::info("fp32 GEMM (1024^3, torch::mm): {:.1f} GFLOP/s", peak / 1e9);
+  TokenModelOptions quick;
+  quick.hidden = cfg.model.hidden;
+  quick.heads = cfg.model.heads;
+  quick.blocks = cfg.model.blocks;
+  quick.vocab_size = cfg.tokens.vocab_size;
+  TokenModelOptions reference;  // Plan-R1: 128 / 8 / 6, vocab 1024
+  Log::info("");
+  Log::info("{:<44} {:>16} {:>10} {:>10} {:>12}", "incremental rollout, 16 scenes x 32 agents", "agent-tokens/s",
+            "step 2", "step 16", "16 / 2");
+  for (const auto& [name, o] : {std::pair<const char*, TokenModelOptions>{"config size", quick}, {"reference size", reference}}) {
+    const StepCosts c = step_costs(o, 16, 32, 128);
+    Log::info("{:<44} {:>16.0f} {:>9.1f}ms {:>9.1f}ms {:>12.2f}",
+              fmt::format("{} ({} / {} / {})", name, o.hidden, o.heads, o.blocks), c.agent_tokens_per_second,
+              1e3 * c.step2, 1e3 * c.step16, c.step16 / c.step2);
+  }
+  // A generated scene with about 30 agents.
+  GeneratorConfig g = cfg.generate;
+  g.num_train = 60;
+  g.threads = 1;
+  std::vector<Scene> scenes = generate_split(g, Split::kTrain);
+  const Scene* pick = &scenes[0];
+  for (const Scene& s : scenes)
+    if (std::abs(int(s.agents.size()) - 30) < std::abs(int(pick->agents.size()) - 30)) pick = &s;
+  Scene scene = *pick;
+  KDisksOptions k;
+  k.vocab_size = reference.vocab_size;
+  SegmentSampler sampler(k);
+  for (const Scene& s : scenes) sampler.add(s);
+  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), k);
+  Log::info("");
+  Log::info("planning latency at the reference size: one scene of {} agents, <= 100 polygons, 16-token ego plan",
+            scene.agents.size());
+  Log::info("with the world model rolling out the others (greedy, history fed), target <= 0.12 s");
+  const double one = plan_seconds(reference, scene, vocab, 1);
+  const double batched = plan_seconds(reference, scene, vocab, 16);
+  Log::info("{:<44} {:>10.3f} s", "1 scene", one);
+  Log::info("{:<44} {:>10.3f} s per scene ({:.2f} s for 16)", "16 scenes batched", batched / 16, batched);
+  return 0;
+}
 
 int run_bench(const AwmConfig& cfg, int num_scenes) {
   GeneratorConfig g = cfg.generate;

@@ -19,9 +19,14 @@ int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or
 /// the planner; checkpoints to <run>/checkpoint.pt.
 int run_pretrain(const AwmConfig& cfg, bool resume);
+/// `awm export --checkpoint C --out F`: the TorchScript module of a checkpoint.
+int run_export(const std::string& checkpoint, const std::string& out);
 /// `awm dataset info FILE`.
 int run_dataset_info(const std::string& path);
 /// `awm bench`: generation and dataset-read throughput on `num_scenes` scenes.
 int run_bench(const AwmConfig& cfg, int num_scenes);
+/// `awm bench --models`: GEMM peak, incremental rollout throughput and KV
+/// cache scaling, planning latency at the reference size.
+int run_model_bench(const AwmConfig& cfg);
 
 }  // namespace awm

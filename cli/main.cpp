@@ -60,6 +60,11 @@ int main(int argc, char** argv) {
   add_config_options(pretrain_cmd, &pretrain_args);
   pretrain_cmd->add_flag("--resume", resume, "continue the run from <run>/checkpoint.pt");
 
+  std::string export_checkpoint, export_out;
+  CLI::App* export_cmd = app.add_subcommand("export", "write a checkpoint as a TorchScript module");
+  export_cmd->add_option("--checkpoint", export_checkpoint, "token-model checkpoint (awm pretrain)")->required();
+  export_cmd->add_option("--out", export_out, "TorchScript file to write")->required();
+
   CLI::App* dataset_cmd = app.add_subcommand("dataset", "inspect scenario datasets");
   dataset_cmd->require_subcommand(1);
   std::string info_path;
@@ -70,6 +75,8 @@ int main(int argc, char** argv) {
   CLI::App* bench_cmd = app.add_subcommand("bench", "generation, dataset-read and token-transition throughput");
   add_config_options(bench_cmd, &bench_args);
   bench_cmd->add_option("--scenes", bench_scenes, "scenes to generate and read")->check(CLI::PositiveNumber);
+  bool bench_models = false;
+  bench_cmd->add_flag("--models", bench_models, "benchmark the token models instead (GEMM peak, rollout, planning latency)");
 
   CLI11_PARSE(app, argc, argv);
 
@@ -88,7 +95,9 @@ int main(int argc, char** argv) {
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
     if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
+    if (*export_cmd) return awm::run_export(export_checkpoint, export_out);
     if (*info_cmd) return awm::run_dataset_info(info_path);
+    if (*bench_cmd && bench_models) return awm::run_model_bench(awm::load_config(bench_args.file, bench_args.overrides));
     if (*bench_cmd) return awm::run_bench(awm::load_config(bench_args.file, bench_args.overrides), bench_scenes);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

@@ -32,8 +32,17 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
   for (int t = 0; t < 3; ++t)
     if (r.validation.counted[t] > 0)
       Log::info("{:<28} {:>10.3f} {:>10.3f}", names[t], r.validation.top1[t], r.validation.top5[t]);
-  Log::info("val loss {:.3f}, final train loss {:.3f}, {} steps in {:.1f}s", r.validation.loss, r.final_loss,
-            r.steps_done, r.seconds);
+  Log::info("val loss {:.3f}, {} steps in {:.1f}s", r.validation.loss, r.steps_done, r.seconds);
+  if (r.open_loop.vehicles > 0) {
+    Log::info("");
+    Log::info("{:<36} {:>9} {:>9} {:>11} {:>9}", "open loop, 8 s (val14 vehicles)", "minADE", "minFDE", "collision",
+              "off-road");
+    Log::info("{:<36} {:>9.2f} {:>9.2f} {:>11.3f} {:>9.3f}", "world model, 6 samples", r.open_loop.min_ade,
+              r.open_loop.min_fde, r.open_loop.collision_rate, r.open_loop.offroad_rate);
+    Log::info("{:<36} {:>9.2f} {:>9.2f} {:>11.3f} {:>9.3f}", "constant velocity", r.constant_velocity.min_ade,
+              r.constant_velocity.min_fde, r.constant_velocity.collision_rate, r.constant_velocity.offroad_rate);
+    Log::info("({} vehicles moving at the history end)", r.open_loop.vehicles);
+  }
   Log::info("checkpoint: {}", r.checkpoint);
   return 0;
 }

@@ -25,4 +25,5 @@ pretrain:
   warmup_steps: 20
   val_every: 60
   val_scenes: 32
+  open_loop_scenes: 8
   checkpoint_every: 60

@@ -24,4 +24,5 @@ pretrain:
   warmup_steps: 2
   val_every: 2
   val_scenes: 4
+  open_loop_scenes: 2
   checkpoint_every: 2

@@ -10,6 +10,7 @@
 #include <torch/optim/adamw.h>
 
 #include "models/checkpoint.h"
+#include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "models/threads.h"
 #include "rollout/progress.h"
@@ -172,6 +173,19 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   bar.finish();
   if (result.validation.counted[0] + result.validation.counted[1] + result.validation.counted[2] == 0 && !val_batches.empty())
     report(step);
+  if (!planner && c.open_loop_scenes > 0 && !val.empty()) {
+    std::vector<const Scene*> scenes;
+    for (size_t i = 0; i < std::min<size_t>(val.size(), c.open_loop_scenes); ++i) scenes.push_back(&val[i]);
+    LearnedTokenPolicy world(model, vocab, io);
+    result.open_loop = evaluate_open_loop(world, vocab, scenes, 6, c.seed);
+    ConstantVelocityTokenPolicy cv(vocab);
+    result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
+    model->train();
+    for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
+                                  {"constant_velocity", result.constant_velocity}})
+      run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
+                             {"offroad_rate", f.offroad_rate}, {"vehicles", double(f.vehicles)}});
+  }
   result.steps_done = step;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   result.checkpoint = checkpoint;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "rollout/open_loop.h"
 #include "rollout/scene.h"
 
 namespace awm {
@@ -58,6 +59,7 @@ struct PretrainConfig {
   double label_smoothing = 0.1;
   int val_every = 200;
   int val_scenes = 32;
+  int open_loop_scenes = 16;
   int checkpoint_every = 200;
   int threads = 0;
   uint64_t seed = 1;
@@ -76,6 +78,7 @@ struct PretrainConfig {
     v("label_smoothing", label_smoothing, "cross-entropy label smoothing");
     v("val_every", val_every, "steps between validations (and at the end)");
     v("val_scenes", val_scenes, "val14 scenes used for validation");
+    v("open_loop_scenes", open_loop_scenes, "world model: val14 scenes of the final open-loop rollouts (6 samples each)");
     v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
     v("threads", threads, "torch intra-op threads; 0 = one per core");
     v("seed", seed, "seed of the initialisation and of the batch order");
@@ -93,6 +96,9 @@ struct PretrainResult {
   int steps_done = 0;
   double final_loss = 0.0;
   PretrainValidation validation;
+  /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
+  /// constant velocity on the same scenes.
+  OpenLoopFigures open_loop, constant_velocity;
   double seconds = 0.0;
   std::string checkpoint;
 };

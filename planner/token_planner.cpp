@@ -39,8 +39,20 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
   const int skip = in.now - t0;
   Scene view = in.world;
   view.history_steps = t0;
-  const RolloutBatch batch = RolloutBatch::make({&view}, 1);
   const int tokens = kPlanTokens + (skip > 0 ? 1 : 0);
+  // Near the end of the log the plan reaches past it: extend the arrays
+  // (nothing valid there, lights holding their last state).
+  const int needed = t0 + tokens * kStepsPerToken + 1;
+  if (view.num_steps < needed) {
+    for (Agent& a : view.agents) {
+      a.states.resize(needed, a.states.back());
+      a.valid.resize(needed, 0);
+    }
+    for (TrafficLight& l : view.traffic_lights)
+      if (!l.status.empty()) l.status.resize(needed, l.status.back());
+    view.num_steps = needed;
+  }
+  const RolloutBatch batch = RolloutBatch::make({&view}, 1);
   const RolloutRecord r = rollout(batch, vocab_, policy_, *world_, tokens, view.seed);
   PlannedTrajectory out;
   out.dt = in.world.dt;

@@ -11,6 +11,7 @@ awm_add_library(awm_rollout
     map_index.cpp
     motion_tokens.cpp
     nuplan_metrics.cpp
+    open_loop.cpp
     progress.cpp
     run_directory.cpp
     scenario_checks.cpp
