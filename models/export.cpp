@@ -35,13 +35,13 @@ std::string ln(const std::string& x, const std::string& m, int hidden) {
 std::string emb(const std::string& m, const std::string& idx) {
   return fmt::format("torch.embedding({}, {}, -1, False, False)", P(m + ".weight"), idx);
 }
-std::string attn(const std::string& m, const std::string& q, const std::string& k, const std::string& rel,
-                 const std::string& mask) {
+std::string attn(const std::string& m, const std::string& q, const std::string& k, const std::string& index,
+                 const std::string& rel, const std::string& mask) {
   std::string args;
   for (const char* l : {"q", "k", "v", "out"}) args += ", " + P(m + "." + l + ".weight") + ", " + P(m + "." + l + ".bias");
   args += ", " + P(m + ".rel.0.weight") + ", " + P(m + ".rel.0.bias") + ", " + P(m + ".rel.2.weight") + ", " +
           P(m + ".rel.2.bias");
-  return fmt::format("self.attn({}, {}, {}, {}{})", q, k, rel, mask, args);
+  return fmt::format("self.attn({}, {}, {}, {}, {}{})", q, k, index, rel, mask, args);
 }
 
 const char* kHelpers = R"(
@@ -88,7 +88,7 @@ std::string torchscript_source(const TokenModelOptions& o) {
   const int H = o.hidden;
   std::string src = kHelpers;
   src += fmt::format(R"(
-def attn(self, query, key, rel, mask, qw, qb, kw, kb, vw, vb, ow, ob, r0w, r0b, r1w, r1b):
+def attn(self, query, key, index, rel, mask, qw, qb, kw, kb, vw, vb, ow, ob, r0w, r0b, r1w, r1b):
     G = query.size(0)
     Q = query.size(1)
     H = query.size(2)
@@ -96,13 +96,8 @@ def attn(self, query, key, rel, mask, qw, qb, kw, kb, vw, vb, ow, ob, r0w, r0b, 
     d = H // {heads}
     q = torch.linear(query, qw, qb).view([G, Q, 1, {heads}, d])
     r = self.mlp2(rel, r0w, r0b, r1w, r1b).chunk(2, -1)
-    kb_ = torch.linear(key, kw, kb)
-    vb_ = torch.linear(key, vw, vb)
-    if key.dim() == 3:
-        kb_ = kb_.unsqueeze(1)
-        vb_ = vb_.unsqueeze(1)
-    kk = (kb_ + r[0]).view([G, Q, K, {heads}, d])
-    vv = (vb_ + r[1]).view([G, Q, K, {heads}, d])
+    kk = (self.gather_rows(torch.linear(key, kw, kb), index) + r[0]).view([G, Q, K, {heads}, d])
+    vv = (self.gather_rows(torch.linear(key, vw, vb), index) + r[1]).view([G, Q, K, {heads}, d])
     scores = (q * kk).sum(-1) / (float(d) ** 0.5)
     m = mask.unsqueeze(-1)
     scores = scores.masked_fill(~m, -1e30)
@@ -130,12 +125,11 @@ def block{i}(self, h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am):
     return x + {mlp}
 )",
                        fmt::arg("i", i), fmt::arg("H", H), fmt::arg("n1", ln("x", b + ".n1", H)),
-                       fmt::arg("temporal", attn(b + ".temporal", "y", "self.gather_rows(y, tindex)", "trel", "tmask")),
+                       fmt::arg("temporal", attn(b + ".temporal", "y", "y", "tindex", "trel", "tmask")),
                        fmt::arg("n2", ln("x", b + ".n2", H)),
-                       fmt::arg("map", attn(b + ".map", "y", "self.gather_rows(" + ln("map_h", b + ".nm", H) + ", mi)",
-                                            "mr", "mm")),
+                       fmt::arg("map", attn(b + ".map", "y", ln("map_h", b + ".nm", H), "mi", "mr", "mm")),
                        fmt::arg("n3", ln("x", b + ".n3", H)),
-                       fmt::arg("agents", attn(b + ".agents", "y", "self.gather_rows(y, ai)", "ar", "am")),
+                       fmt::arg("agents", attn(b + ".agents", "y", "y", "ai", "ar", "am")),
                        fmt::arg("mlp", mlp2(ln("x", b + ".n4", H), b + ".mlp")));
   }
   std::string blocks;

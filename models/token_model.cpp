@@ -66,18 +66,15 @@ RelativeAttentionImpl::RelativeAttentionImpl(int hidden, int heads) : heads_(hea
 }
 
 torch::Tensor RelativeAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
-                                             const torch::Tensor& rel, const torch::Tensor& mask) {
+                                             const torch::Tensor& index, const torch::Tensor& rel,
+                                             const torch::Tensor& mask) {
   const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = rel.size(2);
   const int64_t d = H / heads_;
   const torch::Tensor q = q_(query).view({G, Q, 1, heads_, d});
   const auto r = rel_->forward(rel).chunk(2, -1);  // [G, Q, K, H] each
-  torch::Tensor kb = k_(key), vb = v_(key);
-  if (key.dim() == 3) {
-    kb = kb.unsqueeze(1);
-    vb = vb.unsqueeze(1);
-  }
-  const torch::Tensor kk = (kb + r[0]).view({G, Q, K, heads_, d});
-  const torch::Tensor vv = (vb + r[1]).view({G, Q, K, heads_, d});
+  // Keys are projected once each, then picked per query.
+  const torch::Tensor kk = (gather_rows(k_(key), index) + r[0]).view({G, Q, K, heads_, d});
+  const torch::Tensor vv = (gather_rows(v_(key), index) + r[1]).view({G, Q, K, heads_, d});
   torch::Tensor scores = (q * kk).sum(-1) / std::sqrt(double(d));  // [G, Q, K, heads]
   const torch::Tensor m = mask.unsqueeze(-1);
   scores = scores.masked_fill(~m, -1e30);
@@ -121,13 +118,13 @@ torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch:
   const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
-  x = x + temporal_(y, gather_rows(y, temporal_index), temporal_rel, temporal_mask);
+  x = x + temporal_(y, y, temporal_index, temporal_rel, temporal_mask);
   x = x.reshape({B, N * T, H});
   y = n2_(x);
-  x = x + map_(y, gather_rows(nm_(map_h), map_index), map_rel, map_mask);
+  x = x + map_(y, nm_(map_h), map_index, map_rel, map_mask);
   x = x.reshape({B, N, T, H}).permute({0, 2, 1, 3}).reshape({B * T, N, H});
   y = n3_(x);
-  x = x + agents_(y, gather_rows(y, agent_index), agent_rel, agent_mask);
+  x = x + agents_(y, y, agent_index, agent_rel, agent_mask);
   x = x.reshape({B, T, N, H}).permute({0, 2, 1, 3});
   return x + mlp_->forward(n4_(x));
 }
@@ -142,12 +139,14 @@ torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, const t
   torch::Tensor x = h.reshape({B * N, 1, H});
   torch::Tensor y = n1_(x);
   *history = torch::cat({history->narrow(1, 1, history->size(1) - 1), y}, 1);
-  x = x + temporal_(y, history->unsqueeze(1), temporal_rel, temporal_mask);
+  const auto W = history->size(1);
+  x = x + temporal_(y, *history, torch::arange(W, torch::kInt64).view({1, 1, W}).expand({B * N, 1, W}), temporal_rel,
+                    temporal_mask);
   x = x.reshape({B, N, H});
   y = n2_(x);
-  x = x + map_(y, gather_rows(nm_(map_h), map_index), map_rel, map_mask);
+  x = x + map_(y, nm_(map_h), map_index, map_rel, map_mask);
   y = n3_(x);
-  x = x + agents_(y, gather_rows(y, agent_index), agent_rel, agent_mask);
+  x = x + agents_(y, y, agent_index, agent_rel, agent_mask);
   return x + mlp_->forward(n4_(x));
 }
 

@@ -65,10 +65,11 @@ torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::T
 class RelativeAttentionImpl : public torch::nn::Module {
  public:
   RelativeAttentionImpl(int hidden, int heads);
-  /// query [G, Q, H], key [G, K, H] or per pair [G, Q, K, H], rel [G, Q, K, 5],
-  /// mask [G, Q, K] bool (true: attend) -> [G, Q, H]; rows without keys give 0.
-  torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& rel,
-                        const torch::Tensor& mask);
+  /// query [G, Q, H], keys [G, K, H] of which query q attends to
+  /// index[g, q, :] ([G, Q, Kn] int64), rel [G, Q, Kn, 5], mask [G, Q, Kn]
+  /// bool (true: attend) -> [G, Q, H]; rows without keys give 0.
+  torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& index,
+                        const torch::Tensor& rel, const torch::Tensor& mask);
 
  private:
   int heads_;
