@@ -2,7 +2,7 @@
 """Evaluates several planner checkpoints in the closed loop and tabulates them.
 
     eval_checkpoints.py CKPT [CKPT ...] [--config @quickstart] [--split val14]
-                        [--mode nr] [--max-scenes N] [--world-model CKPT]
+                        [--mode nr] [--max-scenes N] [--world-model CKPT] [--replan-interval 5]
                         [--baselines idm,pdm-closed] [--awm build/cli/awm]
                         [--out table.csv]
 
@@ -26,8 +26,10 @@ def evaluate(args, planner, index):
     cmd = [args.awm, "eval", "--config", args.config, "--set", f"eval.planner={planner}",
            "--set", f"eval.split={args.split}", "--set", f"eval.mode={args.mode}",
            "--set", f"run.name={run_name}", "--set", f"eval.max_scenes={args.max_scenes}"]
-    if args.world_model and planner.startswith("ckpt:"):
-        cmd += ["--set", f"eval.world_model={args.world_model}"]
+    if planner.startswith("ckpt:"):
+        cmd += ["--set", f"eval.replan_interval={args.replan_interval}"]
+        if args.world_model:
+            cmd += ["--set", f"eval.world_model={args.world_model}"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
@@ -51,6 +53,7 @@ def main():
     ap.add_argument("--mode", default="nr")
     ap.add_argument("--max-scenes", type=int, default=0)
     ap.add_argument("--world-model", default="")
+    ap.add_argument("--replan-interval", type=int, default=5, help="steps between plans of the checkpoints (rule planners: 1)")
     ap.add_argument("--baselines", default="")
     ap.add_argument("--awm", default=os.path.join("build", "cli", "awm"))
     ap.add_argument("--runs", default="runs", help="run.root of the config")
