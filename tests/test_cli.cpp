@@ -112,6 +112,19 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(more.output.find("at step 2"), std::string::npos) << more.output;
   EXPECT_NE(more.output.find("top-5"), std::string::npos) << more.output;
   EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"val\""), std::string::npos);
+  // Export the checkpoint and drive the closed loop with it as a planner.
+  const Result exp = run("export --checkpoint " + (run_dir / "checkpoint.pt").string() + " --out " +
+                         (dir_ / "policy.pt").string());
+  ASSERT_EQ(exp.code, 0) << exp.output;
+  EXPECT_TRUE(fs::exists(dir_ / "policy.pt"));
+  const Result learned = run("eval " + pt + " --set eval.planner=ckpt:" + (run_dir / "checkpoint.pt").string() +
+                             " --set eval.world_model=" + (run_dir / "checkpoint.pt").string() +
+                             " --set eval.replan_interval=5 --set eval.max_scenes=2 --set eval.split=test14-random");
+  ASSERT_EQ(learned.code, 0) << learned.output;
+  EXPECT_NE(learned.output.find("2 scenarios in"), std::string::npos) << learned.output;
+  const Result missing = run("eval " + pt + " --set eval.planner=ckpt:" + (dir_ / "nothing.pt").string());
+  EXPECT_NE(missing.code, 0);
+  EXPECT_NE(missing.output.find("nothing.pt' does not exist"), std::string::npos) << missing.output;
   const Result bad_model = run("pretrain " + pt + " --set model.heads=3");
   EXPECT_NE(bad_model.code, 0);
   EXPECT_NE(bad_model.output.find("model.hidden must be a positive multiple of model.heads"), std::string::npos)
