@@ -35,8 +35,10 @@ struct EvalConfig {
 
   template <class V>
   void visit(V& v) {
-    v("planner", planner, "planner to evaluate: log-replay, idm, pdm-closed, or ckpt:PATH (a pretrained token planner)");
-    v("world_model", world_model, "ckpt planners: world-model checkpoint that drives the other agents inside each plan (empty: constant velocity)");
+    v("planner", planner,
+      "planner to evaluate: log-replay, idm, pdm-closed, ckpt:PATH (a pretrained token planner) or ts:PATH (its TorchScript export)");
+    v("world_model", world_model,
+      "learned planners: world model that drives the other agents inside each plan, a checkpoint (or ts:PATH); empty: constant velocity");
     v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");
     v.choice("mode", mode, {"nr", "r", "host"},
              "non-ego agents: nr = log replay, r = reactive IDM, host = IDM token policy on the motion tokens");

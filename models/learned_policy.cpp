@@ -2,15 +2,15 @@
 
 #include <torch/types.h>
 
+#include "models/export.h"
+
 namespace awm {
 
-LearnedTokenPolicy::LearnedTokenPolicy(TokenModel model, const TokenVocabulary& vocab, InputOptions inputs,
-                                       SamplingOptions sampling)
-    : model_(std::move(model)), vocab_(vocab), inputs_(inputs), sampling_(sampling) {
-  model_->eval();
-}
+namespace {
 
-ModelInputs LearnedTokenPolicy::step_inputs(const RolloutState& s) const {
+// Agent fields of the T = 1 inputs of every slot at a token step: from the
+// rollout state, or from the tokenized logs at token step t.
+ModelInputs state_step(const RolloutState& s) {
   const RolloutBatch& rb = *s.batch;
   ModelInputs in = allocate_inputs(rb.B, rb.N, 1, 0);
   auto pose = in.agent_pose.accessor<float, 4>();
@@ -30,8 +30,9 @@ ModelInputs LearnedTokenPolicy::step_inputs(const RolloutState& s) const {
         size[b][n][1] = agents[n].width;
       }
       const int ty = token_type_index(s.type[slot]);
-      if (!s.alive[slot] || ty < 0) continue;
+      if (ty < 0) continue;
       type[b][n] = ty;
+      if (!s.alive[slot]) continue;
       pose[b][n][0][0] = float(s.pose[slot].x);
       pose[b][n][0][1] = float(s.pose[slot].y);
       pose[b][n][0][2] = float(s.pose[slot].heading);
@@ -42,63 +43,71 @@ ModelInputs LearnedTokenPolicy::step_inputs(const RolloutState& s) const {
   return in;
 }
 
-void LearnedTokenPolicy::begin(const RolloutState& s) {
-  const RolloutBatch& rb = *s.batch;
-  ModelInputs map = allocate_inputs(rb.B, rb.N, 1, inputs_.max_polygons);
-  for (int b = 0; b < rb.B; ++b) fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
-  cache_ = model_->begin_steps(map, rb.N);
-  // The logged history: token steps before the rollout's first one.
-  const int history = s.scene_step / kStepsPerToken;
-  std::vector<std::vector<TokenizedAgent>> logs(rb.B);
-  for (int b = 0; b < rb.B; ++b)
-    for (const Agent& a : rb.scenes[b]->agents) logs[b].push_back(tokenize_agent(vocab_, a, 0));
-  for (int t = 0; t < history; ++t) {
-    ModelInputs in = allocate_inputs(rb.B, rb.N, 1, 0);
-    auto pose = in.agent_pose.accessor<float, 4>();
-    auto speed = in.agent_speed.accessor<float, 3>();
-    auto size = in.agent_size.accessor<float, 3>();
-    auto type = in.agent_type.accessor<int64_t, 2>();
-    auto token = in.agent_token.accessor<int64_t, 3>();
-    auto valid = in.agent_valid.accessor<bool, 3>();
-    auto role = in.role.accessor<int64_t, 2>();
-    for (int b = 0; b < rb.B; ++b) {
-      const std::vector<Agent>& agents = rb.scenes[b]->agents;
-      for (int n = 0; n < rb.N; ++n) {
-        role[b][n] = static_cast<int64_t>(rb.roles[size_t(b) * rb.N + n]);
-        if (n >= static_cast<int>(agents.size())) continue;
-        const Agent& a = agents[n];
-        size[b][n][0] = a.length;
-        size[b][n][1] = a.width;
-        const int ty = token_type_index(a.type);
+// The logged history of every slot: token steps [0, steps) of the logs.
+ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int steps) {
+  ModelInputs in = allocate_inputs(rb.B, rb.N, steps, 0);
+  auto pose = in.agent_pose.accessor<float, 4>();
+  auto speed = in.agent_speed.accessor<float, 3>();
+  auto size = in.agent_size.accessor<float, 3>();
+  auto type = in.agent_type.accessor<int64_t, 2>();
+  auto token = in.agent_token.accessor<int64_t, 3>();
+  auto valid = in.agent_valid.accessor<bool, 3>();
+  auto role = in.role.accessor<int64_t, 2>();
+  for (int b = 0; b < rb.B; ++b) {
+    const std::vector<Agent>& agents = rb.scenes[b]->agents;
+    for (int n = 0; n < rb.N; ++n) {
+      role[b][n] = static_cast<int64_t>(rb.roles[size_t(b) * rb.N + n]);
+      if (n >= static_cast<int>(agents.size())) continue;
+      const Agent& a = agents[n];
+      size[b][n][0] = a.length;
+      size[b][n][1] = a.width;
+      const int ty = token_type_index(a.type);
+      if (ty < 0) continue;
+      type[b][n] = ty;
+      const TokenizedAgent log = tokenize_agent(vocab, a, 0);
+      for (int t = 0; t < steps; ++t) {
         const int k = t * kStepsPerToken;
-        if (ty < 0 || !a.valid[k]) continue;
-        type[b][n] = ty;
-        const Pose2& p = logs[b][n].reconstructed[k];
-        pose[b][n][0][0] = float(p.x);
-        pose[b][n][0][1] = float(p.y);
-        pose[b][n][0][2] = float(p.heading);
-        speed[b][n][0] = float(a.states[k].speed());
-        token[b][n][0] = t > 0 ? logs[b][n].tokens[t - 1] : -1;
-        valid[b][n][0] = true;
+        if (!a.valid[k]) continue;
+        const Pose2& p = log.reconstructed[k];
+        pose[b][n][t][0] = float(p.x);
+        pose[b][n][t][1] = float(p.y);
+        pose[b][n][t][2] = float(p.heading);
+        speed[b][n][t] = float(a.states[k].speed());
+        token[b][n][t] = t > 0 ? log.tokens[t - 1] : -1;
+        valid[b][n][t] = true;
       }
     }
-    model_->step(in, &cache_);
   }
+  return in;
 }
 
-void LearnedTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed,
-                             std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
+// Token steps [t, t + 1) of the agent fields.
+ModelInputs agent_step(const ModelInputs& in, int64_t t) {
+  ModelInputs out = in;
+  out.agent_pose = in.agent_pose.narrow(2, t, 1);
+  out.agent_speed = in.agent_speed.narrow(2, t, 1);
+  out.agent_token = in.agent_token.narrow(2, t, 1);
+  out.agent_valid = in.agent_valid.narrow(2, t, 1);
+  return out;
+}
+
+}  // namespace
+
+void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed,
+                           std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   torch::NoGradGuard no_grad;
   const RolloutBatch& rb = *s.batch;
   if (s.token_step == 0 && !(batch_ == s.batch && token_step_ == 0)) {
     batch_ = s.batch;
     token_step_ = -1;
-    begin(s);
+    ModelInputs map = allocate_inputs(rb.B, rb.N, 1, inputs_.max_polygons);
+    for (int b = 0; b < rb.B; ++b) fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
+    begin(map, history_steps(rb, vocab_, s.scene_step / kStepsPerToken));
   } else if (batch_ != s.batch) {
-    throw std::logic_error("LearnedTokenPolicy: a rollout must start at token step 0");
+    throw std::logic_error("token-model policy: a rollout must start at token step 0");
   }
   if (s.token_step != token_step_) {
-    logits_ = model_->step(step_inputs(s), &cache_).reshape({int64_t(rb.B) * rb.N, -1}).contiguous();
+    logits_ = step(state_step(s)).reshape({int64_t(rb.B) * rb.N, -1}).contiguous();
     token_step_ = s.token_step;
   }
   const int64_t V = logits_.size(1);
@@ -115,6 +124,47 @@ void LearnedTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& 
       (*tokens)[slot] = sample_token(data + slot * V, K, sampling_.temperature, sampling_.top_k, sampling_.greedy, u, &lp);
       (*log_probs)[slot] = static_cast<float>(lp);
     }
+}
+
+LearnedTokenPolicy::LearnedTokenPolicy(TokenModel model, const TokenVocabulary& vocab, InputOptions inputs,
+                                       SamplingOptions sampling)
+    : ModelTokenPolicy(vocab, inputs, sampling), model_(std::move(model)) {
+  model_->eval();
+}
+
+void LearnedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& history) {
+  cache_ = model_->begin_steps(map, history.agent_pose.size(1));
+  for (int64_t t = 0; t < history.agent_pose.size(2); ++t) model_->step(agent_step(history, t), &cache_);
+}
+
+torch::Tensor LearnedTokenPolicy::step(const ModelInputs& now) { return model_->step(now, &cache_); }
+
+ScriptedTokenPolicy::ScriptedTokenPolicy(torch::jit::Module module, const TokenVocabulary& vocab, InputOptions inputs,
+                                         SamplingOptions sampling)
+    : ModelTokenPolicy(vocab, inputs, sampling), module_(std::move(module)) {
+  module_.eval();
+}
+
+void ScriptedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& history) {
+  seen_ = history;
+  seen_.map_points = map.map_points;
+  seen_.map_pose = map.map_pose;
+  seen_.map_type = map.map_type;
+  seen_.map_speed = map.map_speed;
+  seen_.map_route = map.map_route;
+  seen_.map_valid = map.map_valid;
+}
+
+torch::Tensor ScriptedTokenPolicy::step(const ModelInputs& now) {
+  seen_.agent_pose = torch::cat({seen_.agent_pose, now.agent_pose}, 2);
+  seen_.agent_speed = torch::cat({seen_.agent_speed, now.agent_speed}, 2);
+  seen_.agent_token = torch::cat({seen_.agent_token, now.agent_token}, 2);
+  seen_.agent_valid = torch::cat({seen_.agent_valid, now.agent_valid}, 2);
+  seen_.agent_size = now.agent_size;
+  seen_.agent_type = now.agent_type;
+  seen_.role = now.role;
+  const torch::Tensor logits = run_torchscript(module_, seen_);  // [B, N, t, V]
+  return logits.select(2, logits.size(2) - 1);
 }
 
 }  // namespace awm

@@ -1,7 +1,11 @@
-// A TokenModel behind the common rollout interface (DESIGN.md 4.3, 4.5): the
-// learned world model and the learned planner are TokenPolicy actors like
-// the rule-based ones, stepping their KV cache once per token step.
+// Token models behind the common rollout interface (DESIGN.md 4.3, 4.5):
+// the learned world model and the learned planner are TokenPolicy actors
+// like the rule-based ones. LearnedTokenPolicy steps a native TokenModel's
+// KV cache once per token step; ScriptedTokenPolicy runs an exported
+// TorchScript module over the whole history each step (no cache).
 #pragma once
+
+#include <torch/script.h>
 
 #include "models/model_inputs.h"
 #include "models/token_model.h"
@@ -15,32 +19,61 @@ struct SamplingOptions {
   bool greedy = false;  ///< argmax instead of sampling
 };
 
-/// Samples tokens from a TokenModel for the slots it controls. At the first
-/// token step of a batch it encodes the map and feeds each agent's logged
-/// history (its tokenized log up to the history end), then steps the cache
-/// once per token step; a second call at the same step (ego and world
-/// policy being one model) reuses that step's logits. Random numbers come
-/// from crn_uniform, so branches share them.
-class LearnedTokenPolicy : public TokenPolicy {
+/// What both policies share: at the first token step of a batch the map is
+/// encoded and each agent's logged history (its tokenized log up to the
+/// history end) is fed; logits are computed once per token step (a second
+/// call at the same step, ego and world policy being one model, reuses
+/// them); tokens are sampled with crn_uniform, so branches share random
+/// numbers.
+class ModelTokenPolicy : public TokenPolicy {
  public:
-  LearnedTokenPolicy(TokenModel model, const TokenVocabulary& vocab, InputOptions inputs = {},
-                     SamplingOptions sampling = {});
   void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
-           std::vector<int32_t>* tokens, std::vector<float>* log_probs) override;
-  TokenModel model() const { return model_; }
+           std::vector<int32_t>* tokens, std::vector<float>* log_probs) final;
 
- private:
-  void begin(const RolloutState& state);
-  ModelInputs step_inputs(const RolloutState& state) const;
+ protected:
+  ModelTokenPolicy(const TokenVocabulary& vocab, InputOptions inputs, SamplingOptions sampling)
+      : vocab_(vocab), inputs_(inputs), sampling_(sampling) {}
+  /// A new batch: `map` holds the map inputs, `history` the logged steps
+  /// [B, N, H] (H = history token steps, possibly 0).
+  virtual void begin(const ModelInputs& map, const ModelInputs& history) = 0;
+  /// Logits [B, N, V] of the current step given as T = 1 inputs.
+  virtual torch::Tensor step(const ModelInputs& now) = 0;
 
-  TokenModel model_;
   const TokenVocabulary& vocab_;
   InputOptions inputs_;
   SamplingOptions sampling_;
-  StepCache cache_;
+
+ private:
   const RolloutBatch* batch_ = nullptr;
   int token_step_ = -1;
   torch::Tensor logits_;  ///< [B * N, V] of the current step
+};
+
+class LearnedTokenPolicy : public ModelTokenPolicy {
+ public:
+  LearnedTokenPolicy(TokenModel model, const TokenVocabulary& vocab, InputOptions inputs = {},
+                     SamplingOptions sampling = {});
+  TokenModel model() const { return model_; }
+
+ private:
+  void begin(const ModelInputs& map, const ModelInputs& history) override;
+  torch::Tensor step(const ModelInputs& now) override;
+  TokenModel model_;
+  StepCache cache_;
+};
+
+/// An exported module (awm export) as a policy; the rollout horizon is
+/// bounded only by memory, each step costing the whole history.
+class ScriptedTokenPolicy : public ModelTokenPolicy {
+ public:
+  ScriptedTokenPolicy(torch::jit::Module module, const TokenVocabulary& vocab, InputOptions inputs = {},
+                      SamplingOptions sampling = {});
+
+ private:
+  void begin(const ModelInputs& map, const ModelInputs& history) override;
+  torch::Tensor step(const ModelInputs& now) override;
+  torch::jit::Module module_;
+  ModelInputs seen_;  ///< every step so far, [B, N, t] agent fields
 };
 
 }  // namespace awm

@@ -1,5 +1,6 @@
 #include "planner/token_planner.h"
 
+#include <filesystem>
 #include <stdexcept>
 
 #include "models/checkpoint.h"
@@ -17,17 +18,29 @@ SamplingOptions greedy() {
   return s;
 }
 
-TokenModel load_model(const std::string& path) {
+// A checkpoint, or a TorchScript file when the name says "ts:" or the
+// file is not a checkpoint.
+std::shared_ptr<TokenPolicy> load_policy(const std::string& spec, const TokenVocabulary& vocab, const InputOptions& io) {
+  const bool scripted = spec.rfind("ts:", 0) == 0;
+  const std::string path = spec.substr(spec.find(':') + 1);
+  if (!std::filesystem::exists(path)) throw CheckpointError("'" + path + "' does not exist");
+  if (scripted) {
+    try {
+      return std::make_shared<ScriptedTokenPolicy>(torch::jit::load(path), vocab, io, greedy());
+    } catch (const c10::Error& e) {
+      throw CheckpointError("'" + path + "' is not a TorchScript module: " + std::string(e.what_without_backtrace()).substr(0, 200));
+    }
+  }
   TokenModel model(read_checkpoint_options(path));
   load_checkpoint(path, model);
-  return model;
+  return std::make_shared<LearnedTokenPolicy>(model, vocab, io, greedy());
 }
 
 }  // namespace
 
-TokenPlanner::TokenPlanner(TokenModel planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
-                           InputOptions inputs, std::string name)
-    : policy_(std::move(planner), vocab, inputs, greedy()),
+TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world,
+                           const TokenVocabulary& vocab, std::string name)
+    : policy_(std::move(planner)),
       world_(world ? std::move(world) : std::make_shared<ConstantVelocityTokenPolicy>(vocab)),
       vocab_(vocab),
       name_(std::move(name)) {}
@@ -53,7 +66,7 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
     view.num_steps = needed;
   }
   const RolloutBatch batch = RolloutBatch::make({&view}, 1);
-  const RolloutRecord r = rollout(batch, vocab_, policy_, *world_, tokens, view.seed);
+  const RolloutRecord r = rollout(batch, vocab_, *policy_, *world_, tokens, view.seed);
   PlannedTrajectory out;
   out.dt = in.world.dt;
   for (int k = skip + 1; k <= skip + kPlanTokens * kStepsPerToken; ++k) out.states.push_back(r.state(0, 0, k));
@@ -61,20 +74,23 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
 }
 
 std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& res) {
-  if (name.rfind("ckpt:", 0) != 0) {
+  const bool learned = name.rfind("ckpt:", 0) == 0 || name.rfind("ts:", 0) == 0;
+  if (!learned) {
     if (name != "log-replay" && name != "idm" && name != "pdm-closed")
-      throw std::invalid_argument("unknown planner '" + name + "' (valid: log-replay, idm, pdm-closed, ckpt:PATH)");
+      throw std::invalid_argument("unknown planner '" + name + "' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH)");
     return make_rule_planner(name);
   }
   if (!res.vocab) throw std::invalid_argument("planner '" + name + "' needs the motion-token vocabulary");
-  const std::string path = name.substr(5);
   InputOptions io;
   io.max_agents = res.max_agents;
   io.max_polygons = res.max_polygons;
   std::shared_ptr<TokenPolicy> world;
-  if (!res.world_model.empty())
-    world = std::make_shared<LearnedTokenPolicy>(load_model(res.world_model), *res.vocab, io, greedy());
-  return std::make_unique<TokenPlanner>(load_model(path), world, *res.vocab, io, name);
+  if (!res.world_model.empty()) {
+    const std::string& w = res.world_model;
+    const bool prefixed = w.rfind("ckpt:", 0) == 0 || w.rfind("ts:", 0) == 0;
+    world = load_policy(prefixed ? w : "ckpt:" + w, *res.vocab, io);
+  }
+  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name);
 }
 
 }  // namespace awm

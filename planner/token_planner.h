@@ -14,15 +14,15 @@ namespace awm {
 
 class TokenPlanner : public Planner {
  public:
-  /// `world` drives the other agents inside the plan (the benign world model,
-  /// or constant velocity when null). Both sample greedily.
-  TokenPlanner(TokenModel planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
-               InputOptions inputs, std::string name);
+  /// `planner` drives the ego, `world` the other agents inside the plan (the
+  /// benign world model, or constant velocity when null).
+  TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
+               std::string name);
   std::string name() const override { return name_; }
   PlannedTrajectory plan(const PlannerInput& input) override;
 
  private:
-  LearnedTokenPolicy policy_;
+  std::shared_ptr<TokenPolicy> policy_;
   std::shared_ptr<TokenPolicy> world_;
   const TokenVocabulary& vocab_;
   std::string name_;
@@ -31,13 +31,13 @@ class TokenPlanner : public Planner {
 /// Where learned planners come from.
 struct PlannerResources {
   const TokenVocabulary* vocab = nullptr;  ///< required for "ckpt:" planners
-  std::string world_model;                 ///< checkpoint of the world model inside plans; empty: constant velocity
+  std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
   int max_agents = 32, max_polygons = 256;
 };
 
-/// "log-replay", "idm", "pdm-closed", or "ckpt:PATH" (a TokenModel
-/// checkpoint of a planner). Throws std::invalid_argument on a bad name and
-/// CheckpointError on a bad checkpoint.
+/// "log-replay", "idm", "pdm-closed", "ckpt:PATH" (a TokenModel checkpoint
+/// of a planner) or "ts:PATH" (its TorchScript export). Throws
+/// std::invalid_argument on a bad name and CheckpointError on a bad file.
 std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& resources = {});
 
 }  // namespace awm

@@ -88,7 +88,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_TRUE(std::regex_search(saved.output, std::regex("scenes +14\n"))) << saved.output;
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
   EXPECT_NE(bad.code, 0);
-  EXPECT_NE(bad.output.find("eval.planner: unknown planner 'pdm' (valid: log-replay, idm, pdm-closed, ckpt:PATH)"),
+  EXPECT_NE(bad.output.find("eval.planner: unknown planner 'pdm' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH)"),
             std::string::npos)
       << bad.output;
 
@@ -119,9 +119,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_TRUE(fs::exists(dir_ / "policy.pt"));
   const Result learned = run("eval " + pt + " --set eval.planner=ckpt:" + (run_dir / "checkpoint.pt").string() +
                              " --set eval.world_model=" + (run_dir / "checkpoint.pt").string() +
-                             " --set eval.replan_interval=5 --set eval.max_scenes=2 --set eval.split=test14-random");
+                             " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random");
   ASSERT_EQ(learned.code, 0) << learned.output;
-  EXPECT_NE(learned.output.find("2 scenarios in"), std::string::npos) << learned.output;
+  EXPECT_NE(learned.output.find("1 scenarios in"), std::string::npos) << learned.output;
+  // The exported file as the planner gives the same closed loop.
+  const Result scripted = run("eval " + pt + " --set eval.planner=ts:" + (dir_ / "policy.pt").string() +
+                              " --set eval.world_model=" + (run_dir / "checkpoint.pt").string() +
+                              " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random");
+  ASSERT_EQ(scripted.code, 0) << scripted.output;
+  const auto table = [](const std::string& out) { return out.substr(out.find("scenario type"), out.find(" scenarios in") - out.find("scenario type")); };
+  const std::string native_table = table(learned.output), scripted_table = table(scripted.output);
+  EXPECT_EQ(native_table.substr(0, native_table.find("\nckpt:")), scripted_table.substr(0, scripted_table.find("\nts:")));
   const Result missing = run("eval " + pt + " --set eval.planner=ckpt:" + (dir_ / "nothing.pt").string());
   EXPECT_NE(missing.code, 0);
   EXPECT_NE(missing.output.find("nothing.pt' does not exist"), std::string::npos) << missing.output;

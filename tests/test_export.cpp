@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "models/export.h"
+#include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "tests/test_support.h"
 
@@ -64,6 +65,23 @@ TEST(Export, TorchScriptGivesTheNativeLogits) {
     EXPECT_LT((run_torchscript(loaded, in) - native).abs().max().item<float>(), 1e-5);
     std::filesystem::remove(path);
   }
+}
+
+TEST(Export, ScriptedPolicyRollsOutLikeTheNativeOne) {
+  const Fixture& f = fixture();
+  torch::manual_seed(3);
+  TokenModel model(small(true));
+  InputOptions io;
+  io.max_polygons = 48;
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  LearnedTokenPolicy native(model, f.vocab, io, greedy);
+  ScriptedTokenPolicy scripted(export_torchscript(model), f.vocab, io, greedy);
+  const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 1);
+  const RolloutRecord a = rollout(batch, f.vocab, native, native, 6, 5);
+  const RolloutRecord b = rollout(batch, f.vocab, scripted, scripted, 6, 5);
+  EXPECT_EQ(a.tokens, b.tokens);
+  for (size_t i = 0; i < a.log_probs.size(); ++i) EXPECT_NEAR(a.log_probs[i], b.log_probs[i], 1e-4) << i;
 }
 
 TEST(Export, PythonLoadsTheModuleAndGetsTheSameLogits) {
