@@ -5,6 +5,9 @@
 #include <unistd.h>
 
 #include "cli/commands.h"
+#include <torch/nn/functional/loss.h>
+#include <torch/optim/adamw.h>
+
 #include "models/learned_policy.h"
 #include "models/threads.h"
 #include "planner/rule_planners.h"
@@ -200,6 +203,27 @@ double plan_seconds(const TokenModelOptions& o, const Scene& scene, const TokenV
   return seconds_since(t0);
 }
 
+// Matrix-multiply FLOPs of one TokenModel forward pass on a batch of B
+// scenes, N slots, T steps and P polygons (the linear layers and the
+// attention products; norms and element-wise work left out). Training
+// counts three times this (forward, and backward for inputs and weights).
+double forward_flops(const TokenModelOptions& o, double B, double N, double T, double P) {
+  const double H = o.hidden, V = o.vocab_size, W = std::min<double>(o.temporal_window, T);
+  const double steps = B * N * T, polygons = B * P;
+  const double lin = 2.0 * H * H;                    // one H x H linear, per row
+  const double rel = 2.0 * 5 * H + 2.0 * H * 2 * H;  // relative-pose MLP, per pair
+  const double pair = 4.0 * H;                       // scores and weighted sum, per pair
+  double f = polygons * kPolygonPoints * (2.0 * 2 * H + lin) + polygons * (2.0 * H + lin);  // map encoder
+  f += steps * (2.0 * 3 * H + lin);                                                        // motion MLP
+  const double attention_pairs = W + std::min<double>(o.map_neighbours, P) + std::min<double>(o.agent_neighbours, N);
+  f += o.blocks * (steps * 2 * 4 * lin                   // q and out of the three attentions, k, v of agents/steps
+                   + polygons * 2 * lin                   // k, v of the polygons
+                   + steps * attention_pairs * (rel + pair)
+                   + steps * 2 * (2.0 * H * 4 * H));      // block MLP
+  f += steps * (lin + kNumTokenTypes * 2.0 * H * V);      // decoder
+  return f;
+}
+
 }  // namespace
 
 int run_model_bench(const AwmConfig& cfg) {
@@ -236,6 +260,43 @@ int run_model_bench(const AwmConfig& cfg) {
   SegmentSampler sampler(k);
   for (const Scene& s : scenes) sampler.add(s);
   const TokenVocabulary vocab = build_vocabulary(sampler.segments(), k);
+  {
+    // Training throughput at the reference size on a quickstart-like batch,
+    // against the GEMM rate at the same thread count.
+    // The machine's GEMM peak: OpenBLAS on every core.
+    const int threads = configure_torch_threads(0, true);
+    const double peak_all = sgemm_rate();
+    InputOptions io;
+    io.max_agents = 24;
+    io.max_polygons = 128;
+    const TokenBatch batch = make_token_batch({&scenes[0], &scenes[1], &scenes[2], &scenes[3]}, vocab, io);
+    torch::manual_seed(0);
+    TokenModel model(reference);
+    torch::optim::AdamW opt(model->parameters(), torch::optim::AdamWOptions(1e-4));
+    const torch::Tensor target = batch.target.reshape({-1});
+    auto train_step = [&] {
+      const torch::Tensor logits = model->forward(batch.inputs);
+      const torch::Tensor loss = torch::nn::functional::cross_entropy(
+          logits.reshape({target.size(0), -1}), target, torch::nn::functional::CrossEntropyFuncOptions().ignore_index(-1));
+      opt.zero_grad();
+      loss.backward();
+      opt.step();
+    };
+    train_step();
+    const auto t0 = std::chrono::steady_clock::now();
+    const int reps = 3;
+    for (int i = 0; i < reps; ++i) train_step();
+    const double seconds = seconds_since(t0) / reps;
+    const auto& in = batch.inputs;
+    const double flops = 3.0 * forward_flops(reference, in.agent_pose.size(0), in.agent_pose.size(1),
+                                             in.agent_pose.size(2), in.map_pose.size(1));
+    Log::info("");
+    Log::info("training at the reference size, {} OpenBLAS threads: 4 scenes x {} slots x {} steps, {} polygons", threads,
+              in.agent_pose.size(1), in.agent_pose.size(2), in.map_pose.size(1));
+    Log::info("{:.2f} s per step, {:.1f} model GFLOP/s = {:.0f} % of the {:.1f} GFLOP/s GEMM peak (target >= 25 %)",
+              seconds, flops / seconds / 1e9, 100.0 * flops / seconds / peak_all, peak_all / 1e9);
+    configure_torch_threads(1);
+  }
   Log::info("");
   Log::info("planning latency at the reference size: one scene of {} agents, <= 100 polygons, 16-token ego plan",
             scene.agents.size());

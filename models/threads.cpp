@@ -9,12 +9,18 @@
 
 namespace awm {
 
-int configure_torch_threads(int torch_threads) {
+bool set_blas_threads(int threads) {
   // Looked up at run time: present only when OpenBLAS is the BLAS libtorch loaded.
   using SetThreads = void (*)(int);
-  if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(1);
-  const int n = torch_threads > 0 ? torch_threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  at::set_num_threads(n);
+  auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  if (set) set(threads);
+  return set != nullptr;
+}
+
+int configure_torch_threads(int threads, bool gemm_heavy) {
+  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  set_blas_threads(gemm_heavy ? n : 1);
+  at::set_num_threads(gemm_heavy ? 1 : n);
   return n;
 }
 

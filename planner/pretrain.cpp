@@ -111,7 +111,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   if (m.hidden % m.heads != 0)
     throw std::invalid_argument("model.hidden (" + std::to_string(m.hidden) + ") must be a multiple of model.heads (" +
                                 std::to_string(m.heads) + ")");
-  configure_torch_threads(c.threads);
+  configure_torch_threads(c.threads, gemm_heavy(m.hidden));
   const bool planner = c.target == "planner";
   int vocab_size = 0;
   for (const auto& t : vocab.tokens) vocab_size = std::max<int>(vocab_size, static_cast<int>(t.size()));
