@@ -8,7 +8,7 @@ generate:
   num_train: 3000
   val14_per_type: 20
   test14_random_per_type: 20
-  test14_hard_pool_per_type: 100
+  test14_hard_pool_per_type: 200
   interplan_per_template: 10
 tokens:
   vocab_size: 256
