@@ -13,3 +13,15 @@ generate:
 tokens:
   vocab_size: 1024
   max_samples: 500000
+model:            # Plan-R1's size
+  hidden: 128
+  heads: 8
+  blocks: 6
+pretrain:
+  steps: 20000
+  batch_scenes: 8
+  lr: 1.0e-3
+  warmup_steps: 500
+  val_every: 1000
+  val_scenes: 280
+  checkpoint_every: 500

@@ -17,12 +17,11 @@ torch::nn::Sequential mlp(int in, int hidden, int out) {
   return torch::nn::Sequential(torch::nn::Linear(in, hidden), torch::nn::ReLU(), torch::nn::Linear(hidden, out));
 }
 
-// rows [G, Q] of `table` [G, K, H] picked by index [G, Q, Kn] -> [G, Q, Kn, H].
+// Rows of `table` [G, K, H] picked by index [G, Q, Kn] -> [G, Q, Kn, H].
 torch::Tensor gather_rows(const torch::Tensor& table, const torch::Tensor& index) {
-  const auto G = table.size(0), K = table.size(1), H = table.size(2);
+  const auto G = table.size(0), H = table.size(2);
   const auto Q = index.size(1), Kn = index.size(2);
   const torch::Tensor flat = index.reshape({G, Q * Kn, 1}).expand({G, Q * Kn, H});
-  (void)K;
   return table.gather(1, flat).reshape({G, Q, Kn, H});
 }
 
