@@ -43,8 +43,9 @@ ModelInputs state_step(const RolloutState& s) {
   return in;
 }
 
-// The logged history of every slot: token steps [0, steps) of the logs.
-ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int steps) {
+// The logged history of every slot: token steps [first, end) of the logs.
+ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int first, int end) {
+  const int steps = std::max(0, end - first);
   ModelInputs in = allocate_inputs(rb.B, rb.N, steps, 0);
   auto pose = in.agent_pose.accessor<float, 4>();
   auto speed = in.agent_speed.accessor<float, 3>();
@@ -65,16 +66,16 @@ ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, 
       if (ty < 0) continue;
       type[b][n] = ty;
       const TokenizedAgent log = tokenize_agent(vocab, a, 0);
-      for (int t = 0; t < steps; ++t) {
-        const int k = t * kStepsPerToken;
+      for (int i = 0; i < steps; ++i) {
+        const int t = first + i, k = t * kStepsPerToken;
         if (!a.valid[k]) continue;
         const Pose2& p = log.reconstructed[k];
-        pose[b][n][t][0] = float(p.x);
-        pose[b][n][t][1] = float(p.y);
-        pose[b][n][t][2] = float(p.heading);
-        speed[b][n][t] = float(a.states[k].speed());
-        token[b][n][t] = t > 0 ? log.tokens[t - 1] : -1;
-        valid[b][n][t] = true;
+        pose[b][n][i][0] = float(p.x);
+        pose[b][n][i][1] = float(p.y);
+        pose[b][n][i][2] = float(p.heading);
+        speed[b][n][i] = float(a.states[k].speed());
+        token[b][n][i] = t > 0 ? log.tokens[t - 1] : -1;
+        valid[b][n][i] = true;
       }
     }
   }
@@ -102,7 +103,10 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
     token_step_ = -1;
     ModelInputs map = allocate_inputs(rb.B, rb.N, 1, inputs_.max_polygons);
     for (int b = 0; b < rb.B; ++b) fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
-    begin(map, history_steps(rb, vocab_, s.scene_step / kStepsPerToken));
+    // Steps further back than the model's temporal reach cannot change
+    // what it says from now on: feed only those within it.
+    const int now = s.scene_step / kStepsPerToken;
+    begin(map, history_steps(rb, vocab_, std::max(0, now - temporal_reach()), now));
   } else if (batch_ != s.batch) {
     throw std::logic_error("token-model policy: a rollout must start at token step 0");
   }
@@ -138,6 +142,11 @@ void LearnedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& histor
 }
 
 torch::Tensor LearnedTokenPolicy::step(const ModelInputs& now) { return model_->step(now, &cache_); }
+
+int LearnedTokenPolicy::temporal_reach() const {
+  const TokenModelOptions& o = model_->options();
+  return o.blocks * (o.temporal_window - 1);
+}
 
 ScriptedTokenPolicy::ScriptedTokenPolicy(torch::jit::Module module, const TokenVocabulary& vocab, InputOptions inputs,
                                          SamplingOptions sampling)

@@ -38,6 +38,9 @@ class ModelTokenPolicy : public TokenPolicy {
   virtual void begin(const ModelInputs& map, const ModelInputs& history) = 0;
   /// Logits [B, N, V] of the current step given as T = 1 inputs.
   virtual torch::Tensor step(const ModelInputs& now) = 0;
+  /// How many steps back a step's logits can depend on (history older than
+  /// that is not fed): blocks x (window - 1) for the native model.
+  virtual int temporal_reach() const { return 1 << 20; }
 
   const TokenVocabulary& vocab_;
   InputOptions inputs_;
@@ -58,6 +61,7 @@ class LearnedTokenPolicy : public ModelTokenPolicy {
  private:
   void begin(const ModelInputs& map, const ModelInputs& history) override;
   torch::Tensor step(const ModelInputs& now) override;
+  int temporal_reach() const override;
   TokenModel model_;
   StepCache cache_;
 };

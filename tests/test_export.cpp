@@ -84,6 +84,29 @@ TEST(Export, ScriptedPolicyRollsOutLikeTheNativeOne) {
   for (size_t i = 0; i < a.log_probs.size(); ++i) EXPECT_NEAR(a.log_probs[i], b.log_probs[i], 1e-4) << i;
 }
 
+TEST(Export, HistoryBeyondTheTemporalReachChangesNothing) {
+  // Rollouts from 10 s into the scenes: the native policy feeds only the
+  // last blocks x (window - 1) = 4 history steps, the scripted one all 20.
+  const Fixture& f = fixture();
+  std::vector<Scene> late = f.scenes;
+  for (Scene& s : late) s.history_steps = 100;
+  TokenModelOptions o = small(true);
+  o.temporal_window = 3;
+  torch::manual_seed(4);
+  TokenModel model(o);
+  InputOptions io;
+  io.max_polygons = 48;
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  LearnedTokenPolicy native(model, f.vocab, io, greedy);
+  ScriptedTokenPolicy scripted(export_torchscript(model), f.vocab, io, greedy);
+  const RolloutBatch batch = RolloutBatch::make({&late[0], &late[1]}, 1);
+  const RolloutRecord a = rollout(batch, f.vocab, native, native, 6, 5);
+  const RolloutRecord b = rollout(batch, f.vocab, scripted, scripted, 6, 5);
+  EXPECT_EQ(a.tokens, b.tokens);
+  for (size_t i = 0; i < a.log_probs.size(); ++i) EXPECT_NEAR(a.log_probs[i], b.log_probs[i], 1e-4) << i;
+}
+
 TEST(Export, PythonLoadsTheModuleAndGetsTheSameLogits) {
   if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0)
     GTEST_SKIP() << "Debian's python3-torch is not installed";
