@@ -231,11 +231,7 @@ int run_model_bench(const AwmConfig& cfg) {
   Log::info("awm bench --models: one thread (torch and OpenBLAS)");
   const double peak = sgemm_rate();
   Log::info("fp32 GEMM (1024^3, torch::mm): {:.1f} GFLOP/s", peak / 1e9);
-  TokenModelOptions quick;
-  quick.hidden = cfg.model.hidden;
-  quick.heads = cfg.model.heads;
-  quick.blocks = cfg.model.blocks;
-  quick.vocab_size = cfg.tokens.vocab_size;
+  const TokenModelOptions quick = token_model_options(cfg.model, cfg.tokens.vocab_size);
   TokenModelOptions reference;  // Plan-R1: 128 / 8 / 6, vocab 1024
   Log::info("");
   Log::info("{:<44} {:>16} {:>10} {:>10} {:>12}", "incremental rollout, 16 scenes x 32 agents", "agent-tokens/s",
@@ -257,9 +253,7 @@ int run_model_bench(const AwmConfig& cfg) {
   Scene scene = *pick;
   KDisksOptions k;
   k.vocab_size = reference.vocab_size;
-  SegmentSampler sampler(k);
-  for (const Scene& s : scenes) sampler.add(s);
-  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), k);
+  const TokenVocabulary vocab = build_vocabulary(scenes, k);
   {
     // Training throughput at the reference size on a quickstart-like batch,
     // against the GEMM rate at the same thread count.

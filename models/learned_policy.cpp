@@ -1,5 +1,7 @@
 #include "models/learned_policy.h"
 
+#include <map>
+
 #include <torch/types.h>
 
 #include "models/export.h"
@@ -8,75 +10,48 @@ namespace awm {
 
 namespace {
 
-// Agent fields of the T = 1 inputs of every slot at a token step: from the
-// rollout state, or from the tokenized logs at token step t.
+// Agent fields of the T = 1 inputs of every slot at a token step, from the
+// rollout state.
 ModelInputs state_step(const RolloutState& s) {
   const RolloutBatch& rb = *s.batch;
   ModelInputs in = allocate_inputs(rb.B, rb.N, 1, 0);
-  auto pose = in.agent_pose.accessor<float, 4>();
-  auto speed = in.agent_speed.accessor<float, 3>();
-  auto size = in.agent_size.accessor<float, 3>();
-  auto type = in.agent_type.accessor<int64_t, 2>();
-  auto token = in.agent_token.accessor<int64_t, 3>();
-  auto valid = in.agent_valid.accessor<bool, 3>();
-  auto role = in.role.accessor<int64_t, 2>();
-  for (int b = 0; b < rb.B; ++b)
-    for (int n = 0; n < rb.N; ++n) {
-      const size_t slot = size_t(b) * rb.N + n;
-      role[b][n] = static_cast<int64_t>(rb.roles[slot]);
-      const std::vector<Agent>& agents = rb.scenes[b]->agents;
-      if (n < static_cast<int>(agents.size())) {
-        size[b][n][0] = agents[n].length;
-        size[b][n][1] = agents[n].width;
-      }
-      const int ty = token_type_index(s.type[slot]);
-      if (ty < 0) continue;
-      type[b][n] = ty;
-      if (!s.alive[slot]) continue;
-      pose[b][n][0][0] = float(s.pose[slot].x);
-      pose[b][n][0][1] = float(s.pose[slot].y);
-      pose[b][n][0][2] = float(s.pose[slot].heading);
-      speed[b][n][0] = float(s.velocity[slot].norm());
-      token[b][n][0] = s.last_token[slot];
-      valid[b][n][0] = true;
-    }
-  return in;
-}
-
-// The logged history of every slot: token steps [first, end) of the logs.
-ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int first, int end) {
-  const int steps = std::max(0, end - first);
-  ModelInputs in = allocate_inputs(rb.B, rb.N, steps, 0);
-  auto pose = in.agent_pose.accessor<float, 4>();
-  auto speed = in.agent_speed.accessor<float, 3>();
-  auto size = in.agent_size.accessor<float, 3>();
-  auto type = in.agent_type.accessor<int64_t, 2>();
-  auto token = in.agent_token.accessor<int64_t, 3>();
-  auto valid = in.agent_valid.accessor<bool, 3>();
-  auto role = in.role.accessor<int64_t, 2>();
+  AgentFieldWriter writer(&in);
   for (int b = 0; b < rb.B; ++b) {
     const std::vector<Agent>& agents = rb.scenes[b]->agents;
     for (int n = 0; n < rb.N; ++n) {
-      role[b][n] = static_cast<int64_t>(rb.roles[size_t(b) * rb.N + n]);
-      if (n >= static_cast<int>(agents.size())) continue;
-      const Agent& a = agents[n];
-      size[b][n][0] = a.length;
-      size[b][n][1] = a.width;
-      const int ty = token_type_index(a.type);
-      if (ty < 0) continue;
-      type[b][n] = ty;
-      const TokenizedAgent log = tokenize_agent(vocab, a, 0);
-      for (int i = 0; i < steps; ++i) {
-        const int t = first + i, k = t * kStepsPerToken;
-        if (!a.valid[k]) continue;
-        const Pose2& p = log.reconstructed[k];
-        pose[b][n][i][0] = float(p.x);
-        pose[b][n][i][1] = float(p.y);
-        pose[b][n][i][2] = float(p.heading);
-        speed[b][n][i] = float(a.states[k].speed());
-        token[b][n][i] = t > 0 ? log.tokens[t - 1] : -1;
-        valid[b][n][i] = true;
+      const size_t slot = size_t(b) * rb.N + n;
+      if (n >= static_cast<int>(agents.size())) {
+        writer.role(b, n, rb.roles[slot]);
+        continue;
       }
+      writer.slot(b, n, agents[n], rb.roles[slot]);
+      if (s.alive[slot] && token_type_index(s.type[slot]) >= 0)
+        writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), s.last_token[slot]);
+    }
+  }
+  return in;
+}
+
+// The logged history of every slot: token steps [first, end) of the logs,
+// each scene tokenized once however many rollouts of the batch play it.
+ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int first, int end) {
+  ModelInputs in = allocate_inputs(rb.B, rb.N, std::max(0, end - first), 0);
+  AgentFieldWriter writer(&in);
+  std::map<const Scene*, std::vector<TokenizedAgent>> logs;
+  for (int b = 0; b < rb.B; ++b) {
+    const Scene* scene = rb.scenes[b];
+    auto [it, fresh] = logs.try_emplace(scene);
+    if (fresh && end > first)
+      for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab, a, 0));
+    for (int n = 0; n < rb.N; ++n) {
+      const Role role = rb.roles[size_t(b) * rb.N + n];
+      if (n >= static_cast<int>(scene->agents.size())) {
+        writer.role(b, n, role);
+        continue;
+      }
+      const Agent& a = scene->agents[n];
+      writer.slot(b, n, a, role);
+      if (token_type_index(a.type) >= 0 && end > first) writer.logged_steps(b, n, a, it->second[n], first, end);
     }
   }
   return in;
@@ -102,7 +77,17 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
     batch_ = s.batch;
     token_step_ = -1;
     ModelInputs map = allocate_inputs(rb.B, rb.N, 1, inputs_.max_polygons);
-    for (int b = 0; b < rb.B; ++b) fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
+    std::map<const Scene*, int> first_row;  // a scene's map is built once and copied to its other rollouts
+    for (int b = 0; b < rb.B; ++b) {
+      const auto [it, fresh] = first_row.try_emplace(rb.scenes[b], b);
+      if (fresh) {
+        fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
+      } else {
+        for (torch::Tensor* t : {&map.map_points, &map.map_pose, &map.map_type, &map.map_speed, &map.map_route,
+                                 &map.map_valid})
+          (*t)[b].copy_((*t)[it->second]);
+      }
+    }
     // Steps further back than the model's temporal reach cannot change
     // what it says from now on: feed only those within it.
     const int now = s.scene_step / kStepsPerToken;

@@ -7,7 +7,6 @@
 
 #include <torch/types.h>
 
-#include "rollout/token_rollout.h"
 
 namespace awm {
 
@@ -52,6 +51,40 @@ ModelInputs allocate_inputs(int B, int N, int T, int P) {
   in.map_route = torch::zeros({B, P}, l);
   in.map_valid = torch::zeros({B, P}, b);
   return in;
+}
+
+AgentFieldWriter::AgentFieldWriter(ModelInputs* in)
+    : pose_(in->agent_pose.accessor<float, 4>()),
+      speed_(in->agent_speed.accessor<float, 3>()),
+      size_(in->agent_size.accessor<float, 3>()),
+      type_(in->agent_type.accessor<int64_t, 2>()),
+      role_(in->role.accessor<int64_t, 2>()),
+      token_(in->agent_token.accessor<int64_t, 3>()),
+      valid_(in->agent_valid.accessor<bool, 3>()) {}
+
+void AgentFieldWriter::slot(int b, int n, const Agent& agent, Role role) {
+  size_[b][n][0] = agent.length;
+  size_[b][n][1] = agent.width;
+  type_[b][n] = std::max(0, token_type_index(agent.type));
+  this->role(b, n, role);
+}
+
+void AgentFieldWriter::role(int b, int n, Role role) { role_[b][n] = static_cast<int64_t>(role); }
+
+void AgentFieldWriter::step(int b, int n, int t, const Pose2& pose, double speed, int64_t token) {
+  pose_[b][n][t][0] = float(pose.x);
+  pose_[b][n][t][1] = float(pose.y);
+  pose_[b][n][t][2] = float(pose.heading);
+  speed_[b][n][t] = float(speed);
+  token_[b][n][t] = token;
+  valid_[b][n][t] = true;
+}
+
+void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end) {
+  for (int t = first; t < end; ++t) {
+    const int k = t * kStepsPerToken;
+    if (agent.valid[k]) step(b, n, t - first, log.reconstructed[k], agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1);
+  }
 }
 
 void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* in) {
@@ -149,39 +182,20 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
   batch.target = torch::full({B, N, T}, -1, torch::kInt64);
   batch.is_ego = torch::zeros({B, N}, torch::kBool);
   ModelInputs& in = batch.inputs;
-  auto pose = in.agent_pose.accessor<float, 4>();
-  auto speed = in.agent_speed.accessor<float, 3>();
-  auto size = in.agent_size.accessor<float, 3>();
-  auto type = in.agent_type.accessor<int64_t, 2>();
-  auto token = in.agent_token.accessor<int64_t, 3>();
-  auto valid = in.agent_valid.accessor<bool, 3>();
-  auto role = in.role.accessor<int64_t, 2>();
+  AgentFieldWriter writer(&in);
   auto target = batch.target.accessor<int64_t, 3>();
   for (int b = 0; b < B; ++b) {
     const Scene& s = *scenes[b];
     batch.is_ego[b][0] = true;
-    role[b][0] = static_cast<int64_t>(Role::kEgo);
     for (size_t n = 0; n < slots[b].size(); ++n) {
       const Agent& a = s.agents[slots[b][n]];
-      const int ty = token_type_index(a.type);
-      type[b][n] = std::max(0, ty);
-      size[b][n][0] = a.length;
-      size[b][n][1] = a.width;
-      if (ty < 0) continue;  // a static ego cannot happen in generated scenes; keep it invalid
+      writer.slot(b, n, a, n == 0 ? Role::kEgo : Role::kBackground);
+      if (token_type_index(a.type) < 0) continue;  // a static ego cannot happen in generated scenes; keep it invalid
       const TokenizedAgent tok = tokenize_agent(vocab, a, 0);
       const int steps = s.num_steps / kStepsPerToken;
-      for (int t = 0; t < steps; ++t) {
-        const int k = t * kStepsPerToken;
-        if (!a.valid[k]) continue;
-        const Pose2& p = tok.reconstructed[k];
-        pose[b][n][t][0] = float(p.x);
-        pose[b][n][t][1] = float(p.y);
-        pose[b][n][t][2] = float(p.heading);
-        speed[b][n][t] = float(a.states[k].speed());
-        valid[b][n][t] = true;
-        if (t > 0) token[b][n][t] = tok.tokens[t - 1];
-        if (t < static_cast<int>(tok.tokens.size())) target[b][n][t] = tok.tokens[t];
-      }
+      writer.logged_steps(b, n, a, tok, 0, steps);
+      for (int t = 0; t < std::min<int>(steps, static_cast<int>(tok.tokens.size())); ++t)
+        if (a.valid[t * kStepsPerToken]) target[b][n][t] = tok.tokens[t];
     }
     fill_map_inputs(s, s.history_steps, options, b, &in);
   }

@@ -8,6 +8,7 @@
 #include "models/token_model.h"
 #include "rollout/motion_tokens.h"
 #include "rollout/scene.h"
+#include "rollout/token_rollout.h"
 
 namespace awm {
 
@@ -36,7 +37,29 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
 /// options.max_polygons.
 void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* inputs);
 
-/// Empty inputs of the given sizes (zeros, nothing valid).
+/// Empty inputs of the given sizes (zeros, nothing valid, every role bg).
 ModelInputs allocate_inputs(int B, int N, int T, int P);
+
+/// Writes the agent fields of allocated inputs, slot by slot: the one
+/// layout every builder (training batches, rollout policies) uses.
+class AgentFieldWriter {
+ public:
+  explicit AgentFieldWriter(ModelInputs* in);
+  /// Slot (b, n) holds `agent` (its box and token type; static: type 0) with `role`.
+  void slot(int b, int n, const Agent& agent, Role role);
+  void role(int b, int n, Role role);
+  /// Step t of slot (b, n) is valid, at `pose` with `speed`, reached by `token` (-1: none).
+  void step(int b, int n, int t, const Pose2& pose, double speed, int64_t token);
+  /// Token steps [first, end) of `agent`'s tokenized log at indices 0, 1, ...
+  /// (steps where the log is invalid stay invalid).
+  void logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end);
+
+ private:
+  at::TensorAccessor<float, 4> pose_;
+  at::TensorAccessor<float, 3> speed_, size_;
+  at::TensorAccessor<int64_t, 2> type_, role_;
+  at::TensorAccessor<int64_t, 3> token_;
+  at::TensorAccessor<bool, 3> valid_;
+};
 
 }  // namespace awm

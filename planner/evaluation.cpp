@@ -15,7 +15,6 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress, std::vector<Scene>* runs,
                                              const PlannerResources& resources) {
-  make_planner(planner, resources);  // fails early on a bad name or checkpoint
   count = std::min(count, reader.size());
   std::vector<ScenarioResult> results(count);
   if (runs) runs->assign(count, Scene{});
@@ -23,8 +22,13 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
   std::mutex mutex;
   std::atomic<size_t> next{0}, done{0};
   const int workers = std::max(1, threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency()));
-  auto work = [&](bool report) {
-    std::unique_ptr<Planner> p = make_planner(planner, resources);
+  // One planner per worker, made here so that a bad name or checkpoint
+  // fails before any thread starts.
+  std::vector<std::unique_ptr<Planner>> planners;
+  for (int w = 0; w < workers; ++w) planners.push_back(make_planner(planner, resources));
+  auto work = [&](int worker) {
+    Planner* p = planners[worker].get();
+    const bool report = worker == 0;
     // Policy-host mode: each worker hosts its own IDM token policy (they cache maps).
     ClosedLoopOptions local = options;
     std::unique_ptr<TokenPolicy> host;
@@ -63,8 +67,8 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
     }
   };
   std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work, false);
-  work(true);
+  for (int w = 1; w < workers; ++w) pool.emplace_back(work, w);
+  work(0);
   for (auto& t : pool) t.join();
   if (!errors.empty()) {
     std::sort(errors.begin(), errors.end());

@@ -23,20 +23,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-TokenModelOptions model_options(const ModelConfig& m, int vocab_size) {
-  TokenModelOptions o;
-  o.hidden = m.hidden;
-  o.heads = m.heads;
-  o.blocks = m.blocks;
-  o.vocab_size = vocab_size;
-  o.map_neighbours = m.map_neighbours;
-  o.agent_neighbours = m.agent_neighbours;
-  o.temporal_window = m.temporal_window;
-  o.map_radius = m.map_radius;
-  o.agent_radius = m.agent_radius;
-  return o;
-}
-
 // Warm-up then cosine decay to min_lr_ratio * lr.
 double learning_rate(const PretrainConfig& c, int step) {
   if (step < c.warmup_steps) return c.lr * (step + 1) / c.warmup_steps;
@@ -103,6 +89,20 @@ PretrainValidation validate(TokenModel& model, const std::vector<TokenBatch>& ba
 
 }  // namespace
 
+TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
+  TokenModelOptions o;
+  o.hidden = m.hidden;
+  o.heads = m.heads;
+  o.blocks = m.blocks;
+  o.vocab_size = vocab_size;
+  o.map_neighbours = m.map_neighbours;
+  o.agent_neighbours = m.agent_neighbours;
+  o.temporal_window = m.temporal_window;
+  o.map_radius = m.map_radius;
+  o.agent_radius = m.agent_radius;
+  return o;
+}
+
 PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
                                const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
                                bool resume) {
@@ -116,7 +116,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   int vocab_size = 0;
   for (const auto& t : vocab.tokens) vocab_size = std::max<int>(vocab_size, static_cast<int>(t.size()));
   torch::manual_seed(c.seed);
-  TokenModel model(model_options(m, vocab_size));
+  TokenModel model(token_model_options(m, vocab_size));
   torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
   const std::string checkpoint = run.file("checkpoint.pt");
   int step = 0;

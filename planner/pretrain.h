@@ -46,6 +46,10 @@ struct ModelConfig {
   }
 };
 
+struct TokenModelOptions;
+/// The TokenModel architecture `model` describes, over `vocab_size` tokens per type.
+TokenModelOptions token_model_options(const ModelConfig& model, int vocab_size);
+
 struct PretrainConfig {
   std::string target = "world";  ///< "world" (all agents) or "planner" (the ego)
   std::string init;              ///< planner only: world-model checkpoint to start from; empty = scratch

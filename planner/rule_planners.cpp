@@ -118,7 +118,7 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
   return out;
 }
 
-void IdmPlanner::reset(const Scene& log) {
+void RoutePlanner::reset(const Scene& log) {
   const AgentState& e = log.ego().states[log.history_steps];
   path_ = RoutePath(log, e.pose());
 }
@@ -128,11 +128,6 @@ PlannedTrajectory IdmPlanner::plan(const PlannerInput& in) {
   const AgentState& e = ego.states[in.now];
   const double s0 = path_.line().project({e.x, e.y}).s;
   return idm_rollout(path_, in.world, in.now, s0, e.speed(), 0.0, params_, ego.length, ego.width, 80, in.world.dt);
-}
-
-void PdmClosedPlanner::reset(const Scene& log) {
-  const AgentState& e = log.ego().states[log.history_steps];
-  path_ = RoutePath(log, e.pose());
 }
 
 PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {

@@ -33,16 +33,24 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
                               double lateral, const IdmParams& params, double ego_length, double ego_width,
                               int steps, double dt, std::vector<double>* arc = nullptr);
 
-class IdmPlanner : public Planner {
+/// A planner along the expert's route: reset() builds the route path from
+/// the ego's pose at the history end.
+class RoutePlanner : public Planner {
+ public:
+  void reset(const Scene& log) override;
+
+ protected:
+  RoutePath path_;
+};
+
+class IdmPlanner : public RoutePlanner {
  public:
   explicit IdmPlanner(IdmParams params = IdmParams::nuplan_baseline()) : params_(params) {}
   std::string name() const override { return "idm"; }
-  void reset(const Scene& log) override;
   PlannedTrajectory plan(const PlannerInput& input) override;
 
  private:
   IdmParams params_;
-  RoutePath path_;
 };
 
 struct PdmOptions {
@@ -52,16 +60,14 @@ struct PdmOptions {
   double emergency_ttc = 2.0;       ///< brake when an infraction is nearer than this
 };
 
-class PdmClosedPlanner : public Planner {
+class PdmClosedPlanner : public RoutePlanner {
  public:
   explicit PdmClosedPlanner(PdmOptions options = {}) : options_(std::move(options)) {}
   std::string name() const override { return "pdm-closed"; }
-  void reset(const Scene& log) override;
   PlannedTrajectory plan(const PlannerInput& input) override;
 
  private:
   PdmOptions options_;
-  RoutePath path_;
 };
 
 /// "log-replay", "idm" or "pdm-closed"; throws std::invalid_argument listing them.

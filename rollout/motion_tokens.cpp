@@ -92,6 +92,12 @@ void SegmentSampler::add(const Scene& scene) {
   }
 }
 
+TokenVocabulary build_vocabulary(const std::vector<Scene>& scenes, const KDisksOptions& options) {
+  SegmentSampler sampler(options);
+  for (const Scene& s : scenes) sampler.add(s);
+  return build_vocabulary(sampler.segments(), options);
+}
+
 TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNumTokenTypes>& segments,
                                  const KDisksOptions& options) {
   if (options.vocab_size < 1) throw TokenError("vocab_size must be >= 1");

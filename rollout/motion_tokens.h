@@ -110,6 +110,8 @@ class SegmentSampler {
 /// run out). Deterministic by options.seed.
 TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNumTokenTypes>& segments,
                                  const KDisksOptions& options);
+/// The same from every segment a SegmentSampler draws from `scenes`.
+TokenVocabulary build_vocabulary(const std::vector<Scene>& scenes, const KDisksOptions& options);
 
 /// One agent's log as tokens.
 struct TokenizedAgent {

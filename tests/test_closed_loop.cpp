@@ -212,9 +212,7 @@ TEST(ClosedLoop, PolicyHostDrivesTheOtherAgentsWithTokens) {
   const std::vector<Scene> ss = scenes(3, 8);
   KDisksOptions opt;
   opt.vocab_size = 256;
-  SegmentSampler sampler(opt);
-  for (const Scene& s : ss) sampler.add(s);
-  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), opt);
+  const TokenVocabulary vocab = build_vocabulary(ss, opt);
   IdmTokenPolicy hosted(vocab);
   ClosedLoopOptions host;
   host.mode = AgentMode::kPolicyHost;

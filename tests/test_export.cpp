@@ -8,28 +8,13 @@
 #include "models/export.h"
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
-#include "tests/test_support.h"
+#include "tests/model_test_support.h"
 
 namespace awm {
 namespace {
 
-struct Fixture {
-  std::vector<Scene> scenes;
-  TokenVocabulary vocab;
-  TokenBatch batch;
-};
-
-const Fixture& fixture() {
-  static const Fixture f = [] {
-    Fixture x;
-    x.scenes = testing::generated_scenes(2, 13);
-    x.vocab = testing::fitted_vocabulary(x.scenes, 48);
-    InputOptions io;
-    io.max_agents = 8;
-    io.max_polygons = 48;
-    x.batch = make_token_batch({&x.scenes[0], &x.scenes[1]}, x.vocab, io);
-    return x;
-  }();
+const testing::TokenFixture& fixture() {
+  static const testing::TokenFixture f = testing::token_fixture(2, 13, 48, 48);
   return f;
 }
 
@@ -49,11 +34,7 @@ TEST(Export, TorchScriptGivesTheNativeLogits) {
     TokenModel model(small(roles));
     model->eval();
     torch::NoGradGuard no_grad;
-    {
-      // Non-zero role rows, so that the role path is exercised too.
-      for (auto& p : model->named_parameters())
-        if (p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos) p.value().normal_();
-    }
+    testing::randomize_role_embeddings(model);  // so that the role path is exercised too
     const ModelInputs& in = fixture().batch.inputs;
     const torch::Tensor native = model->forward(in);
     torch::jit::Module scripted = export_torchscript(model);
@@ -67,44 +48,36 @@ TEST(Export, TorchScriptGivesTheNativeLogits) {
   }
 }
 
-TEST(Export, ScriptedPolicyRollsOutLikeTheNativeOne) {
-  const Fixture& f = fixture();
-  torch::manual_seed(3);
-  TokenModel model(small(true));
+// Greedy rollouts of `model` natively and as its TorchScript export agree.
+void expect_native_and_scripted_rollouts_agree(TokenModel model, const std::vector<Scene>& scenes,
+                                               const TokenVocabulary& vocab) {
   InputOptions io;
   io.max_polygons = 48;
   SamplingOptions greedy;
   greedy.greedy = true;
-  LearnedTokenPolicy native(model, f.vocab, io, greedy);
-  ScriptedTokenPolicy scripted(export_torchscript(model), f.vocab, io, greedy);
-  const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 1);
-  const RolloutRecord a = rollout(batch, f.vocab, native, native, 6, 5);
-  const RolloutRecord b = rollout(batch, f.vocab, scripted, scripted, 6, 5);
+  LearnedTokenPolicy native(model, vocab, io, greedy);
+  ScriptedTokenPolicy scripted(export_torchscript(model), vocab, io, greedy);
+  const RolloutBatch batch = RolloutBatch::make({&scenes[0], &scenes[1]}, 1);
+  const RolloutRecord a = rollout(batch, vocab, native, native, 6, 5);
+  const RolloutRecord b = rollout(batch, vocab, scripted, scripted, 6, 5);
   EXPECT_EQ(a.tokens, b.tokens);
   for (size_t i = 0; i < a.log_probs.size(); ++i) EXPECT_NEAR(a.log_probs[i], b.log_probs[i], 1e-4) << i;
+}
+
+TEST(Export, ScriptedPolicyRollsOutLikeTheNativeOne) {
+  torch::manual_seed(3);
+  expect_native_and_scripted_rollouts_agree(TokenModel(small(true)), fixture().scenes, fixture().vocab);
 }
 
 TEST(Export, HistoryBeyondTheTemporalReachChangesNothing) {
   // Rollouts from 10 s into the scenes: the native policy feeds only the
   // last blocks x (window - 1) = 4 history steps, the scripted one all 20.
-  const Fixture& f = fixture();
-  std::vector<Scene> late = f.scenes;
+  std::vector<Scene> late = fixture().scenes;
   for (Scene& s : late) s.history_steps = 100;
   TokenModelOptions o = small(true);
   o.temporal_window = 3;
   torch::manual_seed(4);
-  TokenModel model(o);
-  InputOptions io;
-  io.max_polygons = 48;
-  SamplingOptions greedy;
-  greedy.greedy = true;
-  LearnedTokenPolicy native(model, f.vocab, io, greedy);
-  ScriptedTokenPolicy scripted(export_torchscript(model), f.vocab, io, greedy);
-  const RolloutBatch batch = RolloutBatch::make({&late[0], &late[1]}, 1);
-  const RolloutRecord a = rollout(batch, f.vocab, native, native, 6, 5);
-  const RolloutRecord b = rollout(batch, f.vocab, scripted, scripted, 6, 5);
-  EXPECT_EQ(a.tokens, b.tokens);
-  for (size_t i = 0; i < a.log_probs.size(); ++i) EXPECT_NEAR(a.log_probs[i], b.log_probs[i], 1e-4) << i;
+  expect_native_and_scripted_rollouts_agree(TokenModel(o), late, fixture().vocab);
 }
 
 TEST(Export, PythonLoadsTheModuleAndGetsTheSameLogits) {

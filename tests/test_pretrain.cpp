@@ -57,14 +57,7 @@ std::string temp_root(const std::string& name) {
   return dir.string();
 }
 
-TokenModelOptions options_of(const ModelConfig& m) {
-  TokenModelOptions o;
-  o.hidden = m.hidden;
-  o.heads = m.heads;
-  o.blocks = m.blocks;
-  o.vocab_size = 32;
-  return o;
-}
+TokenModelOptions options_of(const ModelConfig& m) { return token_model_options(m, 32); }
 
 TEST(Pretrain, ResumingGivesTheParametersOfAnUninterruptedRun) {
   const Data& d = data();

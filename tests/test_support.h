@@ -23,9 +23,7 @@ inline std::vector<Scene> generated_scenes(int count, uint64_t seed, Split split
 inline TokenVocabulary fitted_vocabulary(const std::vector<Scene>& scenes, int size) {
   KDisksOptions k;
   k.vocab_size = size;
-  SegmentSampler sampler(k);
-  for (const Scene& s : scenes) sampler.add(s);
-  return build_vocabulary(sampler.segments(), k);
+  return build_vocabulary(scenes, k);
 }
 
 }  // namespace awm::testing

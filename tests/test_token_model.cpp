@@ -7,7 +7,7 @@
 #include "models/model_inputs.h"
 #include "models/token_model.h"
 #include "rollout/scenario_generator.h"
-#include "tests/test_support.h"
+#include "tests/model_test_support.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {
@@ -22,23 +22,8 @@ TokenModelOptions tiny_options() {
   return o;
 }
 
-struct Fixture {
-  std::vector<Scene> scenes;
-  TokenVocabulary vocab;
-  TokenBatch batch;
-};
-
-const Fixture& fixture() {
-  static const Fixture f = [] {
-    Fixture x;
-    x.scenes = testing::generated_scenes(3, 5);
-    x.vocab = testing::fitted_vocabulary(x.scenes, 64);
-    InputOptions io;
-    io.max_agents = 8;
-    io.max_polygons = 64;
-    x.batch = make_token_batch({&x.scenes[0], &x.scenes[1]}, x.vocab, io);
-    return x;
-  }();
+const testing::TokenFixture& fixture() {
+  static const testing::TokenFixture f = testing::token_fixture(3, 5, 64, 64);
   return f;
 }
 
@@ -117,11 +102,7 @@ TEST(TokenModel, AllBackgroundRolesGiveTheRoleFreeLogits) {
   EXPECT_TRUE(with_roles->forward(in).equal(plain->forward(in)));
   // And the roles do matter once they differ from bg.
   in.role.fill_(int64_t(Role::kAttacker));
-  {
-    torch::NoGradGuard g;
-    for (auto& p : with_roles->named_parameters())
-      if (p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos) p.value().normal_();
-  }
+  testing::randomize_role_embeddings(with_roles);
   EXPECT_FALSE(with_roles->forward(in).equal(plain->forward(in)));
 }
 
@@ -193,7 +174,7 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
 }
 
 TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
-  const Fixture& f = fixture();
+  const testing::TokenFixture& f = fixture();
   torch::manual_seed(0);
   TokenModel model(tiny_options());
   InputOptions io;

@@ -179,9 +179,7 @@ TEST(Rollout, LogReplayFollowsTheLogAndPaddingStaysEmpty) {
   const std::vector<Scene> scenes = generate_split(cfg, Split::kTrain);
   KDisksOptions opt;
   opt.vocab_size = 512;
-  SegmentSampler sampler(opt);
-  for (const Scene& s : scenes) sampler.add(s);
-  const TokenVocabulary vocab = build_vocabulary(sampler.segments(), opt);
+  const TokenVocabulary vocab = build_vocabulary(scenes, opt);
   std::vector<const Scene*> ptrs;
   for (const Scene& s : scenes) ptrs.push_back(&s);
   const RolloutBatch batch = RolloutBatch::make(ptrs, 1);
