@@ -33,6 +33,7 @@ function(awm_add_library name)
 endfunction()
 
 add_subdirectory(rollout)
+add_subdirectory(losses)
 add_subdirectory(models)
 add_subdirectory(planner)
 add_subdirectory(cli)

@@ -14,6 +14,7 @@ add_executable(awm
   dataset_command.cpp
   eval_command.cpp
   export_command.cpp
+  finetune_command.cpp
   generate_command.cpp
   pretrain_command.cpp
   select_hard_command.cpp

@@ -3,6 +3,7 @@
 
 #include <string>
 
+#include "planner/finetune.h"
 #include "planner/pretrain.h"
 #include "rollout/motion_tokens.h"
 #include "rollout/scenario_generator.h"
@@ -73,6 +74,7 @@ struct AwmConfig {
   SelectHardConfig select_hard;
   ModelConfig model;
   PretrainConfig pretrain;
+  FinetuneConfig finetune;
 
   template <class V>
   void visit(V& v) {
@@ -83,6 +85,7 @@ struct AwmConfig {
     v("select_hard", select_hard, "test14-hard selection from test14-hard-pool (awm select-hard)");
     v("model", model, "token-model sizes shared by the world model and the planner");
     v("pretrain", pretrain, "next-token pretraining (awm pretrain)");
+    v("finetune", finetune, "GRPO fine-tuning of the planner against the world model (awm finetune)");
   }
 };
 

@@ -19,6 +19,9 @@ int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or
 /// the planner; checkpoints to <run>/checkpoint.pt.
 int run_pretrain(const AwmConfig& cfg, bool resume);
+/// `awm finetune [--resume]`: GRPO fine-tuning of a pretrained planner
+/// against the frozen world model; <run>/checkpoint.pt and <run>/best.pt.
+int run_finetune(const AwmConfig& cfg, bool resume);
 /// `awm export --checkpoint C --out F`: the TorchScript module of a checkpoint.
 int run_export(const std::string& checkpoint, const std::string& out);
 /// `awm dataset info FILE`.

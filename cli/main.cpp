@@ -60,6 +60,12 @@ int main(int argc, char** argv) {
   add_config_options(pretrain_cmd, &pretrain_args);
   pretrain_cmd->add_flag("--resume", resume, "continue the run from <run>/checkpoint.pt");
 
+  ConfigArgs finetune_args;
+  bool finetune_resume = false;
+  CLI::App* finetune_cmd = app.add_subcommand("finetune", "GRPO fine-tuning of a pretrained planner against the world model");
+  add_config_options(finetune_cmd, &finetune_args);
+  finetune_cmd->add_flag("--resume", finetune_resume, "continue the run from <run>/checkpoint.pt");
+
   std::string export_checkpoint, export_out;
   CLI::App* export_cmd = app.add_subcommand("export", "write a checkpoint as a TorchScript module");
   export_cmd->add_option("--checkpoint", export_checkpoint, "token-model checkpoint (awm pretrain)")->required();
@@ -95,6 +101,8 @@ int main(int argc, char** argv) {
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
     if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
+    if (*finetune_cmd)
+      return awm::run_finetune(awm::load_config(finetune_args.file, finetune_args.overrides), finetune_resume);
     if (*export_cmd) return awm::run_export(export_checkpoint, export_out);
     if (*info_cmd) return awm::run_dataset_info(info_path);
     if (*bench_cmd && bench_models) return awm::run_model_bench(awm::load_config(bench_args.file, bench_args.overrides));

@@ -4,6 +4,7 @@
 
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
+#include <torch/utils.h>
 
 namespace awm {
 
@@ -105,6 +106,16 @@ int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim
   }
   torch::Tensor step;
   return archive.try_read("meta/step", step) ? step.item<int64_t>() : 0;
+}
+
+TokenModel clone_model(const TokenModel& model) {
+  TokenModel copy(model->options());
+  torch::NoGradGuard no_grad;
+  const auto params = model->named_parameters();
+  for (auto& p : copy->named_parameters()) p.value().copy_(params[p.key()]);
+  const auto buffers = model->named_buffers();
+  for (auto& b : copy->named_buffers()) b.value().copy_(buffers[b.key()]);
+  return copy;
 }
 
 }  // namespace awm

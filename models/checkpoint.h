@@ -29,4 +29,8 @@ TokenModelOptions read_checkpoint_options(const std::string& path);
 /// the file is missing or unreadable, or when names or shapes differ.
 int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer = nullptr);
 
+/// A deep copy of `model`: the same architecture with its parameters and
+/// buffers copied (a snapshot that later training does not touch).
+TokenModel clone_model(const TokenModel& model);
+
 }  // namespace awm

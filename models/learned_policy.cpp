@@ -1,7 +1,5 @@
 #include "models/learned_policy.h"
 
-#include <map>
-
 #include <torch/types.h>
 
 #include "models/export.h"
@@ -9,53 +7,6 @@
 namespace awm {
 
 namespace {
-
-// Agent fields of the T = 1 inputs of every slot at a token step, from the
-// rollout state.
-ModelInputs state_step(const RolloutState& s) {
-  const RolloutBatch& rb = *s.batch;
-  ModelInputs in = allocate_inputs(rb.B, rb.N, 1, 0);
-  AgentFieldWriter writer(&in);
-  for (int b = 0; b < rb.B; ++b) {
-    const std::vector<Agent>& agents = rb.scenes[b]->agents;
-    for (int n = 0; n < rb.N; ++n) {
-      const size_t slot = size_t(b) * rb.N + n;
-      if (n >= static_cast<int>(agents.size())) {
-        writer.role(b, n, rb.roles[slot]);
-        continue;
-      }
-      writer.slot(b, n, agents[n], rb.roles[slot]);
-      if (s.alive[slot] && token_type_index(s.type[slot]) >= 0)
-        writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), s.last_token[slot]);
-    }
-  }
-  return in;
-}
-
-// The logged history of every slot: token steps [first, end) of the logs,
-// each scene tokenized once however many rollouts of the batch play it.
-ModelInputs history_steps(const RolloutBatch& rb, const TokenVocabulary& vocab, int first, int end) {
-  ModelInputs in = allocate_inputs(rb.B, rb.N, std::max(0, end - first), 0);
-  AgentFieldWriter writer(&in);
-  std::map<const Scene*, std::vector<TokenizedAgent>> logs;
-  for (int b = 0; b < rb.B; ++b) {
-    const Scene* scene = rb.scenes[b];
-    auto [it, fresh] = logs.try_emplace(scene);
-    if (fresh && end > first)
-      for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab, a, 0));
-    for (int n = 0; n < rb.N; ++n) {
-      const Role role = rb.roles[size_t(b) * rb.N + n];
-      if (n >= static_cast<int>(scene->agents.size())) {
-        writer.role(b, n, role);
-        continue;
-      }
-      const Agent& a = scene->agents[n];
-      writer.slot(b, n, a, role);
-      if (token_type_index(a.type) >= 0 && end > first) writer.logged_steps(b, n, a, it->second[n], first, end);
-    }
-  }
-  return in;
-}
 
 // Token steps [t, t + 1) of the agent fields.
 ModelInputs agent_step(const ModelInputs& in, int64_t t) {
@@ -76,27 +27,16 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
   if (s.token_step == 0 && !(batch_ == s.batch && token_step_ == 0)) {
     batch_ = s.batch;
     token_step_ = -1;
-    ModelInputs map = allocate_inputs(rb.B, rb.N, 1, inputs_.max_polygons);
-    std::map<const Scene*, int> first_row;  // a scene's map is built once and copied to its other rollouts
-    for (int b = 0; b < rb.B; ++b) {
-      const auto [it, fresh] = first_row.try_emplace(rb.scenes[b], b);
-      if (fresh) {
-        fill_map_inputs(*rb.scenes[b], s.scene_step, inputs_, b, &map);
-      } else {
-        for (torch::Tensor* t : {&map.map_points, &map.map_pose, &map.map_type, &map.map_speed, &map.map_route,
-                                 &map.map_valid})
-          (*t)[b].copy_((*t)[it->second]);
-      }
-    }
+    feed_ = std::make_unique<RolloutInputs>(rb, vocab_, inputs_);
     // Steps further back than the model's temporal reach cannot change
     // what it says from now on: feed only those within it.
     const int now = s.scene_step / kStepsPerToken;
-    begin(map, history_steps(rb, vocab_, std::max(0, now - temporal_reach()), now));
+    begin(feed_->map(s.scene_step), feed_->history(std::max(0, now - temporal_reach()), now));
   } else if (batch_ != s.batch) {
     throw std::logic_error("token-model policy: a rollout must start at token step 0");
   }
   if (s.token_step != token_step_) {
-    logits_ = step(state_step(s)).reshape({int64_t(rb.B) * rb.N, -1}).contiguous();
+    logits_ = step(feed_->state(s)).reshape({int64_t(rb.B) * rb.N, -1}).contiguous();
     token_step_ = s.token_step;
   }
   const int64_t V = logits_.size(1);
@@ -128,10 +68,7 @@ void LearnedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& histor
 
 torch::Tensor LearnedTokenPolicy::step(const ModelInputs& now) { return model_->step(now, &cache_); }
 
-int LearnedTokenPolicy::temporal_reach() const {
-  const TokenModelOptions& o = model_->options();
-  return o.blocks * (o.temporal_window - 1);
-}
+int LearnedTokenPolicy::temporal_reach() const { return awm::temporal_reach(model_->options()); }
 
 ScriptedTokenPolicy::ScriptedTokenPolicy(torch::jit::Module module, const TokenVocabulary& vocab, InputOptions inputs,
                                          SamplingOptions sampling)

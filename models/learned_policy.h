@@ -5,6 +5,8 @@
 // TorchScript module over the whole history each step (no cache).
 #pragma once
 
+#include <memory>
+
 #include <torch/script.h>
 
 #include "models/model_inputs.h"
@@ -48,6 +50,7 @@ class ModelTokenPolicy : public TokenPolicy {
 
  private:
   const RolloutBatch* batch_ = nullptr;
+  std::unique_ptr<RolloutInputs> feed_;
   int token_step_ = -1;
   torch::Tensor logits_;  ///< [B * N, V] of the current step
 };

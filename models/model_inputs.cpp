@@ -157,23 +157,8 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
   int T = 0;
   std::vector<std::vector<int>> slots(B);  // scene agent index per slot
   for (int b = 0; b < B; ++b) {
-    const Scene& s = *scenes[b];
-    if (s.agents.empty()) throw std::invalid_argument("scene " + std::to_string(s.seed) + " has no agents");
-    T = std::max(T, s.num_steps / kStepsPerToken);
-    const int h = s.history_steps;
-    const AgentState& e = s.ego().states[h];
-    std::vector<std::pair<double, int>> others;
-    for (size_t i = 1; i < s.agents.size(); ++i) {
-      const Agent& a = s.agents[i];
-      if (token_type_index(a.type) < 0) continue;
-      const int t = a.valid[h] ? h : static_cast<int>(std::find(a.valid.begin(), a.valid.end(), 1) - a.valid.begin());
-      if (t >= s.num_steps) continue;
-      others.push_back({std::hypot(a.states[t].x - e.x, a.states[t].y - e.y), static_cast<int>(i)});
-    }
-    std::sort(others.begin(), others.end());
-    slots[b].push_back(0);
-    for (const auto& [d, i] : others)
-      if (static_cast<int>(slots[b].size()) < options.max_agents) slots[b].push_back(i);
+    T = std::max(T, scenes[b]->num_steps / kStepsPerToken);
+    slots[b] = agents_nearest_ego(*scenes[b], options.max_agents);
   }
   int N = 1;
   for (const auto& s : slots) N = std::max<int>(N, static_cast<int>(s.size()));
@@ -200,6 +185,117 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
     fill_map_inputs(s, s.history_steps, options, b, &in);
   }
   return batch;
+}
+
+RolloutInputs::RolloutInputs(const RolloutBatch& batch, const TokenVocabulary& vocab, const InputOptions& options)
+    : batch_(batch), vocab_(vocab), options_(options) {}
+
+const std::vector<TokenizedAgent>& RolloutInputs::logs(int b) const {
+  const Scene* scene = batch_.scenes[b];
+  auto [it, fresh] = logs_.try_emplace(scene);
+  if (fresh)
+    for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab_, a, 0));
+  return it->second;
+}
+
+int32_t RolloutInputs::entry_token(int b, int n, int token_step) const {
+  const Scene& scene = *batch_.scenes[b];
+  const int now = scene.history_steps / kStepsPerToken;
+  if (token_step > 0 || now == 0 || token_type_index(scene.agents[n].type) < 0) return -1;
+  const std::vector<int32_t>& tokens = logs(b)[n].tokens;
+  return now - 1 < static_cast<int>(tokens.size()) ? tokens[now - 1] : -1;
+}
+
+void RolloutInputs::fill_map(int scene_step, ModelInputs* in) const {
+  std::map<const Scene*, int> first_row;  // a scene's map is built once and copied to its other rollouts
+  for (int b = 0; b < batch_.B; ++b) {
+    const auto [it, fresh] = first_row.try_emplace(batch_.scenes[b], b);
+    if (fresh) {
+      fill_map_inputs(*batch_.scenes[b], scene_step, options_, b, in);
+      continue;
+    }
+    for (torch::Tensor* t : {&in->map_points, &in->map_pose, &in->map_type, &in->map_speed, &in->map_route,
+                             &in->map_valid})
+      (*t)[b].copy_((*t)[it->second]);
+  }
+}
+
+ModelInputs RolloutInputs::map(int scene_step) const {
+  ModelInputs in = allocate_inputs(batch_.B, batch_.N, 1, options_.max_polygons);
+  fill_map(scene_step, &in);
+  return in;
+}
+
+ModelInputs RolloutInputs::history(int first, int end) const {
+  ModelInputs in = allocate_inputs(batch_.B, batch_.N, std::max(0, end - first), 0);
+  AgentFieldWriter writer(&in);
+  for (int b = 0; b < batch_.B; ++b) {
+    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
+    for (int n = 0; n < batch_.N; ++n) {
+      const Role role = batch_.roles[size_t(b) * batch_.N + n];
+      if (n >= static_cast<int>(agents.size())) {
+        writer.role(b, n, role);
+        continue;
+      }
+      writer.slot(b, n, agents[n], role);
+      if (token_type_index(agents[n].type) >= 0 && end > first) writer.logged_steps(b, n, agents[n], logs(b)[n], first, end);
+    }
+  }
+  return in;
+}
+
+ModelInputs RolloutInputs::state(const RolloutState& s) const {
+  ModelInputs in = allocate_inputs(batch_.B, batch_.N, 1, 0);
+  AgentFieldWriter writer(&in);
+  for (int b = 0; b < batch_.B; ++b) {
+    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
+    for (int n = 0; n < batch_.N; ++n) {
+      const size_t slot = size_t(b) * batch_.N + n;
+      if (n >= static_cast<int>(agents.size())) {
+        writer.role(b, n, batch_.roles[slot]);
+        continue;
+      }
+      writer.slot(b, n, agents[n], batch_.roles[slot]);
+      if (s.alive[slot] && token_type_index(s.type[slot]) >= 0) {
+        const int32_t token = s.token_step == 0 ? entry_token(b, n, 0) : s.last_token[slot];
+        writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token);
+      }
+    }
+  }
+  return in;
+}
+
+ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* history_steps) const {
+  const int now = batch_.scenes.at(0)->history_steps / kStepsPerToken;
+  const int first = std::max(0, now - reach), H = now - first, T = rec.T;
+  ModelInputs in = allocate_inputs(batch_.B, batch_.N, H + T, options_.max_polygons);
+  fill_map(batch_.scenes[0]->history_steps, &in);
+  const ModelInputs past = history(first, now);
+  in.agent_pose.narrow(2, 0, H).copy_(past.agent_pose);
+  in.agent_speed.narrow(2, 0, H).copy_(past.agent_speed);
+  in.agent_token.narrow(2, 0, H).copy_(past.agent_token);
+  in.agent_valid.narrow(2, 0, H).copy_(past.agent_valid);
+  in.agent_size.copy_(past.agent_size);
+  in.agent_type.copy_(past.agent_type);
+  in.role.copy_(past.role);
+  AgentFieldWriter writer(&in);
+  const int K = kStepsPerToken * T + 1;
+  for (int b = 0; b < batch_.B; ++b) {
+    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
+    for (int n = 0; n < batch_.N && n < static_cast<int>(agents.size()); ++n) {
+      if (token_type_index(agents[n].type) < 0) continue;
+      const size_t slot = size_t(b) * batch_.N + n;
+      for (int t = 0; t < T; ++t) {
+        const bool alive = t == 0 ? rec.alive[slot] : rec.present[slot * T + t - 1];
+        if (!alive) break;
+        const AgentState& st = rec.states[slot * K + size_t(kStepsPerToken) * t];
+        const int32_t token = t == 0 ? entry_token(b, n, 0) : rec.tokens[slot * T + t - 1];
+        writer.step(b, n, H + t, st.pose(), st.speed(), token);
+      }
+    }
+  }
+  if (history_steps) *history_steps = H;
+  return in;
 }
 
 }  // namespace awm

@@ -3,6 +3,7 @@
 // frames. Plain loops over scene data here; the models see only tensors.
 #pragma once
 
+#include <map>
 #include <vector>
 
 #include "models/token_model.h"
@@ -60,6 +61,38 @@ class AgentFieldWriter {
   at::TensorAccessor<int64_t, 2> type_, role_;
   at::TensorAccessor<int64_t, 3> token_;
   at::TensorAccessor<bool, 3> valid_;
+};
+
+/// The inputs token-model policies feed for the rollouts of one batch, and
+/// the same inputs rebuilt from a finished rollout for training on it: the
+/// map at the rollout start, each slot's logged history (every scene
+/// tokenized once, however many rollouts play it) and the rolled-out steps.
+/// At the first rolled-out step each slot carries the logged token that
+/// ended there, as in the teacher-forced logs.
+class RolloutInputs {
+ public:
+  RolloutInputs(const RolloutBatch& batch, const TokenVocabulary& vocab, const InputOptions& options);
+  /// Map fields [B, P, ...] at `scene_step` (agent fields T = 1, empty).
+  ModelInputs map(int scene_step) const;
+  /// Logged token steps [first, end) of every slot, [B, N, end - first].
+  ModelInputs history(int first, int end) const;
+  /// The T = 1 agent fields of the rollout state (token step s.token_step).
+  ModelInputs state(const RolloutState& s) const;
+  /// Map, the logged steps within `reach` token steps of the rollout start
+  /// and the record's T rolled-out steps, [B, N, H + T]: a causal forward
+  /// pass gives at step H + t the logits the policy sampled token t from.
+  /// Returns H through `history_steps`.
+  ModelInputs record(const RolloutRecord& record, int reach, int* history_steps) const;
+
+ private:
+  const std::vector<TokenizedAgent>& logs(int b) const;
+  int32_t entry_token(int b, int n, int token_step) const;
+  void fill_map(int scene_step, ModelInputs* in) const;
+
+  const RolloutBatch& batch_;
+  const TokenVocabulary& vocab_;
+  InputOptions options_;
+  mutable std::map<const Scene*, std::vector<TokenizedAgent>> logs_;
 };
 
 }  // namespace awm

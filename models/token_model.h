@@ -204,4 +204,8 @@ class TokenModelImpl : public torch::nn::Module {
 };
 TORCH_MODULE(TokenModel);
 
+/// How many token steps back a step's logits can depend on: blocks x
+/// (temporal_window - 1).
+inline int temporal_reach(const TokenModelOptions& o) { return o.blocks * (o.temporal_window - 1); }
+
 }  // namespace awm

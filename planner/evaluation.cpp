@@ -11,11 +11,13 @@
 
 namespace awm {
 
-std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
-                                             const ClosedLoopOptions& options, int threads,
-                                             const std::function<void(long)>& progress, std::vector<Scene>* runs,
-                                             const PlannerResources& resources) {
-  count = std::min(count, reader.size());
+namespace {
+
+// The worker pool of both overloads: scene i comes from scene_at(i).
+std::vector<ScenarioResult> evaluate_scenes(const std::function<Scene(size_t)>& scene_at, size_t count,
+                                            const std::string& source, const PlannerFactory& make,
+                                            const ClosedLoopOptions& options, int threads,
+                                            const std::function<void(long)>& progress, std::vector<Scene>* runs) {
   std::vector<ScenarioResult> results(count);
   if (runs) runs->assign(count, Scene{});
   std::vector<std::string> errors;
@@ -25,7 +27,7 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
   // One planner per worker, made here so that a bad name or checkpoint
   // fails before any thread starts.
   std::vector<std::unique_ptr<Planner>> planners;
-  for (int w = 0; w < workers; ++w) planners.push_back(make_planner(planner, resources));
+  for (int w = 0; w < workers; ++w) planners.push_back(make());
   auto work = [&](int worker) {
     Planner* p = planners[worker].get();
     const bool report = worker == 0;
@@ -38,7 +40,7 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
     }
     for (size_t i; (i = next.fetch_add(1)) < count;) {
       try {
-        const Scene scene = reader.read(i);
+        const Scene scene = scene_at(i);
         const ClosedLoopRun run = run_closed_loop(scene, *p, local);
         results[i] = {scene.seed, scene.type, run.metrics};
         if (runs) {
@@ -60,7 +62,7 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
         }
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex);
-        errors.push_back(reader.path() + " scene " + std::to_string(i) + ": " + e.what());
+        errors.push_back(source + " scene " + std::to_string(i) + ": " + e.what());
       }
       const size_t finished = done.fetch_add(1) + 1;
       if (report && progress) progress(static_cast<long>(finished));
@@ -75,6 +77,23 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
     throw std::runtime_error(std::to_string(errors.size()) + " scenario(s) failed; first: " + errors.front());
   }
   return results;
+}
+
+}  // namespace
+
+std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
+                                             const ClosedLoopOptions& options, int threads,
+                                             const std::function<void(long)>& progress, std::vector<Scene>* runs,
+                                             const PlannerResources& resources) {
+  return evaluate_scenes([&](size_t i) { return reader.read(i); }, std::min(count, reader.size()), reader.path(),
+                         [&] { return make_planner(planner, resources); }, options, threads, progress, runs);
+}
+
+std::vector<ScenarioResult> evaluate_planner(const std::vector<const Scene*>& scenes, const PlannerFactory& make,
+                                             const ClosedLoopOptions& options, int threads,
+                                             const std::function<void(long)>& progress) {
+  return evaluate_scenes([&](size_t i) { return *scenes[i]; }, scenes.size(), "scenes", make, options, threads,
+                         progress, nullptr);
 }
 
 std::vector<size_t> select_hardest(const std::vector<ScenarioResult>& results, int per_type) {

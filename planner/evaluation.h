@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,14 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress = {},
                                              std::vector<Scene>* runs = nullptr, const PlannerResources& resources = {});
+
+using PlannerFactory = std::function<std::unique_ptr<Planner>()>;
+
+/// Evaluates planners made by `make` (one per worker, made before any
+/// thread starts) on in-memory scenes.
+std::vector<ScenarioResult> evaluate_planner(const std::vector<const Scene*>& scenes, const PlannerFactory& make,
+                                             const ClosedLoopOptions& options, int threads,
+                                             const std::function<void(long)>& progress = {});
 
 /// Indices of the `per_type` lowest-scoring scenarios of each scenario type
 /// (ties: lower index first), in ascending index order: how Test14-hard was

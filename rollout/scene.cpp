@@ -1,5 +1,7 @@
 #include "rollout/scene.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace awm {
@@ -102,6 +104,34 @@ bool Scene::operator==(const Scene& o) const {
          num_steps == o.num_steps && history_steps == o.history_steps && map == o.map &&
          agents == o.agents && route == o.route && goal == o.goal &&
          traffic_lights == o.traffic_lights;
+}
+
+std::vector<int> agents_nearest_ego(const Scene& s, int max_agents) {
+  if (s.agents.empty()) throw std::invalid_argument("scene " + std::to_string(s.seed) + " has no agents");
+  const int h = s.history_steps;
+  const AgentState& e = s.ego().states[h];
+  std::vector<std::pair<double, int>> others;
+  for (size_t i = 1; i < s.agents.size(); ++i) {
+    const Agent& a = s.agents[i];
+    if (a.type == AgentType::kStatic) continue;
+    const int t = a.valid[h] ? h : static_cast<int>(std::find(a.valid.begin(), a.valid.end(), 1) - a.valid.begin());
+    if (t >= s.num_steps) continue;
+    others.push_back({std::hypot(a.states[t].x - e.x, a.states[t].y - e.y), static_cast<int>(i)});
+  }
+  std::sort(others.begin(), others.end());
+  std::vector<int> picked{0};
+  for (const auto& [d, i] : others)
+    if (static_cast<int>(picked.size()) < max_agents) picked.push_back(i);
+  return picked;
+}
+
+Scene with_nearest_agents(const Scene& scene, int max_agents) {
+  Scene out = scene;
+  out.agents.clear();
+  for (int i : agents_nearest_ego(scene, max_agents)) out.agents.push_back(scene.agents[i]);
+  for (size_t i = 1; i < scene.agents.size(); ++i)
+    if (scene.agents[i].type == AgentType::kStatic) out.agents.push_back(scene.agents[i]);
+  return out;
 }
 
 }  // namespace awm

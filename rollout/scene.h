@@ -173,4 +173,14 @@ struct Scene {
   const Agent& ego() const { return agents.front(); }
 };
 
+/// The ego (0) and up to max_agents - 1 other moving agents (not static
+/// objects), nearest to the ego at the history end (agents that appear
+/// later: where they first appear), nearest first.
+std::vector<int> agents_nearest_ego(const Scene& scene, int max_agents);
+
+/// A copy of `scene` holding only agents_nearest_ego (in that order) and
+/// every static object after them: what a token-model rollout of bounded
+/// width needs (collisions with static objects still count).
+Scene with_nearest_agents(const Scene& scene, int max_agents);
+
 }  // namespace awm

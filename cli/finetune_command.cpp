@@ -1,0 +1,60 @@
+#include "cli/commands.h"
+#include "rollout/config.h"
+#include "rollout/dataset.h"
+#include "rollout/progress.h"
+#include "rollout/run_directory.h"
+
+namespace awm {
+
+int run_finetune(const AwmConfig& cfg, bool resume) {
+  const FinetuneConfig& fc = cfg.finetune;
+  if (fc.planner.empty()) throw config::ConfigError("finetune.planner: name the pretrained planner checkpoint");
+  if (fc.world_model.empty()) throw config::ConfigError("finetune.world_model: name the world-model checkpoint");
+  if (fc.iterations < 1 || fc.scenes_per_iteration < 1 || fc.epochs < 1)
+    throw config::ConfigError("finetune.iterations, finetune.scenes_per_iteration and finetune.epochs must be >= 1");
+  if (fc.group_size < 2) throw config::ConfigError("finetune.group_size must be >= 2, got " + std::to_string(fc.group_size));
+  if (fc.val_every < 1 || fc.checkpoint_every < 1)
+    throw config::ConfigError("finetune.val_every and finetune.checkpoint_every must be >= 1");
+  if (fc.horizon_tokens < 1 || fc.horizon_tokens > 16)
+    throw config::ConfigError("finetune.horizon_tokens must be in [1, 16], got " + std::to_string(fc.horizon_tokens));
+  if (fc.temperature <= 0.0 || fc.advantage_scale <= 0.0 || fc.clip <= 0.0)
+    throw config::ConfigError("finetune.temperature, finetune.advantage_scale and finetune.clip must be > 0");
+  const std::string train_file = data_file(cfg, "train", "");
+  const std::string val_file = data_file(cfg, "val14", "");
+  const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
+  const DatasetReader train_reader(train_file), val_reader(val_file);
+  const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());
+  const std::vector<Scene> val = val_reader.read_range(0, val_reader.size());
+  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  Log::info("awm finetune: {} iterations of {} scenes x {} samples from {}; planner {}, world model {}", fc.iterations,
+            fc.scenes_per_iteration, fc.group_size, train_file, fc.planner, fc.world_model);
+  ClosedLoopOptions val_options;
+  val_options.replan_interval = cfg.eval.replan_interval;
+  val_options.perfect_tracking = cfg.eval.perfect_tracking;
+  FinetuneResult r;
+  try {
+    r = run_finetuning(fc, cfg.model, vocab, train, val, val_options, run, resume);
+  } catch (const std::invalid_argument& e) {
+    throw config::ConfigError(e.what());
+  }
+  const GrpoStats& t = r.totals;
+  const double total = t.rollout_s + t.reward_s + t.update_s;
+  Log::info("");
+  Log::info("{:<40} {:>10}", "closed-loop validation (val14 " + fc.val_mode + ")", "score");
+  if (r.initial_score >= 0) Log::info("{:<40} {:>10.2f}", "pretrained planner", r.initial_score);
+  if (r.final_score >= 0) Log::info("{:<40} {:>10.2f}", "after " + std::to_string(r.iterations_done) + " iterations", r.final_score);
+  Log::info("{:<40} {:>10.2f}", "best (iteration " + std::to_string(r.best_iteration) + ")", r.best_score);
+  Log::info("");
+  Log::info("last iteration: reward {:.3f} (comfort {:.3f}, ttc {:.3f}, speed {:.3f}, progress {:.3f}), collision {:.3f}, "
+            "off-road {:.3f}, kl {:.4f}, clip {:.3f}, entropy {:.3f}",
+            t.reward, t.comfort, t.ttc, t.speed_limit, t.progress, t.collision_rate, t.offroad_rate, t.kl,
+            t.clip_fraction, t.entropy);
+  if (total > 0)
+    Log::info("throughput: {:.2f} rollouts (scene x sample) per second of GRPO work; rollout {:.0f}%, reward {:.0f}%, "
+              "update {:.0f}% ({:.1f}s in all, validation excluded)",
+              t.rollouts / total, 100 * t.rollout_s / total, 100 * t.reward_s / total, 100 * t.update_s / total, total);
+  Log::info("checkpoints: {} (latest), {} (best)", r.checkpoint, r.best_checkpoint);
+  return 0;
+}
+
+}  // namespace awm

@@ -1,0 +1,9 @@
+# awm_losses: pure loss functions on tensors (GRPO advantages, clipped
+# surrogate, KL estimator), shared by reference fine-tuning, Stage A and
+# Stage B. Depends only on LibTorch.
+awm_add_library(awm_losses
+  SOURCES
+    grpo.cpp
+  DEPS
+    "${TORCH_LIBRARIES}")
+target_include_directories(awm_losses SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

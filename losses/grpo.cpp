@@ -1,0 +1,47 @@
+#include "losses/grpo.h"
+
+#include <ATen/ATen.h>
+
+namespace awm {
+
+torch::Tensor masked_mean(const torch::Tensor& x, const torch::Tensor& mask) {
+  const torch::Tensor m = mask.to(x.scalar_type());
+  return (x * m).sum() / m.sum().clamp_min(1.0);
+}
+
+torch::Tensor group_advantages(const torch::Tensor& reward, const torch::Tensor& mask,
+                               const GroupAdvantageOptions& o) {
+  TORCH_CHECK(reward.dim() == 3 && reward.sizes() == mask.sizes(), "group_advantages: reward and mask must be [S, G, T]");
+  const torch::Tensor m = mask.to(torch::kFloat32);
+  const torch::Tensor r = reward.to(torch::kFloat32) * m;
+  const torch::Tensor count = m.sum(1, true);
+  const torch::Tensor mean = r.sum(1, true) / count.clamp_min(1.0);
+  torch::Tensor centred = (r - mean) * m;
+  if (o.group_std) {
+    const torch::Tensor var = (centred * centred).sum(1, true) / count.clamp_min(1.0);
+    centred = centred / (var.sqrt() + 1e-6);
+  } else {
+    centred = centred / o.scale;
+  }
+  // Reward-to-go: reverse cumulative sum over time.
+  const torch::Tensor to_go = centred.flip({2}).cumsum(2).flip({2});
+  return to_go * m;
+}
+
+torch::Tensor kl_estimate(const torch::Tensor& logp, const torch::Tensor& ref_logp) {
+  const torch::Tensor d = ref_logp - logp;
+  return d.exp() - d - 1.0;
+}
+
+SurrogateResult clipped_surrogate(const torch::Tensor& logp, const torch::Tensor& old_logp,
+                                  const torch::Tensor& advantage, const torch::Tensor& mask, double clip) {
+  const torch::Tensor ratio = (logp - old_logp).exp();
+  const torch::Tensor unclipped = ratio * advantage;
+  const torch::Tensor clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * advantage;
+  SurrogateResult out;
+  out.loss = -masked_mean(torch::min(unclipped, clipped), mask);
+  out.clip_fraction = masked_mean(((ratio - 1.0).abs() > clip).to(torch::kFloat32), mask.to(torch::kFloat32)).detach();
+  return out;
+}
+
+}  // namespace awm

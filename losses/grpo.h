@@ -1,0 +1,42 @@
+// The pieces of group-relative policy optimisation (GRPO; Plan-R1's
+// fine-tuning, paper Sec. 3.3 "GRPO surrogates for every branch"), as pure
+// functions of tensors: group-relative step advantages summed as
+// reward-to-go, the PPO clipped surrogate and the k3 KL estimator.
+#pragma once
+
+#include <torch/types.h>
+
+namespace awm {
+
+/// Masked mean of x over the entries where mask is 1 (0 when there are none).
+torch::Tensor masked_mean(const torch::Tensor& x, const torch::Tensor& mask);
+
+struct GroupAdvantageOptions {
+  double scale = 0.1;      ///< divide the centred rewards by this ...
+  bool group_std = false;  ///< ... or by the group's standard deviation at the step (+ 1e-6)
+};
+
+/// reward, mask [S, G, T] (S groups of G rollouts over T steps; mask 1 on
+/// the steps that count) -> advantages [S, G, T]:
+///   rt_{s,g,t} = (r_{s,g,t} - mean_{g' valid at t} r_{s,g',t}) / scale,
+///   A_{s,g,t} = sum_{t' >= t} mask_{s,g,t'} rt_{s,g,t'}, 0 where masked.
+/// The mean and standard deviation run over the rollouts valid at that step.
+torch::Tensor group_advantages(const torch::Tensor& reward, const torch::Tensor& mask,
+                               const GroupAdvantageOptions& options = {});
+
+/// KL(pi || ref) estimator per sampled token (Schulman's k3, non-negative,
+/// unbiased): exp(ref - logp) - (ref - logp) - 1, elementwise.
+torch::Tensor kl_estimate(const torch::Tensor& logp, const torch::Tensor& ref_logp);
+
+struct SurrogateResult {
+  torch::Tensor loss;           ///< scalar: -masked mean of min(rho A, clip(rho) A)
+  torch::Tensor clip_fraction;  ///< scalar: share of masked steps whose ratio left [1 - eps, 1 + eps]
+};
+
+/// PPO's clipped policy-ratio surrogate over sampled tokens: logp (with
+/// gradient), old_logp, advantage and mask of one shape; rho = exp(logp -
+/// old_logp).
+SurrogateResult clipped_surrogate(const torch::Tensor& logp, const torch::Tensor& old_logp,
+                                  const torch::Tensor& advantage, const torch::Tensor& mask, double clip);
+
+}  // namespace awm

@@ -1,0 +1,221 @@
+// GRPO fine-tuning: the update recomputes exactly the log-probabilities the
+// rollout sampled, iterations are deterministic, masks follow the reward,
+// and resuming reaches the parameters of an uninterrupted run.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "models/checkpoint.h"
+#include "models/learned_policy.h"
+#include "models/model_inputs.h"
+#include "planner/finetune.h"
+#include "planner/grpo_trainer.h"
+#include "planner/pretrain.h"
+#include "rollout/run_directory.h"
+#include "rollout/utility.h"
+#include "tests/test_support.h"
+
+namespace awm {
+namespace {
+
+struct Data {
+  std::vector<Scene> train, trimmed;
+  TokenVocabulary vocab;
+};
+
+const Data& data() {
+  static const Data d = [] {
+    Data x;
+    x.train = testing::generated_scenes(3, 21);
+    x.vocab = testing::fitted_vocabulary(x.train, 32);
+    for (const Scene& s : x.train) x.trimmed.push_back(with_nearest_agents(s, 6));
+    return x;
+  }();
+  return d;
+}
+
+ModelConfig tiny_model() {
+  ModelConfig m;
+  m.hidden = 16;
+  m.heads = 2;
+  m.blocks = 2;
+  m.temporal_window = 3;  // temporal reach 4 token steps: the history is cut
+  m.max_agents = 6;
+  m.max_polygons = 32;
+  return m;
+}
+
+TokenModel random_model(uint64_t seed) {
+  torch::manual_seed(seed);
+  return TokenModel(token_model_options(tiny_model(), 32));
+}
+
+InputOptions inputs() {
+  InputOptions io;
+  io.max_agents = tiny_model().max_agents;
+  io.max_polygons = tiny_model().max_polygons;
+  return io;
+}
+
+FinetuneConfig short_run(int iterations) {
+  FinetuneConfig c;
+  c.iterations = iterations;
+  c.scenes_per_iteration = 2;
+  c.group_size = 2;
+  c.horizon_tokens = 4;
+  c.epochs = 2;
+  c.lr = 1e-3;
+  c.val_every = 100;
+  c.checkpoint_every = 1;
+  c.threads = 1;
+  return c;
+}
+
+TEST(RolloutInputs, FirstStepCarriesTheLoggedTokenThatEndedThere) {
+  const Data& d = data();
+  const RolloutBatch batch = RolloutBatch::make({&d.trimmed[0]}, 1);
+  const RolloutInputs feed(batch, d.vocab, inputs());
+  RolloutState s;
+  s.batch = &batch;
+  s.scene_step = d.trimmed[0].history_steps;
+  for (const Agent& a : d.trimmed[0].agents) {
+    s.pose.push_back(a.states[s.scene_step].pose());
+    s.velocity.push_back({a.states[s.scene_step].vx, a.states[s.scene_step].vy});
+    s.alive.push_back(a.valid[s.scene_step]);
+    s.type.push_back(a.type);
+    s.last_token.push_back(-1);
+  }
+  const ModelInputs in = feed.state(s);
+  const TokenizedAgent log = tokenize_agent(d.vocab, d.trimmed[0].ego(), 0);
+  const int now = s.scene_step / kStepsPerToken;
+  ASSERT_GE(log.tokens[now - 1], 0);
+  EXPECT_EQ(in.agent_token[0][0][0].item<int64_t>(), log.tokens[now - 1]);
+  // The logged history ends with the same token one step earlier.
+  const ModelInputs h = feed.history(0, now);
+  EXPECT_EQ(h.agent_token[0][0][now - 1].item<int64_t>(), log.tokens[now - 2]);
+}
+
+TEST(GrpoTrainer, UpdateRecomputesTheLogProbsTheRolloutSampled) {
+  const Data& d = data();
+  TokenModel planner = random_model(1), world = random_model(2);
+  SamplingOptions ps;
+  ps.temperature = 0.7;  // full softmax (no top-k), so the two must agree
+  const RolloutBatch batch = RolloutBatch::make({&d.trimmed[0], &d.trimmed[1]}, 2);
+  LearnedTokenPolicy planner_policy(planner, d.vocab, inputs(), ps), world_policy(world, d.vocab, inputs());
+  const int T = 6;
+  const RolloutRecord rec = rollout(batch, d.vocab, planner_policy, world_policy, T, 5);
+  const RolloutInputs feed(batch, d.vocab, inputs());
+  int H = -1;
+  const ModelInputs in = feed.record(rec, temporal_reach(planner->options()), &H);
+  EXPECT_EQ(H, 4);  // the 4 logged token steps of the 2 s history, all within reach
+  std::vector<int64_t> tokens;
+  std::vector<float> sampled;
+  for (int b = 0; b < batch.B; ++b)
+    for (int t = 0; t < T; ++t) {
+      tokens.push_back(rec.tokens[size_t(b) * batch.N * T + t]);
+      sampled.push_back(rec.log_probs[size_t(b) * batch.N * T + t]);
+    }
+  torch::NoGradGuard no_grad;
+  const torch::Tensor logp = ego_token_log_probs(planner->forward(in), H, torch::tensor(tokens).reshape({batch.B, T}),
+                                                 static_cast<int64_t>(d.vocab.tokens[0].size()), ps.temperature);
+  for (int i = 0; i < batch.B * T; ++i) {
+    ASSERT_GE(tokens[i], 0);
+    EXPECT_NEAR(logp.reshape({-1})[i].item<float>(), sampled[i], 1e-4) << i;
+  }
+  // With a shorter reach the record keeps only the history within it.
+  EXPECT_EQ((feed.record(rec, 2, &H), H), 2);
+}
+
+TEST(GrpoTrainer, IterationsAreDeterministicAndMoveThePlanner) {
+  const Data& d = data();
+  const std::vector<const Scene*> scenes{&d.trimmed[0], &d.trimmed[2]};
+  FinetuneConfig c = short_run(1);
+  GrpoStats first, second;
+  std::vector<torch::Tensor> after[2];
+  for (int run = 0; run < 2; ++run) {
+    GrpoTrainer trainer(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
+    const GrpoStats st = trainer.iterate(scenes, 9);
+    (run ? second : first) = st;
+    for (const auto& p : trainer.planner()->parameters()) after[run].push_back(p.detach().clone());
+  }
+  EXPECT_EQ(first.reward, second.reward);
+  EXPECT_EQ(first.loss, second.loss);
+  EXPECT_EQ(first.rollouts, 4);
+  EXPECT_GE(first.kl, 0.0);
+  EXPECT_GT(first.entropy, 0.0);
+  EXPECT_GT(first.reward, 0.0);
+  EXPECT_LE(first.reward, 1.0);
+  EXPECT_GT(first.grad_norm, 0.0);
+  bool moved = false;
+  const TokenModel start = random_model(1);
+  const auto p0 = start->parameters();
+  for (size_t i = 0; i < p0.size(); ++i) {
+    EXPECT_TRUE(torch::equal(after[0][i], after[1][i]));
+    moved |= !torch::equal(after[0][i], p0[i]);
+  }
+  EXPECT_TRUE(moved);
+  EXPECT_THROW(GrpoTrainer(random_model(1), random_model(1), random_model(2), d.vocab,
+                           [] { FinetuneConfig g = short_run(1); g.group_size = 1; return g; }(), inputs()),
+               std::invalid_argument);
+}
+
+TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
+  // Two rollouts of one scene; the first collides at step 1.
+  StepTerms terms;
+  terms.B = 2;
+  terms.T = 4;
+  terms.progress.assign(8, 1.f);
+  for (auto& c : terms.cost) c.assign(8, 0.f);
+  terms.cost[kCostCollision][1] = 1.f;
+  std::vector<float> reward, mask;
+  planr1_reward(terms, &reward, &mask);
+  const torch::Tensor a = group_advantages(torch::tensor(reward).reshape({1, 2, 4}), torch::tensor(mask).reshape({1, 2, 4}));
+  EXPECT_EQ(a[0][0][2].item<float>(), 0.f);
+  EXPECT_EQ(a[0][0][3].item<float>(), 0.f);
+  // The collision step itself earns 0 against the other's 1: negative.
+  EXPECT_LT(a[0][0][1].item<float>(), 0.f);
+  EXPECT_GT(a[0][1][1].item<float>(), 0.f);
+  // Steps 2, 3: only the second rollout counts, so it is its own mean.
+  EXPECT_EQ(a[0][1][2].item<float>(), 0.f);
+}
+
+TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {
+  const Data& d = data();
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_finetune_resume";
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  TokenModel planner = random_model(1), world = random_model(2);
+  FinetuneConfig c = short_run(3);
+  c.planner = (root / "planner.pt").string();
+  c.world_model = (root / "world.pt").string();
+  save_checkpoint(c.planner, planner, nullptr, 0);
+  save_checkpoint(c.world_model, world, nullptr, 0);
+  FinetuneResult straight, resumed;
+  {
+    RunDirectory run(root.string(), "straight", "");
+    straight = run_finetuning(c, tiny_model(), d.vocab, d.train, {}, {}, run, false);
+  }
+  {
+    RunDirectory run(root.string(), "killed", "");
+    FinetuneConfig one = c;
+    one.iterations = 1;
+    run_finetuning(one, tiny_model(), d.vocab, d.train, {}, {}, run, false);
+    resumed = run_finetuning(c, tiny_model(), d.vocab, d.train, {}, {}, run, true);
+  }
+  EXPECT_EQ(straight.iterations_done, 3);
+  EXPECT_EQ(resumed.iterations_done, 3);
+  TokenModel a = random_model(7), b = random_model(8);
+  EXPECT_EQ(load_checkpoint(straight.checkpoint, a), 3);
+  EXPECT_EQ(load_checkpoint(resumed.checkpoint, b), 3);
+  const auto pb = b->named_parameters();
+  bool moved = false;
+  for (const auto& p : a->named_parameters()) {
+    EXPECT_TRUE(torch::equal(p.value(), pb[p.key()])) << p.key();
+    moved |= !torch::equal(p.value(), planner->named_parameters()[p.key()]);
+  }
+  EXPECT_TRUE(moved);
+  std::filesystem::remove_all(root);
+}
+
+}  // namespace
+}  // namespace awm
