@@ -26,3 +26,12 @@ pretrain:
   val_scenes: 4
   open_loop_scenes: 2
   checkpoint_every: 2
+finetune:
+  iterations: 2
+  scenes_per_iteration: 2
+  group_size: 2
+  horizon_tokens: 8
+  lr: 1.0e-4
+  val_every: 1
+  val_scenes: 2
+  checkpoint_every: 1

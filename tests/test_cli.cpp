@@ -130,6 +130,38 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const auto table = [](const std::string& out) { return out.substr(out.find("scenario type"), out.find(" scenarios in") - out.find("scenario type")); };
   const std::string native_table = table(learned.output), scripted_table = table(scripted.output);
   EXPECT_EQ(native_table.substr(0, native_table.find("\nckpt:")), scripted_table.substr(0, scripted_table.find("\nts:")));
+  // GRPO fine-tuning of a planner (started from the world checkpoint)
+  // against the world model: one iteration, then resumed to two.
+  const std::string ckpt = (run_dir / "checkpoint.pt").string();
+  const std::string ft = pt + " --set run.name=ft --set finetune.planner=" + ckpt + " --set finetune.world_model=" + ckpt +
+                         " --set eval.replan_interval=25";
+  const Result tune = run("finetune " + ft + " --set finetune.iterations=1");
+  ASSERT_EQ(tune.code, 0) << tune.output;
+  const fs::path ft_dir = fs::path(runs) / "ft";
+  EXPECT_TRUE(fs::exists(ft_dir / "checkpoint.pt"));
+  EXPECT_TRUE(fs::exists(ft_dir / "best.pt"));
+  EXPECT_NE(tune.output.find("pretrained planner"), std::string::npos) << tune.output;
+  EXPECT_NE(tune.output.find("rollouts (scene x sample) per second"), std::string::npos) << tune.output;
+  const Result tune_more = run("finetune " + ft + " --resume");
+  ASSERT_EQ(tune_more.code, 0) << tune_more.output;
+  EXPECT_NE(tune_more.output.find("at iteration 1"), std::string::npos) << tune_more.output;
+  const std::string ft_metrics = slurp(ft_dir / "metrics.jsonl");
+  EXPECT_NE(ft_metrics.find("\"event\": \"train\", \"iteration\": 2"), std::string::npos) << ft_metrics;
+  EXPECT_NE(ft_metrics.find("\"clip_fraction\""), std::string::npos);
+  // The fine-tuned checkpoint is a planner like any other.
+  const Result tuned_eval = run("eval " + pt + " --set eval.planner=ckpt:" + (ft_dir / "best.pt").string() +
+                                " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random");
+  ASSERT_EQ(tuned_eval.code, 0) << tuned_eval.output;
+  const Result bad_group = run("finetune " + ft + " --set finetune.group_size=1");
+  EXPECT_NE(bad_group.code, 0);
+  EXPECT_NE(bad_group.output.find("finetune.group_size must be >= 2, got 1"), std::string::npos) << bad_group.output;
+  const Result no_world = run("finetune " + pt + " --set finetune.planner=" + ckpt);
+  EXPECT_NE(no_world.code, 0);
+  EXPECT_NE(no_world.output.find("finetune.world_model"), std::string::npos) << no_world.output;
+  const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());
+  EXPECT_NE(missing_ckpt.code, 0);
+  EXPECT_NE(missing_ckpt.output.find("none.pt' does not exist"), std::string::npos) << missing_ckpt.output;
+
   const Result missing = run("eval " + pt + " --set eval.planner=ckpt:" + (dir_ / "nothing.pt").string());
   EXPECT_NE(missing.code, 0);
   EXPECT_NE(missing.output.find("nothing.pt' does not exist"), std::string::npos) << missing.output;
