@@ -29,6 +29,7 @@ struct EvalConfig {
   std::string mode = "nr";
   std::string file;             ///< empty: <generate.output_dir>/<split>.h5
   int max_scenes = 0;           ///< 0: all
+  int per_type = 0;             ///< 0: all
   int replan_interval = 1;
   bool perfect_tracking = false;
   int threads = 0;
@@ -45,6 +46,7 @@ struct EvalConfig {
              "non-ego agents: nr = log replay, r = reactive IDM, host = IDM token policy on the motion tokens");
     v("file", file, "scene file to evaluate; empty: <generate.output_dir>/<split>.h5");
     v("max_scenes", max_scenes, "evaluate only the first N scenes; 0 = all");
+    v("per_type", per_type, "evaluate only the first N scenes of each scenario type (of those max_scenes allows); 0 = all");
     v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");
     v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
     v("threads", threads, "worker threads over scenarios; 0 = one per core");

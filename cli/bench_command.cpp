@@ -10,6 +10,7 @@
 
 #include "models/learned_policy.h"
 #include "models/threads.h"
+#include "planner/grpo_trainer.h"
 #include "planner/rule_planners.h"
 #include "rollout/scenario_generator.h"
 #include "rollout/closed_loop.h"
@@ -289,6 +290,48 @@ int run_model_bench(const AwmConfig& cfg) {
               in.agent_pose.size(1), in.agent_pose.size(2), in.map_pose.size(1));
     Log::info("{:.2f} s per step, {:.1f} model GFLOP/s = {:.0f} % of the {:.1f} GFLOP/s GEMM peak (target >= 25 %)",
               seconds, flops / seconds / 1e9, 100.0 * flops / seconds / peak_all, peak_all / 1e9);
+    configure_torch_threads(1);
+  }
+  {
+    // GRPO iterations (awm finetune): 4 scenes x 4 samples over 16 tokens,
+    // random-initialised planner, reference and world model, every core.
+    Log::info("");
+    Log::info("{:<32} {:>12} {:>9} {:>9} {:>9} {:>9}", "GRPO iteration, 4 scenes x G 4", "rollouts/s", "s/iter",
+              "rollout", "reward", "update");
+    std::vector<Scene> trimmed;
+    for (int i = 0; i < 4; ++i) trimmed.push_back(with_nearest_agents(scenes[i], cfg.model.max_agents));
+    std::vector<const Scene*> batch;
+    for (const Scene& s : trimmed) batch.push_back(&s);
+    k.vocab_size = quick.vocab_size;
+    const TokenVocabulary quick_vocab = build_vocabulary(scenes, k);
+    for (const auto& [name, o] : {std::pair<const char*, TokenModelOptions>{"config size", quick}, {"reference size", reference}}) {
+      const int threads = configure_torch_threads(0, gemm_heavy(o.hidden));
+      FinetuneConfig fc = cfg.finetune;
+      fc.group_size = 4;
+      fc.horizon_tokens = 16;
+      InputOptions io;
+      io.max_agents = cfg.model.max_agents;
+      io.max_polygons = cfg.model.max_polygons;
+      torch::manual_seed(0);
+      const TokenVocabulary& v = o.vocab_size == quick.vocab_size ? quick_vocab : vocab;
+      GrpoTrainer trainer{TokenModel(o), TokenModel(o), TokenModel(o), v, fc, io};
+      trainer.iterate(batch, 1);  // warm-up
+      GrpoStats sum;
+      const int reps = 2;
+      for (int r = 0; r < reps; ++r) {
+        const GrpoStats st = trainer.iterate(batch, 2 + r);
+        sum.rollout_s += st.rollout_s;
+        sum.reward_s += st.reward_s;
+        sum.update_s += st.update_s;
+        sum.rollouts += st.rollouts;
+      }
+      const double total = sum.rollout_s + sum.reward_s + sum.update_s;
+      Log::info("{:<32} {:>12.2f} {:>9.2f} {:>8.0f}% {:>8.0f}% {:>8.0f}%",
+                fmt::format("{} ({} / {} / {}), {} thr", name, o.hidden, o.heads, o.blocks, threads), sum.rollouts / total,
+                total / reps, 100 * sum.rollout_s / total, 100 * sum.reward_s / total, 100 * sum.update_s / total);
+    }
+    Log::info("(update = reference pass + {} epochs of forward and backward over the rolled-out sequences)",
+              cfg.finetune.epochs);
     configure_torch_threads(1);
   }
   Log::info("");

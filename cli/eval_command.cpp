@@ -71,7 +71,10 @@ int run_eval(const AwmConfig& cfg) {
   for (char& ch : label)
     if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
   const DatasetReader reader(file);
-  const size_t n = ec.max_scenes > 0 ? std::min<size_t>(reader.size(), ec.max_scenes) : reader.size();
+  if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
+  const std::vector<size_t> indices =
+      scene_indices(reader, ec.max_scenes > 0 ? size_t(ec.max_scenes) : reader.size(), ec.per_type);
+  const size_t n = indices.size();
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
   Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
 
@@ -90,7 +93,7 @@ int run_eval(const AwmConfig& cfg) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<Scene> runs;
   const std::vector<ScenarioResult> results = evaluate_planner(
-      reader, n, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr,
+      reader, indices, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr,
       resources);
   bar.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

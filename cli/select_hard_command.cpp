@@ -22,7 +22,7 @@ int run_select_hard(const AwmConfig& cfg) {
   std::vector<ScenarioResult> results;
   {
     ProgressBar bar("select-hard " + sc.planner, static_cast<long>(pool.size()));
-    results = evaluate_planner(pool, pool.size(), sc.planner, options, cfg.eval.threads,
+    results = evaluate_planner(pool, scene_indices(pool, pool.size()), sc.planner, options, cfg.eval.threads,
                                [&](long done) { bar.update(done); });
   }
   const std::vector<size_t> picked = select_hardest(results, sc.per_type);

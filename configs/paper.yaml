@@ -25,3 +25,13 @@ pretrain:
   val_every: 1000
   val_scenes: 280
   checkpoint_every: 500
+finetune:         # Plan-R1's GRPO settings
+  planner: runs/paper-planner/checkpoint.pt
+  world_model: runs/paper/checkpoint.pt
+  iterations: 5000
+  scenes_per_iteration: 16
+  group_size: 4
+  lr: 4.0e-6
+  val_every: 250
+  val_scenes: 280
+  checkpoint_every: 250

@@ -62,7 +62,7 @@ std::vector<ScenarioResult> evaluate_scenes(const std::function<Scene(size_t)>& 
         }
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex);
-        errors.push_back(source + " scene " + std::to_string(i) + ": " + e.what());
+        errors.push_back(source + " scene #" + std::to_string(i) + ": " + e.what());
       }
       const size_t finished = done.fetch_add(1) + 1;
       if (report && progress) progress(static_cast<long>(finished));
@@ -81,12 +81,20 @@ std::vector<ScenarioResult> evaluate_scenes(const std::function<Scene(size_t)>& 
 
 }  // namespace
 
-std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
-                                             const ClosedLoopOptions& options, int threads,
+std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, const std::vector<size_t>& indices,
+                                             const std::string& planner, const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress, std::vector<Scene>* runs,
                                              const PlannerResources& resources) {
-  return evaluate_scenes([&](size_t i) { return reader.read(i); }, std::min(count, reader.size()), reader.path(),
+  return evaluate_scenes([&](size_t i) { return reader.read(indices[i]); }, indices.size(), reader.path(),
                          [&] { return make_planner(planner, resources); }, options, threads, progress, runs);
+}
+
+std::vector<size_t> scene_indices(const DatasetReader& reader, size_t count, int per_type) {
+  std::vector<size_t> out;
+  std::vector<int> taken(kNumScenarioTypes, 0);
+  for (size_t i = 0; i < std::min(count, reader.size()); ++i)
+    if (per_type <= 0 || taken[static_cast<int>(reader.type(i))]++ < per_type) out.push_back(i);
+  return out;
 }
 
 std::vector<ScenarioResult> evaluate_planner(const std::vector<const Scene*>& scenes, const PlannerFactory& make,

@@ -14,17 +14,22 @@
 
 namespace awm {
 
-/// Evaluates `planner` (a make_planner name) on scenes [0, count) of
-/// `reader`. In policy-host mode without a world policy, every worker hosts
+/// Evaluates `planner` (a make_planner name) on the scenes `indices` of
+/// `reader` (results in that order). In policy-host mode without a world policy, every worker hosts
 /// an IdmTokenPolicy on options.world_vocab. `progress(done)` is called from the calling thread. Throws
 /// std::runtime_error naming the first failed scene.
 /// With `runs`, also returns each scene with its closed-loop window (from the
 /// history end) replaced by the simulated ego and agents, ready to be saved
 /// and drawn by scripts/render.py.
-std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, size_t count, const std::string& planner,
+std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, const std::vector<size_t>& indices,
+                                             const std::string& planner,
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress = {},
                                              std::vector<Scene>* runs = nullptr, const PlannerResources& resources = {});
+
+/// Scenes [0, count) of `reader`, or the first `per_type` of each scenario
+/// type (in file order) when per_type > 0.
+std::vector<size_t> scene_indices(const DatasetReader& reader, size_t count, int per_type = 0);
 
 using PlannerFactory = std::function<std::unique_ptr<Planner>()>;
 

@@ -1,6 +1,7 @@
 #include "planner/finetune.h"
 
 #include <chrono>
+#include <filesystem>
 #include <fstream>
 
 #include "models/checkpoint.h"
@@ -47,6 +48,15 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   if (train.empty()) throw std::invalid_argument("finetune: the training split has no scenes");
   if (c.iterations < 1 || c.scenes_per_iteration < 1 || c.val_every < 1 || c.checkpoint_every < 1)
     throw std::invalid_argument("finetune.iterations, scenes_per_iteration, val_every and checkpoint_every must be >= 1");
+  FinetuneResult result;
+  result.checkpoint = run.file("checkpoint.pt");
+  result.best_checkpoint = run.file("best.pt");
+  for (const auto& [key, path] : {std::pair<const char*, const std::string&>{"planner", c.planner}, {"world_model", c.world_model}})
+    for (const std::string& out : {result.checkpoint, result.best_checkpoint})
+      if (!path.empty() && std::filesystem::exists(path) && std::filesystem::exists(out) &&
+          std::filesystem::equivalent(path, out))
+        throw std::invalid_argument(std::string("finetune.") + key + " '" + path +
+                                    "' is where this run writes its checkpoints: choose another run.name");
   TokenModel planner = load_model(c.planner, "planner");
   TokenModel reference = load_model(c.planner, "planner");
   TokenModel world = load_model(c.world_model, "world_model");
@@ -60,9 +70,6 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   io.max_polygons = m.max_polygons;
   GrpoTrainer trainer(planner, reference, world, vocab, c, io);
 
-  FinetuneResult result;
-  result.checkpoint = run.file("checkpoint.pt");
-  result.best_checkpoint = run.file("best.pt");
   const std::string best_file = run.file("best.txt");
   int it = 0;
   if (resume) {

@@ -158,6 +158,9 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result no_world = run("finetune " + pt + " --set finetune.planner=" + ckpt);
   EXPECT_NE(no_world.code, 0);
   EXPECT_NE(no_world.output.find("finetune.world_model"), std::string::npos) << no_world.output;
+  const Result clobber = run("finetune " + pt + " --set finetune.planner=" + ckpt + " --set finetune.world_model=" + ckpt);
+  EXPECT_NE(clobber.code, 0);
+  EXPECT_NE(clobber.output.find("is where this run writes its checkpoints"), std::string::npos) << clobber.output;
   const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());
   EXPECT_NE(missing_ckpt.code, 0);
   EXPECT_NE(missing_ckpt.output.find("none.pt' does not exist"), std::string::npos) << missing_ckpt.output;
