@@ -13,21 +13,19 @@
 #include "planner/pretrain.h"
 #include "rollout/run_directory.h"
 #include "rollout/utility.h"
-#include "tests/test_support.h"
+#include "tests/planner_test_support.h"
 
 namespace awm {
 namespace {
 
-struct Data {
-  std::vector<Scene> train, trimmed;
-  TokenVocabulary vocab;
+struct Data : testing::TrainingData {
+  std::vector<Scene> trimmed;  ///< the training scenes cut to 6 agents
 };
 
 const Data& data() {
   static const Data d = [] {
     Data x;
-    x.train = testing::generated_scenes(3, 21);
-    x.vocab = testing::fitted_vocabulary(x.train, 32);
+    static_cast<testing::TrainingData&>(x) = testing::training_data(3, 0, 21, 32);
     for (const Scene& s : x.train) x.trimmed.push_back(with_nearest_agents(s, 6));
     return x;
   }();
@@ -35,13 +33,9 @@ const Data& data() {
 }
 
 ModelConfig tiny_model() {
-  ModelConfig m;
-  m.hidden = 16;
-  m.heads = 2;
+  ModelConfig m = testing::tiny_model_config();
   m.blocks = 2;
   m.temporal_window = 3;  // temporal reach 4 token steps: the history is cut
-  m.max_agents = 6;
-  m.max_polygons = 32;
   return m;
 }
 

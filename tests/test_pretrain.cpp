@@ -7,37 +7,19 @@
 #include "planner/pretrain.h"
 #include "rollout/run_directory.h"
 #include "rollout/scenario_generator.h"
-#include "tests/test_support.h"
+#include "tests/planner_test_support.h"
 
 namespace awm {
 namespace {
 
-struct Data {
-  std::vector<Scene> train, val;
-  TokenVocabulary vocab;
-};
+using Data = testing::TrainingData;
 
 const Data& data() {
-  static const Data d = [] {
-    Data x;
-    x.train = testing::generated_scenes(4, 9);
-    x.val = testing::generated_scenes(1, 9, Split::kVal14);
-    x.val.resize(2);
-    x.vocab = testing::fitted_vocabulary(x.train, 32);
-    return x;
-  }();
+  static const Data d = testing::training_data(4, 2, 9, 32);
   return d;
 }
 
-ModelConfig tiny_model() {
-  ModelConfig m;
-  m.hidden = 16;
-  m.heads = 2;
-  m.blocks = 1;
-  m.max_agents = 6;
-  m.max_polygons = 32;
-  return m;
-}
+ModelConfig tiny_model() { return testing::tiny_model_config(); }
 
 PretrainConfig short_run(int steps) {
   PretrainConfig c;
