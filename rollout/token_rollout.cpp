@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "rollout/idm.h"
+#include "rollout/nuplan_metrics.h"
 #include "rollout/random.h"
 
 namespace awm {
@@ -204,6 +205,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   rec.alive.assign(slots, 0);
   rec.present.assign(slots * T, 0);
   rec.ego_collision.assign(size_t(B) * T, 0.f);
+  rec.ego_at_fault.assign(size_t(B) * T, 0.f);
   rec.ego_offroad.assign(size_t(B) * T, 0.f);
   rec.ego_progress.assign(size_t(B) * T, 0.f);
 
@@ -243,6 +245,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   std::vector<int32_t> ego_tok(slots), world_tok(slots), tokens(slots);
   std::vector<float> ego_lp(slots), world_lp(slots);
   std::vector<AgentState> sub;
+  const MetricOptions metric_defaults;
   for (int t = 0; t < T; ++t) {
     for (size_t s = 0; s < slots; ++s) {
       const bool movable = state.alive[s] && token_type_index(state.type[s]) >= 0;
@@ -287,8 +290,12 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
           const AgentState& o = sub[s * kStepsPerToken + j];
           const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[i].length, scene.agents[i].width};
           const double r = eb.radius() + ob.radius();
-          if ((eb.center - ob.center).squared_norm() <= r * r && boxes_overlap(eb, ob))
-            rec.ego_collision[size_t(b) * T + t] = 1.f;
+          if ((eb.center - ob.center).squared_norm() > r * r || !boxes_overlap(eb, ob)) continue;
+          rec.ego_collision[size_t(b) * T + t] = 1.f;
+          bool at_fault = false;
+          classify_collision(map, eb, std::hypot(es.vx, es.vy), ob, scene.agents[i].type, std::hypot(o.vx, o.vy),
+                             metric_defaults.collision_stopped_speed, &at_fault);
+          if (at_fault) rec.ego_at_fault[size_t(b) * T + t] = 1.f;
         }
       }
     }

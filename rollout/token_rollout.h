@@ -118,6 +118,7 @@ struct RolloutRecord {
   std::vector<uint8_t> alive;          ///< [B, N] present at the start
   std::vector<uint8_t> present;        ///< [B, N, T] still in the scene at the end of token t
   std::vector<float> ego_collision;    ///< [B, T] 1 when the ego box overlaps an agent during token t
+  std::vector<float> ego_at_fault;     ///< [B, T] 1 when such a contact is the ego's fault (nuPlan's classification)
   std::vector<float> ego_offroad;      ///< [B, T] 1 when an ego corner leaves the drivable area (0.3 m)
   std::vector<float> ego_progress;     ///< [B, T] ego displacement along its heading, m
 

@@ -20,6 +20,7 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
   out.T = rec.T;
   const size_t n = size_t(rec.B) * rec.T;
   out.progress.assign(n, 0.f);
+  out.at_fault.assign(n, 0.f);
   for (auto& c : out.cost) c.assign(n, 0.f);
   const int K = kStepsPerToken * rec.T + 1;
   std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
@@ -39,6 +40,7 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
     for (int t = 0; t < rec.T; ++t) {
       const size_t i = size_t(b) * rec.T + t;
       out.cost[kCostCollision][i] = rec.ego_collision[i];
+      out.at_fault[i] = rec.ego_at_fault[i];
       out.cost[kCostOffroad][i] = rec.ego_offroad[i];
       // Progress against the expert's logged progress over the same step.
       const int s0 = start + kStepsPerToken * t, s1 = s0 + kStepsPerToken;
@@ -130,11 +132,11 @@ void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vect
         continue;
       }
       const double on_road = 1.0 - terms.cost[kCostOffroad][i];
-      const double no_collision = 1.0 - terms.cost[kCostCollision][i];
+      const double no_collision = 1.0 - terms.at_fault[i];
       const double weighted = 2.0 * (1.0 - terms.cost[kCostComfort][i]) + 5.0 * (1.0 - terms.cost[kCostTtc][i]) +
                               4.0 * (1.0 - terms.cost[kCostSpeed][i]) + 2.0 * terms.progress[i];
       (*reward)[i] = static_cast<float>(on_road * no_collision * weighted / 13.0);
-      ended = on_road < 1.0 || no_collision < 1.0;
+      ended = on_road < 1.0 || terms.cost[kCostCollision][i] > 0.f;
     }
   }
 }

@@ -5,7 +5,8 @@
 //    U = sum_t gamma^(t-1) u_t;
 //  - Plan-R1's GRPO reward per 0.5 s step,
 //    on_road * no_collision * (2 comfort + 5 ttc + 4 speed_limit + 2 progress) / 13,
-//    with the steps after the first collision or off-road masked.
+//    with the steps after the first collision or off-road masked (only
+//    at-fault collisions zero the reward).
 #pragma once
 
 #include <array>
@@ -56,6 +57,7 @@ struct UtilityConfig {
 struct StepTerms {
   int B = 0, T = 0;
   std::vector<float> progress;  ///< r_t: ego progress / logged expert progress over the step, clipped to [0, 1]
+  std::vector<float> at_fault;  ///< 1 where the step's collision (cost[kCostCollision]) is the ego's fault
   std::array<std::vector<float>, kNumSafetyCosts> cost;
 
   float at(const std::vector<float>& v, int b, int t) const { return v[size_t(b) * T + t]; }
@@ -74,7 +76,9 @@ std::vector<float> step_utility(const StepTerms& terms, const UtilityConfig& cfg
 std::vector<float> scene_utility(const StepTerms& terms, const UtilityConfig& cfg);
 
 /// Plan-R1's GRPO reward [B, T] and its mask [B, T] (0 after the first
-/// collision or off-road step).
+/// collision or off-road step). no_collision counts at-fault contacts only
+/// (as nuPlan's multiplier does): being rear-ended ends the rollout but
+/// earns no penalty.
 void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask);
 
 }  // namespace awm

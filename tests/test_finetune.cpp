@@ -161,6 +161,8 @@ TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
   terms.progress.assign(8, 1.f);
   for (auto& c : terms.cost) c.assign(8, 0.f);
   terms.cost[kCostCollision][1] = 1.f;
+  terms.at_fault.assign(8, 0.f);
+  terms.at_fault[1] = 1.f;
   std::vector<float> reward, mask;
   planr1_reward(terms, &reward, &mask);
   const torch::Tensor a = group_advantages(torch::tensor(reward).reshape({1, 2, 4}), torch::tensor(mask).reshape({1, 2, 4}));

@@ -230,7 +230,16 @@ TEST(Rollout, EgoCostsFlagCollisionsAndOffroad) {
   for (int t = 0; t < 8 && first < 0; ++t)
     if (r.ego_collision[t] > 0.f) first = t;
   EXPECT_EQ(first, 5);
+  EXPECT_FLOAT_EQ(r.ego_at_fault[5], 1.f);  // the ego drove into a stopped car
   EXPECT_NEAR(r.ego_progress[0], 5.0, 1e-5);
+  // The other way round: a car runs into the stopped ego from behind. A
+  // contact, but not the ego's fault.
+  Scene hit = road(2, 0.0);
+  hit.agents[1].states[hit.history_steps] = {-20.f, 0.f, 0.f, 10.f, 0.f};
+  const RolloutBatch hb = RolloutBatch::make({&hit}, 1);
+  const RolloutRecord rh = rollout(hb, v, cv, cv, 8, 0);
+  EXPECT_FLOAT_EQ(rh.ego_collision[5], 1.f);
+  for (int t = 0; t < 8; ++t) EXPECT_FLOAT_EQ(rh.ego_at_fault[t], 0.f) << t;
   EXPECT_FLOAT_EQ(r.ego_offroad[0], 0.f);
   Scene off = road(1, 0.0);
   off.agents[0].states[off.history_steps] = {10.f, 0.f, float(kPi / 2), 0.f, 10.f};  // heading off the road
@@ -256,6 +265,7 @@ StepTerms hand_terms() {
   t.cost[kCostTtc][1] = 1.f;
   t.cost[kCostCollision][2] = 1.f;
   t.cost[kCostSpeed][3] = 0.5f;
+  t.at_fault = {0.f, 0.f, 1.f, 0.f};
   return t;
 }
 
@@ -267,6 +277,14 @@ TEST(Utility, PlanR1RewardAndMask) {
   EXPECT_FLOAT_EQ(reward[2], 0.f);  // the collision step earns nothing...
   EXPECT_FLOAT_EQ(mask[2], 1.f);
   EXPECT_FLOAT_EQ(mask[3], 0.f);    // ...and what follows is masked
+  // Rear-ended (a contact, not at fault): the step still earns its reward,
+  // and the rollout ends there all the same.
+  StepTerms rear = hand_terms();
+  rear.at_fault[2] = 0.f;
+  planr1_reward(rear, &reward, &mask);
+  EXPECT_FLOAT_EQ(reward[2], 1.f);
+  EXPECT_FLOAT_EQ(mask[2], 1.f);
+  EXPECT_FLOAT_EQ(mask[3], 0.f);
 }
 
 TEST(Utility, StepAndSceneUtility) {
