@@ -39,11 +39,12 @@ std::shared_ptr<TokenPolicy> load_policy(const std::string& spec, const TokenVoc
 }  // namespace
 
 TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world,
-                           const TokenVocabulary& vocab, std::string name)
+                           const TokenVocabulary& vocab, std::string name, int max_agents)
     : policy_(std::move(planner)),
       world_(world ? std::move(world) : std::make_shared<ConstantVelocityTokenPolicy>(vocab)),
       vocab_(vocab),
-      name_(std::move(name)) {}
+      name_(std::move(name)),
+      max_agents_(max_agents) {}
 
 PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
   // Roll out from the last token boundary; the steps up to `now` are
@@ -52,6 +53,7 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
   const int skip = in.now - t0;
   Scene view = in.world;
   view.history_steps = t0;
+  view = with_nearest_agents(view, max_agents_);
   const int tokens = kPlanTokens + (skip > 0 ? 1 : 0);
   // Near the end of the log the plan reaches past it: extend the arrays
   // (nothing valid there, lights holding their last state).
@@ -90,7 +92,7 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
     const bool prefixed = w.rfind("ckpt:", 0) == 0 || w.rfind("ts:", 0) == 0;
     world = load_policy(prefixed ? w : "ckpt:" + w, *res.vocab, io);
   }
-  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name);
+  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents);
 }
 
 }  // namespace awm

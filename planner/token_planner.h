@@ -15,9 +15,11 @@ namespace awm {
 class TokenPlanner : public Planner {
  public:
   /// `planner` drives the ego, `world` the other agents inside the plan (the
-  /// benign world model, or constant velocity when null).
+  /// benign world model, or constant velocity when null). Plans see the ego
+  /// and its max_agents - 1 nearest moving agents (static objects all), as
+  /// the models were trained.
   TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
-               std::string name);
+               std::string name, int max_agents = 32);
   std::string name() const override { return name_; }
   PlannedTrajectory plan(const PlannerInput& input) override;
 
@@ -26,6 +28,7 @@ class TokenPlanner : public Planner {
   std::shared_ptr<TokenPolicy> world_;
   const TokenVocabulary& vocab_;
   std::string name_;
+  int max_agents_;
 };
 
 /// Where learned planners come from.
