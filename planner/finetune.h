@@ -30,6 +30,7 @@ struct FinetuneConfig {
   double temperature = 1.0;  ///< planner sampling temperature (also of the log-probs in the loss)
   int top_k = 50;
   bool world_greedy = true;  ///< pi_pred greedy (else sampled at temperature 1)
+  std::string collision = "any";  ///< contacts that zero the reward: "any" or "at_fault"
   int epochs = 2;            ///< updates over the same rollouts
   double clip = 0.2;         ///< PPO ratio clip epsilon
   double kl_beta = 0.1;
@@ -56,6 +57,8 @@ struct FinetuneConfig {
     v("temperature", temperature, "planner sampling temperature");
     v("top_k", top_k, "planner sampling: the k most likely tokens (<= 0: all)");
     v("world_greedy", world_greedy, "the world model picks its most likely token (else samples)");
+    v.choice("collision", collision, {"any", "at_fault"},
+             "contacts that zero Plan-R1's reward: any, or at-fault ones only (nuPlan's classification); both end the rollout");
     v("epochs", epochs, "optimiser steps over the same rollouts");
     v("clip", clip, "PPO ratio clip epsilon");
     v("kl_beta", kl_beta, "weight of the KL to the frozen reference planner");

@@ -75,7 +75,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   t0 = std::chrono::steady_clock::now();
   const StepTerms terms = step_terms(batch, rec);
   std::vector<float> reward, mask;
-  planr1_reward(terms, &reward, &mask);
+  planr1_reward(terms, &reward, &mask, c.collision == "at_fault");
   std::vector<int64_t> tokens(size_t(batch.B) * T);
   for (int b = 0; b < batch.B; ++b) {
     bool collided = false, offroad = false;

@@ -119,7 +119,7 @@ std::vector<float> scene_utility(const StepTerms& terms, const UtilityConfig& cf
   return U;
 }
 
-void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask) {
+void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask, bool at_fault_only) {
   const size_t n = terms.progress.size();
   reward->assign(n, 0.f);
   mask->assign(n, 1.f);
@@ -132,7 +132,7 @@ void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vect
         continue;
       }
       const double on_road = 1.0 - terms.cost[kCostOffroad][i];
-      const double no_collision = 1.0 - terms.at_fault[i];
+      const double no_collision = 1.0 - (at_fault_only ? terms.at_fault[i] : terms.cost[kCostCollision][i]);
       const double weighted = 2.0 * (1.0 - terms.cost[kCostComfort][i]) + 5.0 * (1.0 - terms.cost[kCostTtc][i]) +
                               4.0 * (1.0 - terms.cost[kCostSpeed][i]) + 2.0 * terms.progress[i];
       (*reward)[i] = static_cast<float>(on_road * no_collision * weighted / 13.0);

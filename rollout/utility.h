@@ -76,9 +76,10 @@ std::vector<float> step_utility(const StepTerms& terms, const UtilityConfig& cfg
 std::vector<float> scene_utility(const StepTerms& terms, const UtilityConfig& cfg);
 
 /// Plan-R1's GRPO reward [B, T] and its mask [B, T] (0 after the first
-/// collision or off-road step). no_collision counts at-fault contacts only
-/// (as nuPlan's multiplier does): being rear-ended ends the rollout but
-/// earns no penalty.
-void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask);
+/// collision or off-road step). With `at_fault_only` no_collision counts
+/// at-fault contacts only (as nuPlan's multiplier does): being rear-ended
+/// ends the rollout but earns no penalty; else every contact zeroes it.
+void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask,
+                   bool at_fault_only = true);
 
 }  // namespace awm

@@ -285,6 +285,10 @@ TEST(Utility, PlanR1RewardAndMask) {
   EXPECT_FLOAT_EQ(reward[2], 1.f);
   EXPECT_FLOAT_EQ(mask[2], 1.f);
   EXPECT_FLOAT_EQ(mask[3], 0.f);
+  // Counting every contact, it earns nothing.
+  planr1_reward(rear, &reward, &mask, /*at_fault_only=*/false);
+  EXPECT_FLOAT_EQ(reward[2], 0.f);
+  EXPECT_FLOAT_EQ(mask[3], 0.f);
 }
 
 TEST(Utility, StepAndSceneUtility) {
