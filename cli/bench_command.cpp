@@ -318,14 +318,8 @@ int run_model_bench(const AwmConfig& cfg) {
       trainer.iterate(batch, 1);  // warm-up
       GrpoStats sum;
       const int reps = 2;
-      for (int r = 0; r < reps; ++r) {
-        const GrpoStats st = trainer.iterate(batch, 2 + r);
-        sum.rollout_s += st.rollout_s;
-        sum.reward_s += st.reward_s;
-        sum.update_s += st.update_s;
-        sum.rollouts += st.rollouts;
-      }
-      const double total = sum.rollout_s + sum.reward_s + sum.update_s;
+      for (int r = 0; r < reps; ++r) sum.add_work(trainer.iterate(batch, 2 + r));
+      const double total = sum.seconds();
       Log::info("{:<32} {:>12.2f} {:>9.2f} {:>8.0f}% {:>8.0f}% {:>8.0f}%",
                 fmt::format("{} ({} / {} / {}), {} thr", name, o.hidden, o.heads, o.blocks, threads), sum.rollouts / total,
                 total / reps, 100 * sum.rollout_s / total, 100 * sum.reward_s / total, 100 * sum.update_s / total);

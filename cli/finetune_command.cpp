@@ -8,17 +8,11 @@ namespace awm {
 
 int run_finetune(const AwmConfig& cfg, bool resume) {
   const FinetuneConfig& fc = cfg.finetune;
-  if (fc.planner.empty()) throw config::ConfigError("finetune.planner: name the pretrained planner checkpoint");
-  if (fc.world_model.empty()) throw config::ConfigError("finetune.world_model: name the world-model checkpoint");
-  if (fc.iterations < 1 || fc.scenes_per_iteration < 1 || fc.epochs < 1)
-    throw config::ConfigError("finetune.iterations, finetune.scenes_per_iteration and finetune.epochs must be >= 1");
-  if (fc.group_size < 2) throw config::ConfigError("finetune.group_size must be >= 2, got " + std::to_string(fc.group_size));
-  if (fc.val_every < 1 || fc.checkpoint_every < 1)
-    throw config::ConfigError("finetune.val_every and finetune.checkpoint_every must be >= 1");
-  if (fc.horizon_tokens < 1 || fc.horizon_tokens > 16)
-    throw config::ConfigError("finetune.horizon_tokens must be in [1, 16], got " + std::to_string(fc.horizon_tokens));
-  if (fc.temperature <= 0.0 || fc.advantage_scale <= 0.0 || fc.clip <= 0.0)
-    throw config::ConfigError("finetune.temperature, finetune.advantage_scale and finetune.clip must be > 0");
+  try {
+    validate(fc);  // before the data is read
+  } catch (const std::invalid_argument& e) {
+    throw config::ConfigError(e.what());
+  }
   const std::string train_file = data_file(cfg, "train", "");
   const std::string val_file = data_file(cfg, "val14", "");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
@@ -38,7 +32,7 @@ int run_finetune(const AwmConfig& cfg, bool resume) {
     throw config::ConfigError(e.what());
   }
   const GrpoStats& t = r.totals;
-  const double total = t.rollout_s + t.reward_s + t.update_s;
+  const double total = t.seconds();
   Log::info("");
   Log::info("{:<40} {:>10}", "closed-loop validation (val14 " + fc.val_mode + ")", "score");
   if (r.initial_score >= 0) Log::info("{:<40} {:>10.2f}", "pretrained planner", r.initial_score);

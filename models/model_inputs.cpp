@@ -198,12 +198,35 @@ const std::vector<TokenizedAgent>& RolloutInputs::logs(int b) const {
   return it->second;
 }
 
-int32_t RolloutInputs::entry_token(int b, int n, int token_step) const {
+int32_t RolloutInputs::entry_token(int b, int n) const {
   const Scene& scene = *batch_.scenes[b];
   const int now = scene.history_steps / kStepsPerToken;
-  if (token_step > 0 || now == 0 || token_type_index(scene.agents[n].type) < 0) return -1;
+  if (now == 0 || token_type_index(scene.agents[n].type) < 0) return -1;
   const std::vector<int32_t>& tokens = logs(b)[n].tokens;
   return now - 1 < static_cast<int>(tokens.size()) ? tokens[now - 1] : -1;
+}
+
+void RolloutInputs::write_slots(AgentFieldWriter* writer) const {
+  for (int b = 0; b < batch_.B; ++b) {
+    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
+    for (int n = 0; n < batch_.N; ++n) {
+      const Role role = batch_.roles[size_t(b) * batch_.N + n];
+      if (n < static_cast<int>(agents.size()))
+        writer->slot(b, n, agents[n], role);
+      else
+        writer->role(b, n, role);
+    }
+  }
+}
+
+void RolloutInputs::write_history(int first, int end, AgentFieldWriter* writer) const {
+  write_slots(writer);
+  if (end <= first) return;
+  for (int b = 0; b < batch_.B; ++b) {
+    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
+    for (int n = 0; n < batch_.N && n < static_cast<int>(agents.size()); ++n)
+      if (token_type_index(agents[n].type) >= 0) writer->logged_steps(b, n, agents[n], logs(b)[n], first, end);
+  }
 }
 
 void RolloutInputs::fill_map(int scene_step, ModelInputs* in) const {
@@ -229,37 +252,21 @@ ModelInputs RolloutInputs::map(int scene_step) const {
 ModelInputs RolloutInputs::history(int first, int end) const {
   ModelInputs in = allocate_inputs(batch_.B, batch_.N, std::max(0, end - first), 0);
   AgentFieldWriter writer(&in);
-  for (int b = 0; b < batch_.B; ++b) {
-    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
-    for (int n = 0; n < batch_.N; ++n) {
-      const Role role = batch_.roles[size_t(b) * batch_.N + n];
-      if (n >= static_cast<int>(agents.size())) {
-        writer.role(b, n, role);
-        continue;
-      }
-      writer.slot(b, n, agents[n], role);
-      if (token_type_index(agents[n].type) >= 0 && end > first) writer.logged_steps(b, n, agents[n], logs(b)[n], first, end);
-    }
-  }
+  write_history(first, end, &writer);
   return in;
 }
 
 ModelInputs RolloutInputs::state(const RolloutState& s) const {
   ModelInputs in = allocate_inputs(batch_.B, batch_.N, 1, 0);
   AgentFieldWriter writer(&in);
+  write_slots(&writer);
   for (int b = 0; b < batch_.B; ++b) {
-    const std::vector<Agent>& agents = batch_.scenes[b]->agents;
-    for (int n = 0; n < batch_.N; ++n) {
+    const int agents = static_cast<int>(batch_.scenes[b]->agents.size());
+    for (int n = 0; n < batch_.N && n < agents; ++n) {
       const size_t slot = size_t(b) * batch_.N + n;
-      if (n >= static_cast<int>(agents.size())) {
-        writer.role(b, n, batch_.roles[slot]);
-        continue;
-      }
-      writer.slot(b, n, agents[n], batch_.roles[slot]);
-      if (s.alive[slot] && token_type_index(s.type[slot]) >= 0) {
-        const int32_t token = s.token_step == 0 ? entry_token(b, n, 0) : s.last_token[slot];
-        writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token);
-      }
+      if (!s.alive[slot] || token_type_index(s.type[slot]) < 0) continue;
+      const int32_t token = s.token_step == 0 ? entry_token(b, n) : s.last_token[slot];
+      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token);
     }
   }
   return in;
@@ -270,15 +277,8 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
   const int first = std::max(0, now - reach), H = now - first, T = rec.T;
   ModelInputs in = allocate_inputs(batch_.B, batch_.N, H + T, options_.max_polygons);
   fill_map(batch_.scenes[0]->history_steps, &in);
-  const ModelInputs past = history(first, now);
-  in.agent_pose.narrow(2, 0, H).copy_(past.agent_pose);
-  in.agent_speed.narrow(2, 0, H).copy_(past.agent_speed);
-  in.agent_token.narrow(2, 0, H).copy_(past.agent_token);
-  in.agent_valid.narrow(2, 0, H).copy_(past.agent_valid);
-  in.agent_size.copy_(past.agent_size);
-  in.agent_type.copy_(past.agent_type);
-  in.role.copy_(past.role);
   AgentFieldWriter writer(&in);
+  write_history(first, now, &writer);
   const int K = kStepsPerToken * T + 1;
   for (int b = 0; b < batch_.B; ++b) {
     const std::vector<Agent>& agents = batch_.scenes[b]->agents;
@@ -289,7 +289,7 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
         const bool alive = t == 0 ? rec.alive[slot] : rec.present[slot * T + t - 1];
         if (!alive) break;
         const AgentState& st = rec.states[slot * K + size_t(kStepsPerToken) * t];
-        const int32_t token = t == 0 ? entry_token(b, n, 0) : rec.tokens[slot * T + t - 1];
+        const int32_t token = t == 0 ? entry_token(b, n) : rec.tokens[slot * T + t - 1];
         writer.step(b, n, H + t, st.pose(), st.speed(), token);
       }
     }

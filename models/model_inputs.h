@@ -86,7 +86,12 @@ class RolloutInputs {
 
  private:
   const std::vector<TokenizedAgent>& logs(int b) const;
-  int32_t entry_token(int b, int n, int token_step) const;
+  /// The logged token that ended at the rollout start (-1: none).
+  int32_t entry_token(int b, int n) const;
+  /// Box, type and role of every slot.
+  void write_slots(AgentFieldWriter* writer) const;
+  /// write_slots, then logged token steps [first, end) at indices 0, 1, ...
+  void write_history(int first, int end, AgentFieldWriter* writer) const;
   void fill_map(int scene_step, ModelInputs* in) const;
 
   const RolloutBatch& batch_;

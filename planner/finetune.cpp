@@ -17,8 +17,7 @@ namespace awm {
 
 namespace {
 
-TokenModel load_model(const std::string& path, const char* key) {
-  if (path.empty()) throw std::invalid_argument(std::string("finetune.") + key + " is empty: name a checkpoint");
+TokenModel load_model(const std::string& path) {
   TokenModel model(read_checkpoint_options(path));
   load_checkpoint(path, model);
   return model;
@@ -42,24 +41,37 @@ void read_best(const std::string& path, int* iteration, double* score) {
 
 }  // namespace
 
+void validate(const FinetuneConfig& c) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("finetune." + what); };
+  if (c.iterations < 1 || c.scenes_per_iteration < 1 || c.epochs < 1)
+    fail("iterations, finetune.scenes_per_iteration and finetune.epochs must be >= 1");
+  if (c.group_size < 2) fail("group_size must be >= 2, got " + std::to_string(c.group_size) + " (a group of one has no advantage)");
+  if (c.val_every < 1 || c.checkpoint_every < 1) fail("val_every and finetune.checkpoint_every must be >= 1");
+  if (c.horizon_tokens < 1 || c.horizon_tokens > 16)
+    fail("horizon_tokens must be in [1, 16], got " + std::to_string(c.horizon_tokens));
+  if (c.temperature <= 0.0 || c.advantage_scale <= 0.0 || c.clip <= 0.0)
+    fail("temperature, finetune.advantage_scale and finetune.clip must be > 0");
+}
+
 FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
                               const std::vector<Scene>& train, const std::vector<Scene>& val,
                               const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume) {
+  validate(c);
   if (train.empty()) throw std::invalid_argument("finetune: the training split has no scenes");
-  if (c.iterations < 1 || c.scenes_per_iteration < 1 || c.val_every < 1 || c.checkpoint_every < 1)
-    throw std::invalid_argument("finetune.iterations, scenes_per_iteration, val_every and checkpoint_every must be >= 1");
   FinetuneResult result;
   result.checkpoint = run.file("checkpoint.pt");
   result.best_checkpoint = run.file("best.pt");
-  for (const auto& [key, path] : {std::pair<const char*, const std::string&>{"planner", c.planner}, {"world_model", c.world_model}})
+  const std::pair<const char*, const std::string&> inputs[] = {{"planner", c.planner}, {"world_model", c.world_model}};
+  for (const auto& [key, path] : inputs)
+    if (path.empty()) throw std::invalid_argument(std::string("finetune.") + key + " is empty: name a checkpoint");
+  for (const auto& [key, path] : inputs)
     for (const std::string& out : {result.checkpoint, result.best_checkpoint})
-      if (!path.empty() && std::filesystem::exists(path) && std::filesystem::exists(out) &&
-          std::filesystem::equivalent(path, out))
+      if (std::filesystem::exists(path) && std::filesystem::exists(out) && std::filesystem::equivalent(path, out))
         throw std::invalid_argument(std::string("finetune.") + key + " '" + path +
                                     "' is where this run writes its checkpoints: choose another run.name");
-  TokenModel planner = load_model(c.planner, "planner");
-  TokenModel reference = load_model(c.planner, "planner");
-  TokenModel world = load_model(c.world_model, "world_model");
+  TokenModel planner = load_model(c.planner);
+  TokenModel reference = clone_model(planner);  // the frozen KL anchor
+  TokenModel world = load_model(c.world_model);
   for (const auto& t : vocab.tokens)
     if (static_cast<int>(t.size()) > planner->options().vocab_size || static_cast<int>(t.size()) > world->options().vocab_size)
       throw std::invalid_argument("finetune: the vocabulary has more tokens per type than the checkpoints' heads (" +
@@ -86,7 +98,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   vo.mode = agent_mode_from_name(c.val_mode);
   // Closed-loop validation of a snapshot, scenes in parallel (one torch
   // thread each); the best snapshot is kept.
-  auto validate = [&](int iteration) {
+  auto closed_loop_score = [&](int iteration) {
     if (val_scenes.empty()) return -1.0;
     TokenModel snapshot = clone_model(planner);
     SamplingOptions greedy;
@@ -119,7 +131,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   };
 
   const auto t0 = std::chrono::steady_clock::now();
-  if (!resume || result.best_iteration < 0) result.initial_score = validate(it);
+  if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
   ProgressBar bar("finetune", c.iterations);
   for (; it < c.iterations; ++it) {
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
@@ -128,10 +140,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     const GrpoStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)));
     const int done = it + 1;
     GrpoStats sum = st;
-    sum.rollout_s += result.totals.rollout_s;
-    sum.reward_s += result.totals.reward_s;
-    sum.update_s += result.totals.update_s;
-    sum.rollouts += result.totals.rollouts;
+    sum.add_work(result.totals);
     result.totals = sum;
     run.log_metrics("train", {{"iteration", done}, {"reward", st.reward}, {"comfort", st.comfort}, {"ttc", st.ttc},
                               {"speed_limit", st.speed_limit}, {"progress", st.progress},
@@ -143,7 +152,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     bar.update(done);
     if (done % c.checkpoint_every == 0 || done == c.iterations)
       save_checkpoint(result.checkpoint, planner, &trainer.optimizer(), done);
-    if (done % c.val_every == 0 || done == c.iterations) result.final_score = validate(done);
+    if (done % c.val_every == 0 || done == c.iterations) result.final_score = closed_loop_score(done);
   }
   bar.finish();
   result.iterations_done = it;

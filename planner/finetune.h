@@ -76,6 +76,9 @@ struct FinetuneConfig {
   }
 };
 
+/// Throws std::invalid_argument naming the first key with a value out of range.
+void validate(const FinetuneConfig& config);
+
 /// Per-iteration figures of a GRPO run (means over the iteration's rollouts).
 struct GrpoStats {
   double reward = 0.0;            ///< Plan-R1 reward per counted step
@@ -86,6 +89,15 @@ struct GrpoStats {
   double loss = 0.0, surrogate = 0.0, kl = 0.0, clip_fraction = 0.0, entropy = 0.0, grad_norm = 0.0;  ///< last epoch
   double rollout_s = 0.0, reward_s = 0.0, update_s = 0.0;  ///< where the time went
   int rollouts = 0;
+
+  /// Adds `other`'s timings and rollouts (the other fields are per iteration).
+  void add_work(const GrpoStats& other) {
+    rollout_s += other.rollout_s;
+    reward_s += other.reward_s;
+    update_s += other.update_s;
+    rollouts += other.rollouts;
+  }
+  double seconds() const { return rollout_s + reward_s + update_s; }
 };
 
 struct FinetuneResult {
@@ -95,7 +107,7 @@ struct FinetuneResult {
   int best_iteration = -1;
   double final_score = -1.0;
   double seconds = 0.0;
-  GrpoStats totals;  ///< summed timings and rollouts over the run; the other fields of the last iteration
+  GrpoStats totals;  ///< the last iteration, with timings and rollouts summed over the run (add_work)
   std::string checkpoint, best_checkpoint;
 };
 

@@ -34,9 +34,7 @@ GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel wo
       vocab_(vocab),
       config_(config),
       inputs_(inputs) {
-  if (config.group_size < 2) throw std::invalid_argument("finetune.group_size must be >= 2 (a group of one has no advantage)");
-  if (config.epochs < 1) throw std::invalid_argument("finetune.epochs must be >= 1");
-  if (config.temperature <= 0.0) throw std::invalid_argument("finetune.temperature must be > 0");
+  validate(config);
   reference_->eval();
   world_->eval();
   for (auto& p : reference_->parameters()) p.requires_grad_(false);

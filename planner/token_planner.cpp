@@ -53,7 +53,7 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
   const int skip = in.now - t0;
   Scene view = in.world;
   view.history_steps = t0;
-  view = with_nearest_agents(view, max_agents_);
+  view = with_nearest_agents(std::move(view), max_agents_);
   const int tokens = kPlanTokens + (skip > 0 ? 1 : 0);
   // Near the end of the log the plan reaches past it: extend the arrays
   // (nothing valid there, lights holding their last state).
@@ -75,9 +75,10 @@ PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) {
   return out;
 }
 
+bool is_model_spec(const std::string& spec) { return spec.rfind("ckpt:", 0) == 0 || spec.rfind("ts:", 0) == 0; }
+
 std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& res) {
-  const bool learned = name.rfind("ckpt:", 0) == 0 || name.rfind("ts:", 0) == 0;
-  if (!learned) {
+  if (!is_model_spec(name)) {
     if (name != "log-replay" && name != "idm" && name != "pdm-closed")
       throw std::invalid_argument("unknown planner '" + name + "' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH)");
     return make_rule_planner(name);
@@ -89,8 +90,7 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   std::shared_ptr<TokenPolicy> world;
   if (!res.world_model.empty()) {
     const std::string& w = res.world_model;
-    const bool prefixed = w.rfind("ckpt:", 0) == 0 || w.rfind("ts:", 0) == 0;
-    world = load_policy(prefixed ? w : "ckpt:" + w, *res.vocab, io);
+    world = load_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
   }
   return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents);
 }

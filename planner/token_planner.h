@@ -38,6 +38,9 @@ struct PlannerResources {
   int max_agents = 32, max_polygons = 256;
 };
 
+/// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".
+bool is_model_spec(const std::string& spec);
+
 /// "log-replay", "idm", "pdm-closed", "ckpt:PATH" (a TokenModel checkpoint
 /// of a planner) or "ts:PATH" (its TorchScript export). Throws
 /// std::invalid_argument on a bad name and CheckpointError on a bad file.

@@ -125,13 +125,13 @@ std::vector<int> agents_nearest_ego(const Scene& s, int max_agents) {
   return picked;
 }
 
-Scene with_nearest_agents(const Scene& scene, int max_agents) {
-  Scene out = scene;
-  out.agents.clear();
-  for (int i : agents_nearest_ego(scene, max_agents)) out.agents.push_back(scene.agents[i]);
+Scene with_nearest_agents(Scene scene, int max_agents) {
+  std::vector<Agent> kept;
+  for (int i : agents_nearest_ego(scene, max_agents)) kept.push_back(std::move(scene.agents[i]));
   for (size_t i = 1; i < scene.agents.size(); ++i)
-    if (scene.agents[i].type == AgentType::kStatic) out.agents.push_back(scene.agents[i]);
-  return out;
+    if (scene.agents[i].type == AgentType::kStatic) kept.push_back(std::move(scene.agents[i]));
+  scene.agents = std::move(kept);
+  return scene;
 }
 
 }  // namespace awm

@@ -178,9 +178,10 @@ struct Scene {
 /// later: where they first appear), nearest first.
 std::vector<int> agents_nearest_ego(const Scene& scene, int max_agents);
 
-/// A copy of `scene` holding only agents_nearest_ego (in that order) and
-/// every static object after them: what a token-model rollout of bounded
-/// width needs (collisions with static objects still count).
-Scene with_nearest_agents(const Scene& scene, int max_agents);
+/// `scene` holding only agents_nearest_ego (in that order) and every static
+/// object after them: what a token-model rollout of bounded width needs
+/// (collisions with static objects still count). Pass an rvalue to avoid
+/// copying the agents that are dropped.
+Scene with_nearest_agents(Scene scene, int max_agents);
 
 }  // namespace awm
