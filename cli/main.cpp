@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 
 #include "cli/commands.h"
+#include "models/host_allocator.h"
 #include "rollout/config.h"
 
 namespace {
@@ -29,6 +30,7 @@ void add_config_options(CLI::App* cmd, ConfigArgs* args) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  awm::keep_freed_buffers_in_heap();
   CLI::App app{"AWM: self-play fine-tuning of motion planners against an adversarial world model"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "help for every command");

@@ -4,6 +4,7 @@ awm_add_library(awm_models
   SOURCES
     checkpoint.cpp
     export.cpp
+    host_allocator.cpp
     learned_policy.cpp
     model_inputs.cpp
     threads.cpp
