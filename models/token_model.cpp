@@ -61,24 +61,32 @@ RelativeAttentionImpl::RelativeAttentionImpl(int hidden, int heads) : heads_(hea
   k_ = register_module("k", torch::nn::Linear(hidden, hidden));
   v_ = register_module("v", torch::nn::Linear(hidden, hidden));
   out_ = register_module("out", torch::nn::Linear(hidden, hidden));
-  rel_ = register_module("rel", mlp(5, hidden, 2 * hidden));
+  rel_k_ = register_module("rel_k", torch::nn::Linear(torch::nn::LinearOptions(hidden, hidden).bias(false)));
+  rel_v_ = register_module("rel_v", torch::nn::Linear(torch::nn::LinearOptions(hidden, hidden).bias(false)));
 }
 
 torch::Tensor RelativeAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
-                                             const torch::Tensor& index, const torch::Tensor& rel,
+                                             const torch::Tensor& index, const torch::Tensor& embedding,
                                              const torch::Tensor& mask) {
-  const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = rel.size(2);
-  const int64_t d = H / heads_;
-  const torch::Tensor q = q_(query).view({G, Q, 1, heads_, d});
-  const auto r = rel_->forward(rel).chunk(2, -1);  // [G, Q, K, H] each
-  // Keys are projected once each, then picked per query.
-  const torch::Tensor kk = (gather_rows(k_(key), index) + r[0]).view({G, Q, K, heads_, d});
-  const torch::Tensor vv = (gather_rows(v_(key), index) + r[1]).view({G, Q, K, heads_, d});
-  torch::Tensor scores = (q * kk).sum(-1) / std::sqrt(double(d));  // [G, Q, K, heads]
-  const torch::Tensor m = mask.unsqueeze(-1);
-  scores = scores.masked_fill(~m, -1e30);
-  const torch::Tensor attn = torch::softmax(scores, 2) * m.to(scores.dtype());
-  return out_((attn.unsqueeze(-1) * vv).sum(2).reshape({G, Q, H}));
+  const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = key.size(1), Kn = index.size(2);
+  const int64_t h = heads_, d = H / h;
+  const torch::Tensor q = q_(query).view({G, Q, h, d}).transpose(1, 2);  // [G, h, Q, d]
+  const torch::Tensor k = k_(key).view({G, K, h, d}).transpose(1, 2);    // [G, h, K, d]
+  const torch::Tensor v = v_(key).view({G, K, h, d}).transpose(1, 2);
+  const torch::Tensor idx = index.unsqueeze(1).expand({G, h, Q, Kn});
+  const torch::Tensor uk = rel_k_->weight.view({h, d, H}), uv = rel_v_->weight.view({h, d, H});
+  // Scores [G, h, Q, Kn]: q.W_k h_j over all keys, picked at the index, plus (U_k^T q).e_ij.
+  const torch::Tensor q_rel = torch::einsum("ghqd,hdc->ghqc", {q, uk});
+  torch::Tensor scores = torch::matmul(q, k.transpose(-1, -2)).gather(-1, idx) +
+                         torch::einsum("ghqc,gqkc->ghqk", {q_rel, embedding});
+  const torch::Tensor m = mask.unsqueeze(1);
+  scores = (scores / std::sqrt(double(d))).masked_fill(~m, -1e30);
+  const torch::Tensor a = torch::softmax(scores, -1) * m.to(scores.dtype());
+  // sum_j a_ij W_v h_j through the weights scattered over all keys, plus U_v sum_j a_ij e_ij.
+  const torch::Tensor dense = torch::zeros({G, h, Q, K}, a.options()).scatter_add(-1, idx, a);
+  const torch::Tensor e_sum = torch::einsum("ghqk,gqkc->ghqc", {a, embedding});
+  const torch::Tensor o = torch::matmul(dense, v) + torch::einsum("ghqc,hdc->ghqd", {e_sum, uv});
+  return out_(o.transpose(1, 2).reshape({G, Q, H}));
 }
 
 MapEncoderImpl::MapEncoderImpl(int hidden) {
@@ -108,44 +116,35 @@ InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
   mlp_ = register_module("mlp", mlp(o.hidden, 4 * o.hidden, o.hidden));
 }
 
-torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h,
-                                            const torch::Tensor& temporal_index, const torch::Tensor& temporal_rel,
-                                            const torch::Tensor& temporal_mask,
-                                            const torch::Tensor& map_index, const torch::Tensor& map_rel,
-                                            const torch::Tensor& map_mask, const torch::Tensor& agent_index,
-                                            const torch::Tensor& agent_rel, const torch::Tensor& agent_mask) {
+torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
+                                            const PairEmbeddings& e) {
   const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
-  x = x + temporal_(y, y, temporal_index, temporal_rel, temporal_mask);
+  x = x + temporal_(y, y, nb.temporal_index, e.temporal, nb.temporal_mask);
   x = x.reshape({B, N * T, H});
   y = n2_(x);
-  x = x + map_(y, nm_(map_h), map_index, map_rel, map_mask);
+  x = x + map_(y, nm_(map_h), nb.map_index, e.map, nb.map_mask);
   x = x.reshape({B, N, T, H}).permute({0, 2, 1, 3}).reshape({B * T, N, H});
   y = n3_(x);
-  x = x + agents_(y, y, agent_index, agent_rel, agent_mask);
+  x = x + agents_(y, y, nb.agent_index, e.agents, nb.agent_mask);
   x = x.reshape({B, T, N, H}).permute({0, 2, 1, 3});
   return x + mlp_->forward(n4_(x));
 }
 
 torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, const torch::Tensor& map_h,
-                                                 torch::Tensor* history, const torch::Tensor& temporal_rel,
-                                                 const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
-                                                 const torch::Tensor& map_rel, const torch::Tensor& map_mask,
-                                                 const torch::Tensor& agent_index, const torch::Tensor& agent_rel,
-                                                 const torch::Tensor& agent_mask) {
+                                                 torch::Tensor* history, const Neighbourhoods& nb,
+                                                 const PairEmbeddings& e) {
   const auto B = h.size(0), N = h.size(1), H = h.size(2);
   torch::Tensor x = h.reshape({B * N, 1, H});
   torch::Tensor y = n1_(x);
   *history = torch::cat({history->narrow(1, 1, history->size(1) - 1), y}, 1);
-  const auto W = history->size(1);
-  x = x + temporal_(y, *history, torch::arange(W, torch::kInt64).view({1, 1, W}).expand({B * N, 1, W}), temporal_rel,
-                    temporal_mask);
+  x = x + temporal_(y, *history, nb.temporal_index, e.temporal, nb.temporal_mask);
   x = x.reshape({B, N, H});
   y = n2_(x);
-  x = x + map_(y, nm_(map_h), map_index, map_rel, map_mask);
+  x = x + map_(y, nm_(map_h), nb.map_index, e.map, nb.map_mask);
   y = n3_(x);
-  x = x + agents_(y, y, agent_index, agent_rel, agent_mask);
+  x = x + agents_(y, y, nb.agent_index, e.agents, nb.agent_mask);
   return x + mlp_->forward(n4_(x));
 }
 
@@ -175,13 +174,22 @@ Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOption
 InteractionBackboneImpl::InteractionBackboneImpl(const TokenModelOptions& o) {
   blocks_ = register_module("blocks", torch::nn::ModuleList());
   for (int i = 0; i < o.blocks; ++i) blocks_->push_back(InteractionBlock(o));
+  auto embedding = [&] {
+    return torch::nn::Sequential(torch::nn::Linear(5, o.hidden), torch::nn::ReLU(), torch::nn::Linear(o.hidden, o.hidden),
+                                 torch::nn::ReLU());
+  };
+  rel_temporal_ = register_module("rel_temporal", embedding());
+  rel_map_ = register_module("rel_map", embedding());
+  rel_agents_ = register_module("rel_agents", embedding());
+}
+
+PairEmbeddings InteractionBackboneImpl::embed_pairs(const Neighbourhoods& nb) {
+  return {rel_temporal_->forward(nb.temporal_rel), rel_map_->forward(nb.map_rel), rel_agents_->forward(nb.agent_rel)};
 }
 
 torch::Tensor InteractionBackboneImpl::forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb) {
-  for (const auto& block : *blocks_)
-    h = block->as<InteractionBlock>()->forward(h, map_h, nb.temporal_index, nb.temporal_rel, nb.temporal_mask,
-                                                nb.map_index, nb.map_rel,
-                                                nb.map_mask, nb.agent_index, nb.agent_rel, nb.agent_mask);
+  const PairEmbeddings e = embed_pairs(nb);
+  for (const auto& block : *blocks_) h = block->as<InteractionBlock>()->forward(h, map_h, nb, e);
   return h;
 }
 
@@ -264,19 +272,19 @@ torch::Tensor TokenModelImpl::step(const ModelInputs& in, StepCache* c) {
   const torch::Tensor valid = in.agent_valid.reshape({B * N, 1});
   c->pose = torch::cat({c->pose.narrow(1, 1, W - 1), pose}, 1);
   c->valid = torch::cat({c->valid.narrow(1, 1, W - 1), valid}, 1);
-  const torch::Tensor temporal_rel = relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1));  // [BN, 1, W, 5]
-  const torch::Tensor temporal_mask = (c->valid & valid).unsqueeze(1);
-  torch::Tensor map_index, map_rel, map_mask, agent_index, agent_rel, agent_mask;
+  Neighbourhoods nb;
+  nb.temporal_index = torch::arange(W, torch::kInt64).view({1, 1, W}).expand({B * N, 1, W});
+  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1));  // [BN, 1, W, 5]
+  nb.temporal_mask = (c->valid & valid).unsqueeze(1);
   const torch::Tensor now = in.agent_pose.reshape({B, N, 3});
   const torch::Tensor alive = in.agent_valid.reshape({B, N});
-  nearest(now, alive, c->map_pose, c->map_valid, options_.map_neighbours, options_.map_radius, false, &map_index,
-          &map_rel, &map_mask);
-  nearest(now, alive, now, alive, options_.agent_neighbours, options_.agent_radius, true, &agent_index, &agent_rel,
-          &agent_mask);
+  nearest(now, alive, c->map_pose, c->map_valid, options_.map_neighbours, options_.map_radius, false, &nb.map_index,
+          &nb.map_rel, &nb.map_mask);
+  nearest(now, alive, now, alive, options_.agent_neighbours, options_.agent_radius, true, &nb.agent_index,
+          &nb.agent_rel, &nb.agent_mask);
+  const PairEmbeddings e = backbone_->embed_pairs(nb);
   torch::Tensor h = embed_steps(in).reshape({B, N, options_.hidden});
-  for (int64_t i = 0; i < backbone_->size(); ++i)
-    h = backbone_->block(i)->forward_step(h, c->map_h, &c->history[i], temporal_rel, temporal_mask, map_index, map_rel,
-                                          map_mask, agent_index, agent_rel, agent_mask);
+  for (int64_t i = 0; i < backbone_->size(); ++i) h = backbone_->block(i)->forward_step(h, c->map_h, &c->history[i], nb, e);
   ++c->steps;
   return decoder_->decode(h.unsqueeze(2), in.role, in.agent_type).squeeze(2);
 }

@@ -59,22 +59,27 @@ constexpr int kNumRoles = 3;
 /// [..., 3] (broadcast).
 torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j);
 
-/// Multi-head attention of Q queries over K keys per group whose keys and
-/// values carry a relative-pose encoding of each (query, key) pair:
-/// k_ij = W_k h_j + R_k(r_ij), v_ij = W_v h_j + R_v(r_ij).
+/// Multi-head attention of Q queries over K keys per group, where query i
+/// attends to the keys index[g, i, :] and each pair carries its relative
+/// pose: k_ij = W_k h_j + U_k e_ij, v_ij = W_v h_j + U_v e_ij, with e_ij [H]
+/// the backbone's shared embedding of the pair's relative pose (one
+/// embedding per kind of neighbour, projected by every attention's own U_k,
+/// U_v, as QCNet does). k_ij and v_ij are never formed: q.k_ij = q.W_k h_j +
+/// (U_k^T q).e_ij and sum_j a_ij v_ij = sum_j a_ij W_v h_j + U_v sum_j a_ij
+/// e_ij, so a pair costs O(H) multiply-adds, not O(H^2).
 class RelativeAttentionImpl : public torch::nn::Module {
  public:
   RelativeAttentionImpl(int hidden, int heads);
-  /// query [G, Q, H], keys [G, K, H] of which query q attends to
-  /// index[g, q, :] ([G, Q, Kn] int64), rel [G, Q, Kn, 5], mask [G, Q, Kn]
-  /// bool (true: attend) -> [G, Q, H]; rows without keys give 0.
+  /// query [G, Q, H], key [G, K, H], index [G, Q, Kn] int64, embedding
+  /// [G, Q, Kn, H] (e_ij), mask [G, Q, Kn] bool (true: attend) -> [G, Q, H];
+  /// rows without keys give out(0).
   torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& index,
-                        const torch::Tensor& rel, const torch::Tensor& mask);
+                        const torch::Tensor& embedding, const torch::Tensor& mask);
 
  private:
   int heads_;
   torch::nn::Linear q_{nullptr}, k_{nullptr}, v_{nullptr}, out_{nullptr};
-  torch::nn::Sequential rel_{nullptr};
+  torch::nn::Linear rel_k_{nullptr}, rel_v_{nullptr};  ///< U_k, U_v: [H] -> [H], no bias
 };
 TORCH_MODULE(RelativeAttention);
 
@@ -91,35 +96,8 @@ class MapEncoderImpl : public torch::nn::Module {
 };
 TORCH_MODULE(MapEncoder);
 
-/// One interaction block: causal temporal self-attention over each agent's
-/// own steps, map->agent cross-attention over the nearest polygons within
-/// map_radius, agent<->agent attention over the nearest agents within
-/// agent_radius at the same step, each pre-norm with a residual, then an MLP.
-class InteractionBlockImpl : public torch::nn::Module {
- public:
-  explicit InteractionBlockImpl(const TokenModelOptions& o);
-  /// h [B, N, T, H]; the neighbour tables come from InteractionBackbone.
-  torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const torch::Tensor& temporal_index,
-                        const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask, const torch::Tensor& map_index,
-                        const torch::Tensor& map_rel, const torch::Tensor& map_mask, const torch::Tensor& agent_index,
-                        const torch::Tensor& agent_rel, const torch::Tensor& agent_mask);
-  /// One new step h [B, N, H] against `history` [B*N, W, H], this block's
-  /// normalised inputs of the last W steps (oldest first), which it shifts
-  /// by one and appends to: the cache that keeps each step's cost constant.
-  torch::Tensor forward_step(const torch::Tensor& h, const torch::Tensor& map_h, torch::Tensor* history,
-                             const torch::Tensor& temporal_rel, const torch::Tensor& temporal_mask,
-                             const torch::Tensor& map_index, const torch::Tensor& map_rel, const torch::Tensor& map_mask,
-                             const torch::Tensor& agent_index, const torch::Tensor& agent_rel,
-                             const torch::Tensor& agent_mask);
-
- private:
-  RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
-  torch::nn::LayerNorm n1_{nullptr}, n2_{nullptr}, n3_{nullptr}, n4_{nullptr}, nm_{nullptr};
-  torch::nn::Sequential mlp_{nullptr};
-};
-TORCH_MODULE(InteractionBlock);
-
 /// Neighbour tables of one batch, computed once and shared by all blocks.
+/// The relative poses `*_rel` [..., 5] come from relative_pose_features.
 struct Neighbourhoods {
   torch::Tensor temporal_index; ///< [B*N, T, W] int64: steps t, t - 1, ..., t - W + 1 (clamped)
   torch::Tensor temporal_rel;   ///< [B*N, T, W, 5]
@@ -133,16 +111,50 @@ struct Neighbourhoods {
 };
 Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o);
 
+/// The shared relative-pose embeddings e_ij of a Neighbourhoods' pairs:
+/// the `*_rel` tables with their last dimension embedded to H.
+struct PairEmbeddings {
+  torch::Tensor temporal, map, agents;
+};
+
+/// One interaction block: causal temporal self-attention over each agent's
+/// own steps, map->agent cross-attention over the nearest polygons within
+/// map_radius, agent<->agent attention over the nearest agents within
+/// agent_radius at the same step, each pre-norm with a residual, then an MLP.
+class InteractionBlockImpl : public torch::nn::Module {
+ public:
+  explicit InteractionBlockImpl(const TokenModelOptions& o);
+  /// h [B, N, T, H], map_h [B, P, H] -> [B, N, T, H].
+  torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
+                        const PairEmbeddings& e);
+  /// One new step h [B, N, H] against `history` [B*N, W, H], this block's
+  /// normalised inputs of the last W steps (oldest first), which it shifts
+  /// by one and appends to: the cache that keeps each step's cost constant.
+  /// `nb` holds one step (T = 1) whose temporal keys are the W cached steps.
+  torch::Tensor forward_step(const torch::Tensor& h, const torch::Tensor& map_h, torch::Tensor* history,
+                             const Neighbourhoods& nb, const PairEmbeddings& e);
+
+ private:
+  RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
+  torch::nn::LayerNorm n1_{nullptr}, n2_{nullptr}, n3_{nullptr}, n4_{nullptr}, nm_{nullptr};
+  torch::nn::Sequential mlp_{nullptr};
+};
+TORCH_MODULE(InteractionBlock);
+
 class InteractionBackboneImpl : public torch::nn::Module {
  public:
   explicit InteractionBackboneImpl(const TokenModelOptions& o);
   /// h [B, N, T, H] agent-step features -> [B, N, T, H].
   torch::Tensor forward(torch::Tensor h, const torch::Tensor& map_h, const Neighbourhoods& nb);
+  /// e_ij of every pair in `nb`: one MLP (5 -> H -> H, ReLU after each
+  /// layer) per kind of neighbour, shared by all blocks.
+  PairEmbeddings embed_pairs(const Neighbourhoods& nb);
   int64_t size() const { return static_cast<int64_t>(blocks_->size()); }
   InteractionBlock block(int64_t i) const { return InteractionBlock(blocks_->ptr<InteractionBlockImpl>(i)); }
 
  private:
   torch::nn::ModuleList blocks_{nullptr};
+  torch::nn::Sequential rel_temporal_{nullptr}, rel_map_{nullptr}, rel_agents_{nullptr};
 };
 TORCH_MODULE(InteractionBackbone);
 

@@ -1,3 +1,6 @@
+#include <cmath>
+#include <map>
+
 #include <gtest/gtest.h>
 
 #include <torch/nn/functional/loss.h>
@@ -33,6 +36,54 @@ ModelInputs clone(const ModelInputs& in) {
                            &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
     *t = t->clone();
   return o;
+}
+
+TEST(RelativeAttention, EqualsTheNaivePairwiseFormula) {
+  // k_ij = W_k h_j + b_k + U_k e_ij, v_ij likewise, softmax over the
+  // attended keys, rows without keys give the output bias: written out pair
+  // by pair against the factorised module.
+  torch::manual_seed(3);
+  const int64_t G = 2, Q = 3, K = 5, Kn = 3, H = 8, heads = 2, d = H / heads;
+  RelativeAttention attention(H, heads);
+  const torch::Tensor query = torch::randn({G, Q, H}), key = torch::randn({G, K, H});
+  const torch::Tensor index = torch::tensor({4, 0, 2, 1, 3, 0, 2, 2, 2, 0, 1, 2, 3, 4, 0, 1, 0, 4}).view({G, Q, Kn});
+  const torch::Tensor embedding = torch::randn({G, Q, Kn, H});
+  torch::Tensor mask = torch::ones({G, Q, Kn}, torch::kBool);
+  mask[0][1][2] = false;
+  mask[0][2].fill_(false);  // a row without keys (its index repeats 2, as padding does)
+  mask[1][0][0] = false;
+  const torch::Tensor out = attention(query, key, index, embedding, mask);
+
+  std::map<std::string, torch::Tensor> p;
+  for (const auto& kv : attention->named_parameters()) p[kv.key()] = kv.value().detach();
+  auto linear = [&](const std::string& m, const torch::Tensor& x) {
+    return torch::matmul(p[m + ".weight"], x) + (p.count(m + ".bias") ? p[m + ".bias"] : torch::zeros({H}));
+  };
+  torch::NoGradGuard no_grad;
+  for (int64_t g = 0; g < G; ++g)
+    for (int64_t i = 0; i < Q; ++i) {
+      const torch::Tensor q = linear("q", query[g][i]);
+      torch::Tensor mixed = torch::zeros({H});
+      for (int64_t hd = 0; hd < heads; ++hd) {
+        std::vector<double> score(Kn), weight(Kn, 0.0);
+        std::vector<torch::Tensor> value(Kn);
+        double best = -1e300, total = 0.0;
+        for (int64_t n = 0; n < Kn; ++n) {
+          const int64_t j = index[g][i][n].item<int64_t>();
+          const torch::Tensor kij = linear("k", key[g][j]) + linear("rel_k", embedding[g][i][n]);
+          value[n] = (linear("v", key[g][j]) + linear("rel_v", embedding[g][i][n])).narrow(0, hd * d, d);
+          score[n] = (q.narrow(0, hd * d, d) * kij.narrow(0, hd * d, d)).sum().item<double>() / std::sqrt(double(d));
+          if (mask[g][i][n].item<bool>()) best = std::max(best, score[n]);
+        }
+        for (int64_t n = 0; n < Kn; ++n)
+          if (mask[g][i][n].item<bool>()) total += weight[n] = std::exp(score[n] - best);
+        for (int64_t n = 0; n < Kn; ++n)
+          if (total > 0.0) mixed.narrow(0, hd * d, d) += (weight[n] / total) * value[n];
+      }
+      const torch::Tensor expected = linear("out", mixed);
+      EXPECT_TRUE(torch::allclose(out[g][i], expected, 1e-5, 1e-5)) << "group " << g << " query " << i << "\n"
+                                                                      << out[g][i] << "\n" << expected;
+    }
 }
 
 TEST(TokenModel, ShapesAndInputLayout) {
