@@ -211,15 +211,17 @@ double plan_seconds(const TokenModelOptions& o, const Scene& scene, const TokenV
 double forward_flops(const TokenModelOptions& o, double B, double N, double T, double P) {
   const double H = o.hidden, V = o.vocab_size, W = std::min<double>(o.temporal_window, T);
   const double steps = B * N * T, polygons = B * P;
-  const double lin = 2.0 * H * H;                    // one H x H linear, per row
-  const double rel = 2.0 * 5 * H + 2.0 * H * 2 * H;  // relative-pose MLP, per pair
-  const double pair = 4.0 * H;                       // scores and weighted sum, per pair
+  const double lin = 2.0 * H * H;                      // one H x H linear, per row
+  const double embed = 2.0 * 5 * H + lin;              // shared pair embedding, per pair (once)
+  const double pair = 4.0 * H + 4.0 * o.heads * H;     // q.k, a.v and the factorised U_k, U_v terms, per pair
   double f = polygons * kPolygonPoints * (2.0 * 2 * H + lin) + polygons * (2.0 * H + lin);  // map encoder
   f += steps * (2.0 * 3 * H + lin);                                                        // motion MLP
   const double attention_pairs = W + std::min<double>(o.map_neighbours, P) + std::min<double>(o.agent_neighbours, N);
-  f += o.blocks * (steps * 2 * 4 * lin                   // q and out of the three attentions, k, v of agents/steps
+  f += steps * attention_pairs * embed;
+  f += o.blocks * (steps * 3 * 4 * lin                   // q, out, U_k^T q and U_v of the three attentions
+                   + steps * 2 * 2 * lin                  // k, v of the agent steps (temporal, agents)
                    + polygons * 2 * lin                   // k, v of the polygons
-                   + steps * attention_pairs * (rel + pair)
+                   + steps * attention_pairs * pair
                    + steps * 2 * (2.0 * H * 4 * H));      // block MLP
   f += steps * (lin + kNumTokenTypes * 2.0 * H * V);      // decoder
   return f;

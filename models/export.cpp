@@ -39,9 +39,13 @@ std::string attn(const std::string& m, const std::string& q, const std::string& 
                  const std::string& rel, const std::string& mask) {
   std::string args;
   for (const char* l : {"q", "k", "v", "out"}) args += ", " + P(m + "." + l + ".weight") + ", " + P(m + "." + l + ".bias");
-  args += ", " + P(m + ".rel.0.weight") + ", " + P(m + ".rel.0.bias") + ", " + P(m + ".rel.2.weight") + ", " +
-          P(m + ".rel.2.bias");
+  args += ", " + P(m + ".rel_k.weight") + ", " + P(m + ".rel_v.weight");
   return fmt::format("self.attn({}, {}, {}, {}, {}{})", q, k, index, rel, mask, args);
+}
+
+// A backbone pair embedding: Sequential(Linear, ReLU, Linear, ReLU).
+std::string pair_embedding(const std::string& rel, const std::string& m) {
+  return "torch.relu(" + mlp2(rel, m) + ")";
 }
 
 const char* kHelpers = R"(
@@ -88,27 +92,35 @@ std::string torchscript_source(const TokenModelOptions& o) {
   const int H = o.hidden;
   std::string src = kHelpers;
   src += fmt::format(R"(
-def attn(self, query, key, index, rel, mask, qw, qb, kw, kb, vw, vb, ow, ob, r0w, r0b, r1w, r1b):
+def attn(self, query, key, index, emb, mask, qw, qb, kw, kb, vw, vb, ow, ob, ukw, uvw):
     G = query.size(0)
     Q = query.size(1)
     H = query.size(2)
-    K = rel.size(2)
-    d = H // {heads}
-    q = torch.linear(query, qw, qb).view([G, Q, 1, {heads}, d])
-    r = self.mlp2(rel, r0w, r0b, r1w, r1b).chunk(2, -1)
-    kk = (self.gather_rows(torch.linear(key, kw, kb), index) + r[0]).view([G, Q, K, {heads}, d])
-    vv = (self.gather_rows(torch.linear(key, vw, vb), index) + r[1]).view([G, Q, K, {heads}, d])
-    scores = (q * kk).sum(-1) / (float(d) ** 0.5)
-    m = mask.unsqueeze(-1)
-    scores = scores.masked_fill(~m, -1e30)
-    a = torch.softmax(scores, 2) * m.to(scores.dtype)
-    return torch.linear((a.unsqueeze(-1) * vv).sum(2).reshape([G, Q, H]), ow, ob)
+    K = key.size(1)
+    Kn = index.size(2)
+    h = {heads}
+    d = H // h
+    k = torch.linear(key, kw, kb).view([G, K, h, d]).transpose(1, 2)
+    v = torch.linear(key, vw, vb).view([G, K, h, d]).transpose(1, 2)
+    q = torch.linear(query, qw, qb) / (float(d) ** 0.5)
+    e = emb.reshape([G * Q, Kn, H])
+    idx = index.unsqueeze(1).expand([G, h, Q, Kn])
+    key_scores = torch.matmul(q.view([G, Q, h, d]).transpose(1, 2), k.transpose(-1, -2)).gather(-1, idx)
+    q_rel = torch.bmm(q.view([G * Q, h, d]).transpose(0, 1), ukw.view([h, d, H]))
+    scores = key_scores.transpose(1, 2) + torch.bmm(q_rel.transpose(0, 1), e.transpose(1, 2)).view([G, Q, h, Kn])
+    m = mask.unsqueeze(2)
+    a = torch.softmax(scores.masked_fill(~m, -1e30), -1) * m.to(scores.dtype)
+    dense = torch.zeros([G, h, Q, K], dtype=a.dtype).scatter_add(-1, idx, a.transpose(1, 2))
+    e_sum = torch.bmm(a.view([G * Q, h, Kn]), e)
+    v_rel = torch.bmm(e_sum.transpose(0, 1), uvw.view([h, d, H]).transpose(1, 2))
+    o = torch.matmul(dense, v).transpose(1, 2) + v_rel.view([h, G, Q, d]).permute([1, 2, 0, 3])
+    return torch.linear(o.reshape([G, Q, H]), ow, ob)
 )",
                      fmt::arg("heads", o.heads));
   for (int i = 0; i < o.blocks; ++i) {
     const std::string b = fmt::format("backbone.blocks.{}", i);
     src += fmt::format(R"(
-def block{i}(self, h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am):
+def block{i}(self, h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am):
     B = h.size(0)
     N = h.size(1)
     T = h.size(2)
@@ -125,16 +137,16 @@ def block{i}(self, h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am):
     return x + {mlp}
 )",
                        fmt::arg("i", i), fmt::arg("H", H), fmt::arg("n1", ln("x", b + ".n1", H)),
-                       fmt::arg("temporal", attn(b + ".temporal", "y", "y", "tindex", "trel", "tmask")),
+                       fmt::arg("temporal", attn(b + ".temporal", "y", "y", "tindex", "te", "tmask")),
                        fmt::arg("n2", ln("x", b + ".n2", H)),
-                       fmt::arg("map", attn(b + ".map", "y", ln("map_h", b + ".nm", H), "mi", "mr", "mm")),
+                       fmt::arg("map", attn(b + ".map", "y", ln("map_h", b + ".nm", H), "mi", "me", "mm")),
                        fmt::arg("n3", ln("x", b + ".n3", H)),
-                       fmt::arg("agents", attn(b + ".agents", "y", "y", "ai", "ar", "am")),
+                       fmt::arg("agents", attn(b + ".agents", "y", "y", "ai", "ae", "am")),
                        fmt::arg("mlp", mlp2(ln("x", b + ".n4", H), b + ".mlp")));
   }
   std::string blocks;
   for (int i = 0; i < o.blocks; ++i)
-    blocks += fmt::format("    h = self.block{}(h, map_h, tindex, trel, tmask, mi, mr, mm, ai, ar, am)\n", i);
+    blocks += fmt::format("    h = self.block{}(h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am)\n", i);
   src += fmt::format(R"(
 def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
     pts = {point_mlp}
@@ -158,6 +170,9 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     sp = agent_pose.permute([0, 2, 1, 3]).reshape([B * T, N, 3])
     sv = agent_valid.permute([0, 2, 1]).reshape([B * T, N])
     ai, ar, am = self.nearest(sp, sv, sp, sv, {ka}, {ra}, True)
+    te = {te}
+    me = {me}
+    ae = {ae}
     ids = agent_type.unsqueeze(2) * {v1} + agent_token.clamp_min(-1) + 1
     motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed)], -1)
     h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2)
@@ -173,6 +188,9 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("window", o.temporal_window), fmt::arg("km", o.map_neighbours),
                      fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),
                      fmt::arg("ra", real(o.agent_radius)), fmt::arg("v1", o.vocab_size + 1),
+                     fmt::arg("te", pair_embedding("trel", "backbone.rel_temporal")),
+                     fmt::arg("me", pair_embedding("mr", "backbone.rel_map")),
+                     fmt::arg("ae", pair_embedding("ar", "backbone.rel_agents")),
                      fmt::arg("token_emb", emb("token_embedding", "ids")),
                      fmt::arg("motion_mlp", mlp2("motion", "motion_mlp")),
                      fmt::arg("type_emb", emb("type_embedding", "agent_type")),

@@ -1,6 +1,7 @@
 #include "models/token_model.h"
 
 #include <cmath>
+#include <tuple>
 
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/modules/activation.h>
@@ -65,28 +66,38 @@ RelativeAttentionImpl::RelativeAttentionImpl(int hidden, int heads) : heads_(hea
   rel_v_ = register_module("rel_v", torch::nn::Linear(torch::nn::LinearOptions(hidden, hidden).bias(false)));
 }
 
+std::pair<torch::Tensor, torch::Tensor> RelativeAttentionImpl::project_keys(const torch::Tensor& key) {
+  const auto G = key.size(0), K = key.size(1), H = key.size(2);
+  return {k_(key).view({G, K, heads_, H / heads_}).transpose(1, 2), v_(key).view({G, K, heads_, H / heads_}).transpose(1, 2)};
+}
+
 torch::Tensor RelativeAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& key,
                                              const torch::Tensor& index, const torch::Tensor& embedding,
                                              const torch::Tensor& mask) {
-  const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = key.size(1), Kn = index.size(2);
+  const auto [k, v] = project_keys(key);
+  return attend(query, k, v, index, embedding, mask);
+}
+
+torch::Tensor RelativeAttentionImpl::attend(const torch::Tensor& query, const torch::Tensor& k, const torch::Tensor& v,
+                                            const torch::Tensor& index, const torch::Tensor& embedding,
+                                            const torch::Tensor& mask) {
+  const auto G = query.size(0), Q = query.size(1), H = query.size(2), K = k.size(2), Kn = index.size(2);
   const int64_t h = heads_, d = H / h;
-  const torch::Tensor q = q_(query).view({G, Q, h, d}).transpose(1, 2);  // [G, h, Q, d]
-  const torch::Tensor k = k_(key).view({G, K, h, d}).transpose(1, 2);    // [G, h, K, d]
-  const torch::Tensor v = v_(key).view({G, K, h, d}).transpose(1, 2);
+  const torch::Tensor q = q_(query) / std::sqrt(double(d));  // [G, Q, H]
+  const torch::Tensor e = embedding.reshape({G * Q, Kn, H});
   const torch::Tensor idx = index.unsqueeze(1).expand({G, h, Q, Kn});
-  const torch::Tensor uk = rel_k_->weight.view({h, d, H}), uv = rel_v_->weight.view({h, d, H});
-  // Scores [G, h, Q, Kn]: q.W_k h_j over all keys, picked at the index, plus (U_k^T q).e_ij.
-  const torch::Tensor q_rel = torch::einsum("ghqd,hdc->ghqc", {q, uk});
-  torch::Tensor scores = torch::matmul(q, k.transpose(-1, -2)).gather(-1, idx) +
-                         torch::einsum("ghqc,gqkc->ghqk", {q_rel, embedding});
-  const torch::Tensor m = mask.unsqueeze(1);
-  scores = (scores / std::sqrt(double(d))).masked_fill(~m, -1e30);
-  const torch::Tensor a = torch::softmax(scores, -1) * m.to(scores.dtype());
+  // Scores [G, Q, h, Kn]: q.W_k h_j over all keys, picked at the index, plus (U_k^T q).e_ij.
+  const torch::Tensor key_scores = torch::matmul(q.view({G, Q, h, d}).transpose(1, 2), k.transpose(-1, -2)).gather(-1, idx);
+  const torch::Tensor q_rel = torch::bmm(q.view({G * Q, h, d}).transpose(0, 1), rel_k_->weight.view({h, d, H}));  // [h, GQ, H]
+  torch::Tensor scores = key_scores.transpose(1, 2) + torch::bmm(q_rel.transpose(0, 1), e.transpose(1, 2)).view({G, Q, h, Kn});
+  const torch::Tensor m = mask.unsqueeze(2);
+  const torch::Tensor a = torch::softmax(scores.masked_fill(~m, -1e30), -1) * m.to(scores.dtype());
   // sum_j a_ij W_v h_j through the weights scattered over all keys, plus U_v sum_j a_ij e_ij.
-  const torch::Tensor dense = torch::zeros({G, h, Q, K}, a.options()).scatter_add(-1, idx, a);
-  const torch::Tensor e_sum = torch::einsum("ghqk,gqkc->ghqc", {a, embedding});
-  const torch::Tensor o = torch::matmul(dense, v) + torch::einsum("ghqc,hdc->ghqd", {e_sum, uv});
-  return out_(o.transpose(1, 2).reshape({G, Q, H}));
+  const torch::Tensor dense = torch::zeros({G, h, Q, K}, a.options()).scatter_add(-1, idx, a.transpose(1, 2));
+  const torch::Tensor e_sum = torch::bmm(a.view({G * Q, h, Kn}), e);                                   // [GQ, h, H]
+  const torch::Tensor v_rel = torch::bmm(e_sum.transpose(0, 1), rel_v_->weight.view({h, d, H}).transpose(1, 2));  // [h, GQ, d]
+  const torch::Tensor o = torch::matmul(dense, v).transpose(1, 2) + v_rel.view({h, G, Q, d}).permute({1, 2, 0, 3});
+  return out_(o.reshape({G, Q, H}));
 }
 
 MapEncoderImpl::MapEncoderImpl(int hidden) {
@@ -132,17 +143,27 @@ torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch:
   return x + mlp_->forward(n4_(x));
 }
 
-torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, const torch::Tensor& map_h,
-                                                 torch::Tensor* history, const Neighbourhoods& nb,
+BlockCache InteractionBlockImpl::begin_steps(const torch::Tensor& map_h, int64_t num_slots, int64_t W) {
+  BlockCache c;
+  std::tie(c.map_k, c.map_v) = map_->project_keys(nm_(map_h));
+  const torch::Tensor none = torch::zeros({num_slots, c.map_k.size(1), W, c.map_k.size(3)});
+  c.temporal_k = none;
+  c.temporal_v = none;
+  return c;
+}
+
+torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, BlockCache* c, const Neighbourhoods& nb,
                                                  const PairEmbeddings& e) {
-  const auto B = h.size(0), N = h.size(1), H = h.size(2);
+  const auto B = h.size(0), N = h.size(1), H = h.size(2), W = c->temporal_k.size(2);
   torch::Tensor x = h.reshape({B * N, 1, H});
   torch::Tensor y = n1_(x);
-  *history = torch::cat({history->narrow(1, 1, history->size(1) - 1), y}, 1);
-  x = x + temporal_(y, *history, nb.temporal_index, e.temporal, nb.temporal_mask);
+  const auto [k, v] = temporal_->project_keys(y);
+  c->temporal_k = torch::cat({c->temporal_k.narrow(2, 1, W - 1), k}, 2);
+  c->temporal_v = torch::cat({c->temporal_v.narrow(2, 1, W - 1), v}, 2);
+  x = x + temporal_->attend(y, c->temporal_k, c->temporal_v, nb.temporal_index, e.temporal, nb.temporal_mask);
   x = x.reshape({B, N, H});
   y = n2_(x);
-  x = x + map_(y, nm_(map_h), nb.map_index, e.map, nb.map_mask);
+  x = x + map_->attend(y, c->map_k, c->map_v, nb.map_index, e.map, nb.map_mask);
   y = n3_(x);
   x = x + agents_(y, y, nb.agent_index, e.agents, nb.agent_mask);
   return x + mlp_->forward(n4_(x));
@@ -259,7 +280,7 @@ StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots) 
   c.map_pose = in.map_pose;
   c.map_valid = in.map_valid;
   const int64_t BN = in.map_pose.size(0) * num_slots, W = options_.temporal_window;
-  for (int64_t i = 0; i < backbone_->size(); ++i) c.history.push_back(torch::zeros({BN, W, options_.hidden}));
+  for (int64_t i = 0; i < backbone_->size(); ++i) c.blocks.push_back(backbone_->block(i)->begin_steps(c.map_h, BN, W));
   c.pose = torch::zeros({BN, W, 3});
   c.valid = torch::zeros({BN, W}, torch::kBool);
   return c;
@@ -284,7 +305,7 @@ torch::Tensor TokenModelImpl::step(const ModelInputs& in, StepCache* c) {
           &nb.agent_rel, &nb.agent_mask);
   const PairEmbeddings e = backbone_->embed_pairs(nb);
   torch::Tensor h = embed_steps(in).reshape({B, N, options_.hidden});
-  for (int64_t i = 0; i < backbone_->size(); ++i) h = backbone_->block(i)->forward_step(h, c->map_h, &c->history[i], nb, e);
+  for (int64_t i = 0; i < backbone_->size(); ++i) h = backbone_->block(i)->forward_step(h, &c->blocks[i], nb, e);
   ++c->steps;
   return decoder_->decode(h.unsqueeze(2), in.role, in.agent_type).squeeze(2);
 }

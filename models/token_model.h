@@ -7,6 +7,9 @@
 // token logits.
 #pragma once
 
+#include <utility>
+#include <vector>
+
 #include <torch/nn/module.h>
 #include <torch/nn/modules/container/modulelist.h>
 #include <torch/nn/modules/container/sequential.h>
@@ -75,6 +78,11 @@ class RelativeAttentionImpl : public torch::nn::Module {
   /// rows without keys give out(0).
   torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& index,
                         const torch::Tensor& embedding, const torch::Tensor& mask);
+  /// W_k key + b_k and W_v key + b_v of key [G, K, H], per head: [G, heads, K, d] each.
+  std::pair<torch::Tensor, torch::Tensor> project_keys(const torch::Tensor& key);
+  /// forward() on keys and values from project_keys (a KV cache).
+  torch::Tensor attend(const torch::Tensor& query, const torch::Tensor& k, const torch::Tensor& v,
+                       const torch::Tensor& index, const torch::Tensor& embedding, const torch::Tensor& mask);
 
  private:
   int heads_;
@@ -117,6 +125,13 @@ struct PairEmbeddings {
   torch::Tensor temporal, map, agents;
 };
 
+/// One block's KV cache: the temporal keys and values of each slot's last W
+/// steps and the map keys and values, projected once.
+struct BlockCache {
+  torch::Tensor temporal_k, temporal_v;  ///< [B*N, heads, W, d], oldest first
+  torch::Tensor map_k, map_v;            ///< [B, heads, P, d]
+};
+
 /// One interaction block: causal temporal self-attention over each agent's
 /// own steps, map->agent cross-attention over the nearest polygons within
 /// map_radius, agent<->agent attention over the nearest agents within
@@ -127,12 +142,15 @@ class InteractionBlockImpl : public torch::nn::Module {
   /// h [B, N, T, H], map_h [B, P, H] -> [B, N, T, H].
   torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
                         const PairEmbeddings& e);
-  /// One new step h [B, N, H] against `history` [B*N, W, H], this block's
-  /// normalised inputs of the last W steps (oldest first), which it shifts
-  /// by one and appends to: the cache that keeps each step's cost constant.
-  /// `nb` holds one step (T = 1) whose temporal keys are the W cached steps.
-  torch::Tensor forward_step(const torch::Tensor& h, const torch::Tensor& map_h, torch::Tensor* history,
-                             const Neighbourhoods& nb, const PairEmbeddings& e);
+  /// The incremental-inference state of this block (see StepCache) for
+  /// num_slots = B * N slots and a window of W steps over the encoded map.
+  BlockCache begin_steps(const torch::Tensor& map_h, int64_t num_slots, int64_t W);
+  /// One new step h [B, N, H]: appends the step's temporal key and value to
+  /// `cache` (dropping the oldest) and attends over the last W steps, so
+  /// each step costs the same whatever the history length. `nb` holds one
+  /// step (T = 1) whose temporal keys are the W cached steps.
+  torch::Tensor forward_step(const torch::Tensor& h, BlockCache* cache, const Neighbourhoods& nb,
+                             const PairEmbeddings& e);
 
  private:
   RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
@@ -179,12 +197,12 @@ class RoleEmbeddedDecoderImpl : public torch::nn::Module {
 TORCH_MODULE(RoleEmbeddedDecoder);
 
 /// Incremental-inference state over a batch (a KV cache for attention with
-/// relative poses): the encoded map and, per block, the normalised inputs
-/// of each slot's last W steps with their poses and validity.
+/// relative poses): the encoded map, the poses and validity of each slot's
+/// last W steps and, per block, the cached keys and values.
 struct StepCache {
   torch::Tensor map_h;                 ///< [B, P, H]
   torch::Tensor map_pose, map_valid;   ///< [B, P, 3], [B, P]
-  std::vector<torch::Tensor> history;  ///< per block [B*N, W, H], oldest first
+  std::vector<BlockCache> blocks;
   torch::Tensor pose;                  ///< [B*N, W, 3]
   torch::Tensor valid;                 ///< [B*N, W]
   int64_t steps = 0;

@@ -52,24 +52,29 @@ double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step
 
 int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob) {
   if (K <= 0) throw std::invalid_argument("sample_token: no logits");
+  if (greedy) {  // the first of the largest logits
+    const int best = static_cast<int>(std::max_element(logits, logits + K) - logits);
+    double z = 0.0;
+    for (int i = 0; i < K; ++i) z += std::exp(double(logits[i]) - logits[best]);
+    if (log_prob) *log_prob = -std::log(z);
+    return best;
+  }
   std::vector<int> order(K);
   std::iota(order.begin(), order.end(), 0);
-  const int k = (greedy || top_k <= 0 || top_k > K) ? K : top_k;
+  const int k = (top_k <= 0 || top_k > K) ? K : top_k;
   std::partial_sort(order.begin(), order.begin() + k, order.end(),
                     [&](int a, int b) { return logits[a] > logits[b] || (logits[a] == logits[b] && a < b); });
-  const double t = greedy ? 1.0 : std::max(temperature, 1e-6);
+  const double t = std::max(temperature, 1e-6);
   const double top = logits[order[0]] / t;
   std::vector<double> p(k);
   double z = 0.0;
   for (int i = 0; i < k; ++i) z += (p[i] = std::exp(logits[order[i]] / t - top));
   int pick = 0;
-  if (!greedy) {
-    double acc = 0.0;
-    const double target = u * z;
-    for (pick = 0; pick < k - 1; ++pick) {
-      acc += p[pick];
-      if (target < acc) break;
-    }
+  double acc = 0.0;
+  const double target = u * z;
+  for (pick = 0; pick < k - 1; ++pick) {
+    acc += p[pick];
+    if (target < acc) break;
   }
   if (log_prob) *log_prob = std::log(p[pick] / z);
   return order[pick];
