@@ -26,6 +26,10 @@ const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
     {"temporal_window", &TokenModelOptions::temporal_window},
 };
 
+// Layout of the parameters: 1 = per-block relative-pose MLPs (before the
+// shared pair embeddings), 2 = shared pair embeddings with U_k, U_v per attention.
+constexpr int64_t kParameterLayout = 2;
+
 torch::serialize::InputArchive open(const std::string& path) {
   if (!std::filesystem::exists(path)) throw CheckpointError("checkpoint '" + path + "' does not exist");
   torch::serialize::InputArchive archive;
@@ -34,6 +38,15 @@ torch::serialize::InputArchive open(const std::string& path) {
   } catch (const std::exception& e) {
     throw CheckpointError("checkpoint '" + path + "' is not readable: " + std::string(e.what()).substr(0, 200));
   }
+  // Checkpoints without meta/layout: layout 1 if they hold the per-block MLPs.
+  torch::Tensor layout;
+  const int64_t found = archive.try_read("meta/layout", layout)                                   ? layout.item<int64_t>()
+                        : archive.try_read("param/backbone.blocks.0.temporal.rel.0.weight", layout) ? 1
+                                                                                                      : kParameterLayout;
+  if (found != kParameterLayout)
+    throw CheckpointError("checkpoint '" + path + "' has parameter layout " + std::to_string(found) +
+                          (found == 1 ? " (per-block relative-pose MLPs, written before the shared pair embeddings)" : "") +
+                          "; this awm reads layout " + std::to_string(kParameterLayout) + ": re-train it");
   return archive;
 }
 
@@ -47,6 +60,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   archive.write("meta/agent_radius", torch::tensor(o.agent_radius, torch::kFloat64));
   archive.write("meta/role_embeddings", torch::tensor(int64_t(o.role_embeddings)));
   archive.write("meta/step", torch::tensor(step));
+  archive.write("meta/layout", torch::tensor(kParameterLayout));
   for (const auto& p : model->named_parameters()) archive.write("param/" + p.key(), p.value().detach());
   for (const auto& b : model->named_buffers()) archive.write("buffer/" + b.key(), b.value(), /*is_buffer=*/true);
   if (optimizer) {

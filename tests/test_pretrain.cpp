@@ -95,6 +95,32 @@ TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
     EXPECT_NE(msg.find("decoder.heads.0.weight: checkpoint [32, 16], model [64, 32]"), std::string::npos) << msg;
   }
   EXPECT_THROW(load_checkpoint(path + ".missing", other), CheckpointError);
+
+  // A checkpoint of the first parameter layout (no meta/layout entry).
+  torch::serialize::InputArchive in;
+  in.load_from(path);
+  torch::serialize::OutputArchive old;
+  for (const std::string& key : in.keys())
+    if (key != "meta/layout") {
+      torch::Tensor t;
+      in.read(key, t);
+      old.write(key, t);
+    }
+  old.write("param/backbone.blocks.0.temporal.rel.0.weight", torch::zeros({16, 5}));
+  const std::string old_path = path + ".layout1";
+  old.save_to(old_path);
+  for (auto read : {+[](const std::string& p) { read_checkpoint_options(p); },
+                    +[](const std::string& p) {
+                      TokenModel m(options_of(tiny_model()));
+                      load_checkpoint(p, m);
+                    }}) {
+    try {
+      read(old_path);
+      FAIL() << "a layout-1 checkpoint must be refused";
+    } catch (const CheckpointError& e) {
+      EXPECT_NE(std::string(e.what()).find("parameter layout 1"), std::string::npos) << e.what();
+    }
+  }
   std::filesystem::remove_all(std::filesystem::path(path).parent_path());
 }
 
