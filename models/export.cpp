@@ -62,14 +62,6 @@ def relpose(self, pi, pj):
     ly = (c * dy - s * dx) / 10.0
     return torch.stack([lx, ly, torch.cos(dh), torch.sin(dh), torch.sqrt(lx * lx + ly * ly + 1e-12)], -1)
 
-def gather_rows(self, table, index):
-    G = table.size(0)
-    H = table.size(2)
-    Q = index.size(1)
-    Kn = index.size(2)
-    flat = index.reshape([G, Q * Kn, 1]).expand([G, Q * Kn, H])
-    return table.gather(1, flat).reshape([G, Q, Kn, H])
-
 def nearest(self, qp, qv, kp, kv, count: int, radius: float, exclude_self: bool):
     G = qp.size(0)
     Q = qp.size(1)

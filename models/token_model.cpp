@@ -18,14 +18,6 @@ torch::nn::Sequential mlp(int in, int hidden, int out) {
   return torch::nn::Sequential(torch::nn::Linear(in, hidden), torch::nn::ReLU(), torch::nn::Linear(hidden, out));
 }
 
-// Rows of `table` [G, K, H] picked by index [G, Q, Kn] -> [G, Q, Kn, H].
-torch::Tensor gather_rows(const torch::Tensor& table, const torch::Tensor& index) {
-  const auto G = table.size(0), H = table.size(2);
-  const auto Q = index.size(1), Kn = index.size(2);
-  const torch::Tensor flat = index.reshape({G, Q * Kn, 1}).expand({G, Q * Kn, H});
-  return table.gather(1, flat).reshape({G, Q, Kn, H});
-}
-
 // The `count` nearest of `key_pose` [G, K, 3] to each of `query_pose`
 // [G, Q, 3] among valid keys within `radius` (never the query itself when
 // `exclude_self`): index [G, Q, count], rel [G, Q, count, 5], mask.
@@ -196,8 +188,9 @@ InteractionBackboneImpl::InteractionBackboneImpl(const TokenModelOptions& o) {
   blocks_ = register_module("blocks", torch::nn::ModuleList());
   for (int i = 0; i < o.blocks; ++i) blocks_->push_back(InteractionBlock(o));
   auto embedding = [&] {
-    return torch::nn::Sequential(torch::nn::Linear(5, o.hidden), torch::nn::ReLU(), torch::nn::Linear(o.hidden, o.hidden),
-                                 torch::nn::ReLU());
+    torch::nn::Sequential e = mlp(5, o.hidden, o.hidden);
+    e->push_back(torch::nn::ReLU());
+    return e;
   };
   rel_temporal_ = register_module("rel_temporal", embedding());
   rel_map_ = register_module("rel_map", embedding());
@@ -276,11 +269,11 @@ torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
 
 StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots) {
   StepCache c;
-  c.map_h = map_encoder_(in);
+  const torch::Tensor map_h = map_encoder_(in);
   c.map_pose = in.map_pose;
   c.map_valid = in.map_valid;
   const int64_t BN = in.map_pose.size(0) * num_slots, W = options_.temporal_window;
-  for (int64_t i = 0; i < backbone_->size(); ++i) c.blocks.push_back(backbone_->block(i)->begin_steps(c.map_h, BN, W));
+  for (int64_t i = 0; i < backbone_->size(); ++i) c.blocks.push_back(backbone_->block(i)->begin_steps(map_h, BN, W));
   c.pose = torch::zeros({BN, W, 3});
   c.valid = torch::zeros({BN, W}, torch::kBool);
   return c;

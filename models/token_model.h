@@ -197,10 +197,9 @@ class RoleEmbeddedDecoderImpl : public torch::nn::Module {
 TORCH_MODULE(RoleEmbeddedDecoder);
 
 /// Incremental-inference state over a batch (a KV cache for attention with
-/// relative poses): the encoded map, the poses and validity of each slot's
-/// last W steps and, per block, the cached keys and values.
+/// relative poses): the map's poses and validity, those of each slot's last
+/// W steps and, per block, the cached keys and values.
 struct StepCache {
-  torch::Tensor map_h;                 ///< [B, P, H]
   torch::Tensor map_pose, map_valid;   ///< [B, P, 3], [B, P]
   std::vector<BlockCache> blocks;
   torch::Tensor pose;                  ///< [B*N, W, 3]
