@@ -32,10 +32,18 @@ function(awm_add_library name)
   target_link_libraries(${name} PUBLIC ${ARG_DEPS})
 endfunction()
 
+# One static library per folder, in dependency order (DESIGN.md 2):
+# core <- scenario <- rollout <- sim, rollout <- models, sim + models <- planner,
+# models + rollout + losses <- awm, everything <- train <- cli.
+add_subdirectory(core)
+add_subdirectory(scenario)
 add_subdirectory(rollout)
+add_subdirectory(sim)
 add_subdirectory(losses)
 add_subdirectory(models)
 add_subdirectory(planner)
+add_subdirectory(awm)
+add_subdirectory(train)
 add_subdirectory(cli)
 
 if(AWM_BUILD_TESTS)

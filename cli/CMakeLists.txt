@@ -20,4 +20,4 @@ add_executable(awm
   select_hard_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(awm PRIVATE awm_planner awm_rollout)
+target_link_libraries(awm PRIVATE awm_train)

@@ -1,7 +1,7 @@
 #include "cli/awm_config.h"
 
 #include "embedded_configs.h"
-#include "rollout/config.h"
+#include "core/config.h"
 
 namespace awm {
 

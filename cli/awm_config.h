@@ -3,10 +3,10 @@
 
 #include <string>
 
-#include "planner/finetune.h"
-#include "planner/pretrain.h"
+#include "train/finetune.h"
+#include "train/pretrain.h"
 #include "rollout/motion_tokens.h"
-#include "rollout/scenario_generator.h"
+#include "scenario/scenario_generator.h"
 
 namespace awm {
 

@@ -1,7 +1,7 @@
 #include <cstdio>
 
 #include "cli/commands.h"
-#include "rollout/dataset.h"
+#include "scenario/dataset.h"
 
 namespace awm {
 

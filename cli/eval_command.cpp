@@ -3,47 +3,15 @@
 #include <chrono>
 
 #include "cli/commands.h"
-#include "planner/evaluation.h"
+#include "core/config.h"
+#include "core/progress.h"
+#include "core/run_directory.h"
 #include "models/threads.h"
-#include "planner/rule_planners.h"
-#include "planner/token_planner.h"
-#include "rollout/config.h"
-#include "rollout/dataset.h"
-#include "rollout/progress.h"
-#include "rollout/run_directory.h"
+#include "planner/planner_spec.h"
+#include "scenario/dataset.h"
+#include "sim/evaluation.h"
 
 namespace awm {
-
-namespace {
-
-// The comfort bounds a run broke, '|'-separated ("" when comfortable).
-std::string failed_comfort_bounds(const ComfortResult& c) {
-  std::string out;
-  const std::pair<bool, const char*> bounds[] = {{c.lon_accel, "lon_accel"}, {c.lat_accel, "lat_accel"},
-                                                 {c.jerk, "jerk"},           {c.lon_jerk, "lon_jerk"},
-                                                 {c.yaw_rate, "yaw_rate"},   {c.yaw_accel, "yaw_accel"}};
-  for (const auto& [ok, name] : bounds)
-    if (!ok) out += (out.empty() ? "" : "|") + std::string(name);
-  return out;
-}
-
-void write_csv(const std::string& path, const std::vector<ScenarioResult>& results) {
-  std::string out =
-      "seed,scenario_type,score,no_at_fault_collisions,drivable_area_compliance,driving_direction_compliance,"
-      "making_progress,progress,ttc,speed_limit,comfort,ego_progress_m,expert_progress_m,min_ttc_s,"
-      "at_fault_vehicle,at_fault_vru,at_fault_object,comfort_failed\n";
-  for (const ScenarioResult& r : results) {
-    const ScenarioMetrics& m = r.metrics;
-    out += fmt::format("{},{},{:.6f},{},{},{},{},{:.6f},{},{:.6f},{},{:.3f},{:.3f},{:.2f},{},{},{},{}\n", r.seed,
-                       scenario_type_name(r.type), m.score, m.no_at_fault_collisions, m.drivable_area_compliance,
-                       m.driving_direction_compliance, m.making_progress, m.progress, m.ttc, m.speed_limit, m.comfort,
-                       m.ego_progress_m, m.expert_progress_m, std::min(m.min_ttc_s, 99.0), m.at_fault_collisions[0],
-                       m.at_fault_collisions[1], m.at_fault_collisions[2], failed_comfort_bounds(m.comfort_bounds));
-  }
-  write_file_atomic(path, out);
-}
-
-}  // namespace
 
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
@@ -80,10 +48,12 @@ int run_eval(const AwmConfig& cfg) {
 
   ClosedLoopOptions options;
   options.mode = agent_mode_from_name(ec.mode);
+  WorldPolicyFactory host;
   if (options.mode == AgentMode::kPolicyHost) {
     const std::string tokens = data_file(cfg, "tokens", cfg.tokens.output);
     if (!learned) vocab = load_vocabulary(tokens);
     options.world_vocab = &vocab;
+    host = [&vocab] { return std::make_unique<IdmTokenPolicy>(vocab); };
     Log::info("hosting an IDM token policy on {}", tokens);
   }
   options.replan_interval = ec.replan_interval;
@@ -93,8 +63,8 @@ int run_eval(const AwmConfig& cfg) {
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<Scene> runs;
   const std::vector<ScenarioResult> results = evaluate_planner(
-      reader, indices, ec.planner, options, ec.threads, [&](long done) { bar.update(done); }, ec.save_runs ? &runs : nullptr,
-      resources);
+      reader, indices, planner_factory(ec.planner, resources), options, ec.threads, [&](long done) { bar.update(done); },
+      ec.save_runs ? &runs : nullptr, host);
   bar.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -113,7 +83,7 @@ int run_eval(const AwmConfig& cfg) {
   const double sim_seconds = n * options.horizon_steps * 0.1;
   Log::info("{} scenarios in {} ({:.0f}x real time)", n, format_duration(seconds), sim_seconds / std::max(seconds, 1e-9));
   const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + label + ".csv");
-  write_csv(csv, results);
+  write_file_atomic(csv, results_csv(results));
   Log::info("per-scenario results: {}", csv);
   if (ec.save_runs) {
     const std::string file = run.file("runs_" + ec.split + "_" + ec.mode + "_" + label + ".h5");

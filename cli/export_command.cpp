@@ -1,7 +1,7 @@
 #include "cli/commands.h"
 #include "models/checkpoint.h"
 #include "models/export.h"
-#include "rollout/progress.h"
+#include "core/progress.h"
 
 namespace awm {
 

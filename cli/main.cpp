@@ -8,8 +8,8 @@
 #include <CLI/CLI.hpp>
 
 #include "cli/commands.h"
-#include "models/host_allocator.h"
-#include "rollout/config.h"
+#include "core/host_allocator.h"
+#include "core/config.h"
 
 namespace {
 

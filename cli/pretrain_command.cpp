@@ -1,8 +1,8 @@
 #include "cli/commands.h"
-#include "rollout/config.h"
-#include "rollout/dataset.h"
-#include "rollout/progress.h"
-#include "rollout/run_directory.h"
+#include "core/config.h"
+#include "scenario/dataset.h"
+#include "core/progress.h"
+#include "core/run_directory.h"
 
 namespace awm {
 

@@ -1,10 +1,11 @@
 #include <chrono>
 
 #include "cli/commands.h"
-#include "planner/evaluation.h"
-#include "rollout/config.h"
-#include "rollout/progress.h"
-#include "rollout/run_directory.h"
+#include "core/config.h"
+#include "core/progress.h"
+#include "core/run_directory.h"
+#include "planner/planner_spec.h"
+#include "sim/evaluation.h"
 
 namespace awm {
 
@@ -22,7 +23,7 @@ int run_select_hard(const AwmConfig& cfg) {
   std::vector<ScenarioResult> results;
   {
     ProgressBar bar("select-hard " + sc.planner, static_cast<long>(pool.size()));
-    results = evaluate_planner(pool, scene_indices(pool, pool.size()), sc.planner, options, cfg.eval.threads,
+    results = evaluate_planner(pool, scene_indices(pool, pool.size()), planner_factory(sc.planner), options, cfg.eval.threads,
                                [&](long done) { bar.update(done); });
   }
   const std::vector<size_t> picked = select_hardest(results, sc.per_type);

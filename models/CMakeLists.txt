@@ -1,13 +1,17 @@
-# awm_models: the shared torch::nn template (world model and planner) and the
-# tensors it reads. The only folder besides losses/ that includes torch.
+# awm_models: the shared torch::nn template (world model and planner), its
+# config, the tensors it reads, learned and scripted token policies,
+# checkpoints, TorchScript export and the FLOP count.
 awm_add_library(awm_models
   SOURCES
+    benchmarks.cpp
     checkpoint.cpp
     export.cpp
-    host_allocator.cpp
+    flop_count.cpp
     learned_policy.cpp
+    model_config.cpp
     model_inputs.cpp
     threads.cpp
+    token_log_probs.cpp
     token_model.cpp
   DEPS
     awm_rollout

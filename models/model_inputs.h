@@ -8,7 +8,7 @@
 
 #include "models/token_model.h"
 #include "rollout/motion_tokens.h"
-#include "rollout/scene.h"
+#include "scenario/scene.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {

@@ -1,15 +1,12 @@
-# awm_planner: planners behind the closed-loop Planner interface (rule-based
-# and learned), pretraining and GRPO fine-tuning of the learned planner.
+# awm_planner: planners behind the closed-loop Planner interface: IDM,
+# PDM-Closed-style, the learned TokenPlanner, and planners built from a
+# spec string (idm, ckpt:PATH, ts:PATH).
 awm_add_library(awm_planner
   SOURCES
-    evaluation.cpp
-    finetune.cpp
-    grpo_trainer.cpp
-    pretrain.cpp
+    planner_spec.cpp
     route_path.cpp
     rule_planners.cpp
     token_planner.cpp
   DEPS
-    awm_losses
     awm_models
-    awm_rollout)
+    awm_sim)

@@ -5,9 +5,9 @@
 
 #include <vector>
 
-#include "rollout/geometry.h"
-#include "rollout/map_index.h"
-#include "rollout/scene.h"
+#include "core/geometry.h"
+#include "scenario/map_index.h"
+#include "scenario/scene.h"
 
 namespace awm {
 

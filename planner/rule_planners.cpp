@@ -4,9 +4,9 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "rollout/comfort.h"
-#include "rollout/idm.h"
-#include "rollout/nuplan_metrics.h"
+#include "scenario/comfort.h"
+#include "scenario/idm.h"
+#include "sim/nuplan_metrics.h"
 
 namespace awm {
 

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "planner/route_path.h"
-#include "rollout/closed_loop.h"
+#include "sim/closed_loop.h"
 
 namespace awm {
 

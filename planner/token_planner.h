@@ -8,7 +8,7 @@
 #include <string>
 
 #include "models/learned_policy.h"
-#include "rollout/closed_loop.h"
+#include "sim/closed_loop.h"
 
 namespace awm {
 
@@ -30,20 +30,5 @@ class TokenPlanner : public Planner {
   std::string name_;
   int max_agents_;
 };
-
-/// Where learned planners come from.
-struct PlannerResources {
-  const TokenVocabulary* vocab = nullptr;  ///< required for "ckpt:" planners
-  std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
-  int max_agents = 32, max_polygons = 256;
-};
-
-/// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".
-bool is_model_spec(const std::string& spec);
-
-/// "log-replay", "idm", "pdm-closed", "ckpt:PATH" (a TokenModel checkpoint
-/// of a planner) or "ts:PATH" (its TorchScript export). Throws
-/// std::invalid_argument on a bad name and CheckpointError on a bad file.
-std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& resources = {});
 
 }  // namespace awm

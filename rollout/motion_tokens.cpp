@@ -8,9 +8,15 @@
 #include <filesystem>
 #include <unordered_map>
 
-#include "rollout/hdf5_handles.h"
+#include "core/hdf5_handles.h"
 
 namespace awm {
+
+MotionToken straight_token(double length) {
+  MotionToken t;
+  for (int j = 0; j < kStepsPerToken; ++j) t.poses[j] = Pose2(length * (j + 1) / kStepsPerToken, 0.0, 0.0);
+  return t;
+}
 
 namespace {
 

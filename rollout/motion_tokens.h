@@ -12,9 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "rollout/geometry.h"
-#include "rollout/random.h"
-#include "rollout/scene.h"
+#include "core/geometry.h"
+#include "core/random.h"
+#include "scenario/scene.h"
 
 namespace awm {
 
@@ -31,6 +31,9 @@ struct MotionToken {
   std::array<Pose2, kStepsPerToken> poses;
   const Pose2& end() const { return poses.back(); }
 };
+
+/// A token moving `length` metres straight ahead in 0.5 s at constant speed.
+MotionToken straight_token(double length);
 
 class TokenError : public std::runtime_error {
  public:

@@ -7,9 +7,9 @@
 #include <numeric>
 #include <stdexcept>
 
-#include "rollout/idm.h"
-#include "rollout/nuplan_metrics.h"
-#include "rollout/random.h"
+#include "scenario/idm.h"
+#include "rollout/at_fault.h"
+#include "core/random.h"
 
 namespace awm {
 
@@ -250,7 +250,6 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   std::vector<int32_t> ego_tok(slots), world_tok(slots), tokens(slots);
   std::vector<float> ego_lp(slots), world_lp(slots);
   std::vector<AgentState> sub;
-  const MetricOptions metric_defaults;
   for (int t = 0; t < T; ++t) {
     for (size_t s = 0; s < slots; ++s) {
       const bool movable = state.alive[s] && token_type_index(state.type[s]) >= 0;
@@ -299,7 +298,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
           rec.ego_collision[size_t(b) * T + t] = 1.f;
           bool at_fault = false;
           classify_collision(map, eb, std::hypot(es.vx, es.vy), ob, scene.agents[i].type, std::hypot(o.vx, o.vy),
-                             metric_defaults.collision_stopped_speed, &at_fault);
+                             kCollisionStoppedSpeed, &at_fault);
           if (at_fault) rec.ego_at_fault[size_t(b) * T + t] = 1.f;
         }
       }

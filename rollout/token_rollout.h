@@ -9,9 +9,9 @@
 #include <cstdint>
 #include <vector>
 
-#include "rollout/map_index.h"
+#include "scenario/map_index.h"
 #include "rollout/motion_tokens.h"
-#include "rollout/scene.h"
+#include "scenario/scene.h"
 
 namespace awm {
 

@@ -5,7 +5,7 @@
 #include <map>
 #include <memory>
 
-#include "rollout/comfort.h"
+#include "scenario/comfort.h"
 
 namespace awm {
 

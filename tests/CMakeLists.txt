@@ -1,17 +1,28 @@
-# One GoogleTest binary per test file (build_test is defined at the top level).
-build_test(test_geometry.cpp awm_rollout)
-build_test(test_comfort.cpp awm_rollout)
-build_test(test_config.cpp awm_rollout)
-build_test(test_dataset.cpp awm_rollout)
-build_test(test_generator.cpp awm_rollout)
-build_test(test_cli.cpp awm_rollout)
+# One GoogleTest binary per test file (build_test is defined at the top level),
+# linked against the library it tests.
+build_test(test_geometry.cpp awm_scenario)
+build_test(test_comfort.cpp awm_scenario)
+build_test(test_config.cpp awm_core)
+build_test(test_dataset.cpp awm_scenario)
+build_test(test_generator.cpp awm_scenario)
+build_test(test_cli.cpp awm_core)
 build_test(test_motion_tokens.cpp awm_rollout)
-build_test(test_nuplan_metrics.cpp awm_rollout)
-build_test(test_closed_loop.cpp awm_planner awm_rollout)
+build_test(test_nuplan_metrics.cpp awm_sim)
+build_test(test_closed_loop.cpp awm_planner)
 build_test(test_token_rollout.cpp awm_rollout)
-build_test(test_token_model.cpp awm_models awm_rollout)
-build_test(test_pretrain.cpp awm_planner awm_models awm_rollout)
-build_test(test_export.cpp awm_models awm_rollout)
-build_test(test_host_allocator.cpp awm_models)
+build_test(test_token_model.cpp awm_models)
+build_test(test_flop_count.cpp awm_models)
+build_test(test_pretrain.cpp awm_train)
+build_test(test_export.cpp awm_models)
+build_test(test_host_allocator.cpp awm_core)
 build_test(test_losses.cpp awm_losses)
-build_test(test_finetune.cpp awm_planner awm_losses awm_models awm_rollout)
+build_test(test_finetune.cpp awm_train)
+
+# The layering of DESIGN.md 2: no folder includes from a folder its library
+# may not depend on, and the plain C++ folders include no torch.
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+add_test(NAME include_direction
+         COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_include_direction.py ${PROJECT_SOURCE_DIR})
+
+# README's tree listing is every file git tracks (no build output committed).
+add_test(NAME readme_tree_listing COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/tree_listing.py --check)

@@ -3,7 +3,7 @@
 
 #include <vector>
 
-#include "planner/pretrain.h"
+#include "train/pretrain.h"
 #include "tests/test_support.h"
 
 namespace awm::testing {

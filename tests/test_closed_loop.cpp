@@ -2,47 +2,33 @@
 
 #include <cmath>
 
-#include "planner/evaluation.h"
+#include "sim/evaluation.h"
 #include "planner/rule_planners.h"
-#include "rollout/closed_loop.h"
-#include "rollout/comfort.h"
-#include "rollout/scenario_generator.h"
+#include "sim/closed_loop.h"
+#include "scenario/comfort.h"
+#include "scenario/scenario_generator.h"
+#include "scenario/synthetic_scenes.h"
+#include "tests/test_support.h"
 
 namespace awm {
 namespace {
 
-std::vector<Scene> scenes(int n, uint64_t seed) {
-  GeneratorConfig cfg;
-  cfg.num_train = n;
-  cfg.seed = seed;
-  cfg.threads = 2;
-  return generate_split(cfg, Split::kTrain);
-}
+std::vector<Scene> scenes(int n, uint64_t seed) { return testing::generated_scenes(n, seed); }
 
 // A straight road with the ego behind a vehicle that is stopped 40 m ahead.
 Scene stopped_lead_scene() {
-  Scene s;
-  s.num_steps = 200;
-  s.history_steps = 20;
-  Lane lane;
-  for (int x = 0; x <= 600; x += 2) lane.centerline.push_back({float(x), 0.f});
-  lane.left_boundary = lane.right_boundary = lane.centerline;
-  lane.width = 3.5f;
-  lane.speed_limit = 15.f;
-  s.map.lanes = {lane};
-  s.map.drivable_area = {{{0.f, -1.75f}, {600.f, -1.75f}, {600.f, 1.75f}, {0.f, 1.75f}}};
-  s.route = {0};
-  Agent ego, lead;
+  StraightRoad road;
+  road.x_end = 600;
+  road.drivable_half_width = 1.75f;
+  road.speed_limit = 15.f;
+  road.num_steps = 200;
+  road.on_route = true;
+  Scene s = straight_road_scene(road);
+  // The expert log drives on at 10 m/s (it is only the route reference here).
+  Agent ego = straight_agent(20.0, 0.0, 10.0, s.num_steps);
   ego.length = 4.9f;
   ego.width = 2.0f;
-  for (int t = 0; t < 200; ++t) {
-    // The expert log drives on at 10 m/s (it is only the route reference here).
-    ego.states.push_back({float(20 + t), 0.f, 0.f, 10.f, 0.f});
-    lead.states.push_back({60.f + 20.f, 0.f, 0.f, 0.f, 0.f});
-  }
-  ego.valid.assign(200, 1);
-  lead.valid.assign(200, 1);
-  s.agents = {ego, lead};
+  s.agents = {ego, straight_agent(80.0, 0.0, 0.0, s.num_steps)};
   return s;
 }
 

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "rollout/comfort.h"
+#include "scenario/comfort.h"
 
 namespace awm {
 namespace {

@@ -1,4 +1,4 @@
-#include "rollout/config.h"
+#include "core/config.h"
 
 #include <cstdint>
 #include <fstream>

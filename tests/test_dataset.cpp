@@ -13,7 +13,7 @@
 #include <limits>
 #include <thread>
 
-#include "rollout/dataset.h"
+#include "scenario/dataset.h"
 
 namespace awm {
 namespace {

@@ -6,10 +6,10 @@
 #include <iterator>
 #include <set>
 
-#include "rollout/comfort.h"
-#include "rollout/dataset.h"
-#include "rollout/scenario_checks.h"
-#include "rollout/scenario_generator.h"
+#include "scenario/comfort.h"
+#include "scenario/dataset.h"
+#include "scenario/scenario_checks.h"
+#include "scenario/scenario_generator.h"
 
 namespace awm {
 namespace {

@@ -1,8 +1,8 @@
 #include <gtest/gtest.h>
 
-#include "rollout/geometry.h"
-#include "rollout/map_builder.h"
-#include "rollout/random.h"
+#include "core/geometry.h"
+#include "scenario/map_builder.h"
+#include "core/random.h"
 
 namespace awm {
 namespace {

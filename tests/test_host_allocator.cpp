@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 #include <malloc.h>
 
-#include "models/host_allocator.h"
+#include "core/host_allocator.h"
 
 namespace awm {
 namespace {

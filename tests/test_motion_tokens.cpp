@@ -7,24 +7,14 @@
 #include <fstream>
 
 #include "rollout/motion_tokens.h"
-#include "rollout/scenario_generator.h"
+#include "scenario/synthetic_scenes.h"
+#include "tests/test_support.h"
 
 namespace awm {
 namespace {
 
-MotionToken straight_token(double step) {
-  MotionToken t;
-  for (int j = 0; j < kStepsPerToken; ++j) t.poses[j] = Pose2(step * (j + 1) / kStepsPerToken, 0.0, 0.0);
-  return t;
-}
-
-Agent straight_agent(int steps, double speed) {
-  Agent a;
-  a.states.resize(steps);
-  a.valid.assign(steps, 1);
-  for (int t = 0; t < steps; ++t) a.states[t] = {static_cast<float>(speed * 0.1 * t), 0.f, 0.f, static_cast<float>(speed), 0.f};
-  return a;
-}
+// An agent along +x from the origin at `speed` for `steps` steps.
+Agent straight_agent(int steps, double speed) { return awm::straight_agent(0.0, 0.0, speed, steps); }
 
 TEST(CornerDistance, ExactValues) {
   const Pose2 p(3.0, -1.0, 0.4);

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "rollout/nuplan_metrics.h"
+#include "sim/nuplan_metrics.h"
 
 namespace awm {
 namespace {

@@ -4,9 +4,9 @@
 
 #include "models/checkpoint.h"
 #include "models/model_inputs.h"
-#include "planner/pretrain.h"
-#include "rollout/run_directory.h"
-#include "rollout/scenario_generator.h"
+#include "train/pretrain.h"
+#include "core/run_directory.h"
+#include "scenario/scenario_generator.h"
 #include "tests/planner_test_support.h"
 
 namespace awm {

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "rollout/motion_tokens.h"
-#include "rollout/scenario_generator.h"
+#include "scenario/scenario_generator.h"
 
 namespace awm::testing {
 

@@ -9,7 +9,7 @@
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "models/token_model.h"
-#include "rollout/scenario_generator.h"
+#include "scenario/scenario_generator.h"
 #include "tests/model_test_support.h"
 #include "rollout/token_rollout.h"
 

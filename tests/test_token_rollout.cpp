@@ -2,17 +2,12 @@
 
 #include <cmath>
 
-#include "rollout/scenario_generator.h"
 #include "rollout/token_rollout.h"
+#include "scenario/scenario_generator.h"
+#include "scenario/synthetic_scenes.h"
 
 namespace awm {
 namespace {
-
-MotionToken straight(double len) {
-  MotionToken t;
-  for (int j = 0; j < kStepsPerToken; ++j) t.poses[j] = Pose2(len * (j + 1) / kStepsPerToken, 0.0, 0.0);
-  return t;
-}
 
 // A quarter of a second of a left arc of radius R per sub-step angle `dtheta`.
 MotionToken arc(double R, double dtheta) {
@@ -26,31 +21,17 @@ MotionToken arc(double R, double dtheta) {
 
 TokenVocabulary small_vocab() {
   TokenVocabulary v;
-  v.tokens[0] = {straight(0.0), straight(5.0), arc(10.0, 0.05), straight(2.5)};
-  v.tokens[1] = {straight(0.0), straight(0.7)};
-  v.tokens[2] = {straight(0.0), straight(2.5)};
+  v.tokens[0] = {straight_token(0.0), straight_token(5.0), arc(10.0, 0.05), straight_token(2.5)};
+  v.tokens[1] = {straight_token(0.0), straight_token(0.7)};
+  v.tokens[2] = {straight_token(0.0), straight_token(2.5)};
   v.finalize();
   return v;
 }
 
-// A straight 400 m two-lane road with `n` vehicles 30 m apart in the right lane.
+// A straight 400 m road with `n` vehicles 30 m apart in its lane.
 Scene road(int n, double speed = 10.0) {
-  Scene s;
-  s.num_steps = 121;
-  s.history_steps = 20;
-  Lane lane;
-  for (int x = 0; x <= 400; x += 2) lane.centerline.push_back({float(x), 0.f});
-  lane.left_boundary = lane.right_boundary = lane.centerline;
-  s.map.lanes = {lane};
-  s.map.drivable_area = {{{0.f, -3.5f}, {400.f, -3.5f}, {400.f, 3.5f}, {0.f, 3.5f}}};
-  for (int i = 0; i < n; ++i) {
-    Agent a;
-    a.states.resize(s.num_steps);
-    a.valid.assign(s.num_steps, 1);
-    for (int t = 0; t < s.num_steps; ++t)
-      a.states[t] = {float(10 + 30 * i + speed * 0.1 * t), 0.f, 0.f, float(speed), 0.f};
-    s.agents.push_back(a);
-  }
+  Scene s = straight_road_scene({});
+  for (int i = 0; i < n; ++i) s.agents.push_back(straight_agent(10 + 30 * i, 0.0, speed, s.num_steps));
   return s;
 }
 
@@ -338,7 +319,7 @@ namespace {
 
 TEST(Rollout, IdmPolicyStopsBehindAStoppedVehicle) {
   TokenVocabulary v;
-  for (int j = 0; j <= 30; ++j) v.tokens[0].push_back(straight(0.25 * j));  // 0 .. 7.5 m per token
+  for (int j = 0; j <= 30; ++j) v.tokens[0].push_back(straight_token(0.25 * j));  // 0 .. 7.5 m per token
   v.finalize();
   Scene s = road(2, 0.0);  // ego at x = 10 (given 10 m/s), a stopped car at x = 40
   s.map.lanes[0].width = 7.f;

@@ -1,0 +1,39 @@
+// The network sizes of a token model as a config section (the `model:` keys),
+// shared by the world model and the planner. No torch in this header.
+#pragma once
+
+namespace awm {
+
+/// Network sizes (TokenModelOptions; the reference is Plan-R1's 128 / 8 / 6).
+struct ModelConfig {
+  int hidden = 128;
+  int heads = 8;
+  int blocks = 6;
+  int max_agents = 32;
+  int max_polygons = 256;
+  int map_neighbours = 16;
+  int agent_neighbours = 16;
+  int temporal_window = 8;
+  double map_radius = 30.0;
+  double agent_radius = 60.0;
+
+  template <class V>
+  void visit(V& v) {
+    v("hidden", hidden, "hidden size of every embedding and attention layer");
+    v("heads", heads, "attention heads (hidden must be a multiple)");
+    v("blocks", blocks, "interaction blocks (temporal + map + agent attention)");
+    v("max_agents", max_agents, "agent slots per scene: the ego and its nearest agents");
+    v("max_polygons", max_polygons, "map polygons per scene: the nearest to the ego");
+    v("map_neighbours", map_neighbours, "polygons each agent step attends to");
+    v("agent_neighbours", agent_neighbours, "agents each agent step attends to");
+    v("temporal_window", temporal_window, "own past token steps each step attends to (itself included)");
+    v("map_radius", map_radius, "map attention radius, m");
+    v("agent_radius", agent_radius, "agent attention radius, m");
+  }
+};
+
+struct TokenModelOptions;
+/// The TokenModel architecture `model` describes, over `vocab_size` tokens per type.
+TokenModelOptions token_model_options(const ModelConfig& model, int vocab_size);
+
+}  // namespace awm

@@ -1,0 +1,35 @@
+// nuPlan's classification of a contact between the ego and another agent
+// (nuplan-devkit's no_ego_at_fault_collisions), shared by the token
+// rollout's per-step reward and the closed-loop metric.
+#pragma once
+
+#include <cstdint>
+
+#include "core/geometry.h"
+#include "scenario/map_index.h"
+#include "scenario/scene.h"
+
+namespace awm {
+
+/// Speeds at or below which a party of a contact counts as standing still, m/s.
+constexpr double kCollisionStoppedSpeed = 0.05;
+
+/// How a collision between the ego and an agent is classified (nuPlan).
+enum class CollisionType : uint8_t {
+  kStoppedEgo,     ///< ego (nearly) stopped: not at fault
+  kStoppedTrack,   ///< the agent stood still or is an object: at fault
+  kActiveFront,    ///< the agent touches the ego's front edge: at fault
+  kActiveRear,     ///< the agent touches the ego's rear edge: not at fault
+  kActiveLateral,  ///< side contact: at fault when the ego straddles lanes or is off its lane
+};
+const char* collision_type_name(CollisionType t);
+
+/// nuPlan's classification of a contact between the ego and an agent, in
+/// nuPlan's order (stopped ego, stopped track, rear, front, lateral);
+/// `at_fault` receives whether the ego is to blame. Speeds at or below
+/// `stopped_speed` count as standing still.
+CollisionType classify_collision(const MapIndex& map, const OrientedBox& ego, double ego_speed,
+                                 const OrientedBox& agent, AgentType agent_type, double agent_speed,
+                                 double stopped_speed, bool* at_fault);
+
+}  // namespace awm

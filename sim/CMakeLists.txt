@@ -1,0 +1,15 @@
+# awm_sim: closed-loop simulation: the Planner interface, log-replay /
+# reactive / policy-hosted traffic, nuPlan metrics, the evaluation harness
+# over splits, open-loop figures of world policies. Plain C++.
+awm_add_library(awm_sim
+  SOURCES
+    benchmarks.cpp
+    closed_loop.cpp
+    evaluation.cpp
+    nuplan_metrics.cpp
+    open_loop.cpp
+    planner.cpp
+    policy_host.cpp
+    reactive_agents.cpp
+  DEPS
+    awm_rollout)

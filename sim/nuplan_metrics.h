@@ -1,0 +1,96 @@
+// The nuPlan closed-loop score (DESIGN.md 4.4), per scenario, with every
+// sub-metric, and its aggregation per split (mean over scenario types).
+//
+//   score = no_at_fault_collisions * drivable_area_compliance
+//         * driving_direction_compliance * making_progress
+//         * (5 progress + 5 ttc + 4 speed_limit + 2 comfort) / 16
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "rollout/at_fault.h"
+#include "scenario/comfort.h"
+#include "scenario/map_index.h"
+#include "scenario/scene.h"
+
+namespace awm {
+
+/// Collision classes with their own thresholds: vehicles, VRUs
+/// (pedestrians, cyclists), objects (static).
+enum class CollisionClass : uint8_t { kVehicle = 0, kVru = 1, kObject = 2 };
+
+struct CollisionEvent {
+  int step = 0;   ///< index into the evaluated window
+  int agent = 0;  ///< index into `others`
+  CollisionType type = CollisionType::kActiveFront;
+  CollisionClass cls = CollisionClass::kVehicle;
+  bool at_fault = false;
+};
+
+struct ScenarioMetrics {
+  // Multipliers.
+  double no_at_fault_collisions = 1.0;
+  double drivable_area_compliance = 1.0;
+  double driving_direction_compliance = 1.0;
+  double making_progress = 1.0;
+  // Weighted metrics.
+  double progress = 1.0;  ///< ego progress along the expert route (ratio)
+  double ttc = 1.0;
+  double speed_limit = 1.0;
+  double comfort = 1.0;
+  double score = 1.0;
+  // Details.
+  double ego_progress_m = 0.0, expert_progress_m = 0.0;
+  double min_ttc_s = 1e9;
+  double max_wrong_way_m = 0.0;
+  double max_offroad_m = 0.0;
+  double overspeed_integral = 0.0;  ///< sum of overspeed * dt, m
+  ComfortResult comfort_bounds;     ///< which comfort bound held
+  std::array<int, 3> at_fault_collisions = {0, 0, 0};  ///< per CollisionClass
+  std::vector<CollisionEvent> collisions;
+};
+
+struct MetricOptions {
+  double dt = 0.1;
+  double drivable_tolerance = 0.3;
+  double ttc_horizon = 2.9;  ///< projections at 0.1 .. 2.9 s
+  double ttc_step = 0.1;
+  double ttc_threshold = 0.95;
+  double stopped_speed = 5e-3;  ///< ego at or below: TTC is infinite
+  double collision_stopped_speed = kCollisionStoppedSpeed;
+  double max_overspeed = 2.23;  ///< m/s, normaliser of the speed-limit score
+  double progress_floor = 2.0;  ///< m
+  double making_progress_ratio = 0.2;
+  std::array<int, 3> collision_thresholds = {0, 0, 1};  ///< vehicle, VRU, object
+};
+
+/// Evaluates one closed-loop run. `ego` [H+1] are the ego states from the
+/// closed-loop start (scene step `start`), `others` the other agents over
+/// the same window (states/valid [H+1]: the log in NR mode, the simulated
+/// agents otherwise). The expert log over the window gives the route.
+ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int start,
+                                  const std::vector<AgentState>& ego, const std::vector<Agent>& others,
+                                  const MetricOptions& options = {});
+
+/// Per-scenario results to aggregate.
+struct ScenarioResult {
+  uint64_t seed = 0;
+  ScenarioType type = ScenarioType::kFollowingLaneWithLead;
+  ScenarioMetrics metrics;
+};
+
+/// Split-level means (x100), over scenario types, of the score and of every
+/// sub-metric; types without scenarios are skipped.
+struct SplitSummary {
+  double score = 0.0;
+  double no_at_fault_collisions = 0.0, drivable_area_compliance = 0.0, driving_direction_compliance = 0.0,
+         making_progress = 0.0, progress = 0.0, ttc = 0.0, speed_limit = 0.0, comfort = 0.0;
+  int scenarios = 0;
+  std::array<double, kNumScenarioTypes> type_score = {};
+  std::array<int, kNumScenarioTypes> type_count = {};
+};
+SplitSummary summarize_split(const std::vector<ScenarioResult>& results);
+
+}  // namespace awm

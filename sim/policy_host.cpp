@@ -1,0 +1,51 @@
+#include "sim/policy_host.h"
+
+#include <stdexcept>
+
+namespace awm {
+
+PolicyHost::PolicyHost(const Scene& world, TokenPolicy& policy, const TokenVocabulary& vocab, uint64_t seed, int start)
+    : policy_(policy), vocab_(vocab), seed_(seed), start_(start), batch_(RolloutBatch::make({&world}, 1)) {
+  if (start % kStepsPerToken != 0)
+    throw std::invalid_argument("policy-host mode needs history_steps to be a multiple of 5");
+}
+
+void PolicyHost::step(int t, Scene* world_scene) {
+  Scene& world = *world_scene;
+  if ((t - start_) % kStepsPerToken == 0) {
+    // Tokens for every non-ego agent from the simulated world now.
+    RolloutState rs;
+    rs.batch = &batch_;
+    rs.token_step = (t - start_) / kStepsPerToken;
+    rs.scene_step = t;
+    const size_t n = world.agents.size();
+    rs.pose.resize(n);
+    rs.velocity.resize(n);
+    rs.alive.assign(n, 0);
+    rs.type.resize(n);
+    rs.last_token.assign(n, -1);
+    std::vector<uint8_t> control(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+      const Agent& a = world.agents[i];
+      rs.type[i] = a.type;
+      if (!a.valid[t]) continue;
+      rs.alive[i] = 1;
+      rs.pose[i] = a.states[t].pose();
+      rs.velocity[i] = {a.states[t].vx, a.states[t].vy};
+      control[i] = i > 0 && token_type_index(a.type) >= 0;
+    }
+    std::vector<int32_t> tokens(n, -1);
+    std::vector<float> log_probs(n, 0.f);
+    policy_.act(rs, control, seed_, &tokens, &log_probs);
+    transition(vocab_, tokens, &rs, &substeps_);
+    alive_ = rs.alive;
+  }
+  // Revealed one step at a time, so the planner never sees ahead.
+  const int j = (t - start_) % kStepsPerToken;
+  for (size_t i = 1; i < world.agents.size(); ++i) {
+    world.agents[i].states[t + 1] = substeps_[i * kStepsPerToken + j];
+    world.agents[i].valid[t + 1] = alive_[i];
+  }
+}
+
+}  // namespace awm

@@ -1,0 +1,13 @@
+# awm_train: the training algorithms (Algorithm 1's phases): next-token
+# pretraining, GRPO fine-tuning of the reference planner; Stage A and
+# Stage B to come.
+awm_add_library(awm_train
+  SOURCES
+    benchmarks.cpp
+    finetune.cpp
+    grpo_trainer.cpp
+    pretrain.cpp
+  DEPS
+    awm_adversary
+    awm_losses
+    awm_planner)

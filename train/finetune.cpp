@@ -1,0 +1,164 @@
+#include "train/finetune.h"
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+
+#include "models/checkpoint.h"
+#include "models/threads.h"
+#include "planner/token_planner.h"
+#include "sim/evaluation.h"
+#include "train/grpo_trainer.h"
+#include "train/pretrain.h"
+#include "core/progress.h"
+#include "core/random.h"
+#include "core/run_directory.h"
+
+namespace awm {
+
+namespace {
+
+TokenModel load_model(const std::string& path) {
+  TokenModel model(read_checkpoint_options(path));
+  load_checkpoint(path, model);
+  return model;
+}
+
+// Scenes of iteration `it`: a seeded draw from the training split, each
+// cut to the agents the model sees.
+std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents) {
+  Rng rng(derive_seed(seed, static_cast<uint64_t>(it)));
+  std::vector<Scene> out;
+  for (int i = 0; i < count; ++i)
+    out.push_back(with_nearest_agents(train[rng.uniform_int(0, static_cast<int>(train.size()) - 1)], max_agents));
+  return out;
+}
+
+// The best validation so far: "<iteration> <score>" in <run>/best.txt.
+void read_best(const std::string& path, int* iteration, double* score) {
+  std::ifstream in(path);
+  if (!(in >> *iteration >> *score)) *iteration = -1, *score = -1.0;
+}
+
+}  // namespace
+
+void validate(const FinetuneConfig& c) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("finetune." + what); };
+  if (c.iterations < 1 || c.scenes_per_iteration < 1 || c.epochs < 1)
+    fail("iterations, finetune.scenes_per_iteration and finetune.epochs must be >= 1");
+  if (c.group_size < 2) fail("group_size must be >= 2, got " + std::to_string(c.group_size) + " (a group of one has no advantage)");
+  if (c.val_every < 1 || c.checkpoint_every < 1) fail("val_every and finetune.checkpoint_every must be >= 1");
+  if (c.horizon_tokens < 1 || c.horizon_tokens > 16)
+    fail("horizon_tokens must be in [1, 16], got " + std::to_string(c.horizon_tokens));
+  if (c.temperature <= 0.0 || c.advantage_scale <= 0.0 || c.clip <= 0.0)
+    fail("temperature, finetune.advantage_scale and finetune.clip must be > 0");
+}
+
+FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
+                              const std::vector<Scene>& train, const std::vector<Scene>& val,
+                              const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume) {
+  validate(c);
+  if (train.empty()) throw std::invalid_argument("finetune: the training split has no scenes");
+  FinetuneResult result;
+  result.checkpoint = run.file("checkpoint.pt");
+  result.best_checkpoint = run.file("best.pt");
+  const std::pair<const char*, const std::string&> inputs[] = {{"planner", c.planner}, {"world_model", c.world_model}};
+  for (const auto& [key, path] : inputs)
+    if (path.empty()) throw std::invalid_argument(std::string("finetune.") + key + " is empty: name a checkpoint");
+  for (const auto& [key, path] : inputs)
+    for (const std::string& out : {result.checkpoint, result.best_checkpoint})
+      if (std::filesystem::exists(path) && std::filesystem::exists(out) && std::filesystem::equivalent(path, out))
+        throw std::invalid_argument(std::string("finetune.") + key + " '" + path +
+                                    "' is where this run writes its checkpoints: choose another run.name");
+  TokenModel planner = load_model(c.planner);
+  TokenModel reference = clone_model(planner);  // the frozen KL anchor
+  TokenModel world = load_model(c.world_model);
+  for (const auto& t : vocab.tokens)
+    if (static_cast<int>(t.size()) > planner->options().vocab_size || static_cast<int>(t.size()) > world->options().vocab_size)
+      throw std::invalid_argument("finetune: the vocabulary has more tokens per type than the checkpoints' heads (" +
+                                  std::to_string(planner->options().vocab_size) + ")");
+  const int threads = configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
+  InputOptions io;
+  io.max_agents = m.max_agents;
+  io.max_polygons = m.max_polygons;
+  GrpoTrainer trainer(planner, reference, world, vocab, c, io);
+
+  const std::string best_file = run.file("best.txt");
+  int it = 0;
+  if (resume) {
+    it = static_cast<int>(load_checkpoint(result.checkpoint, planner, &trainer.optimizer()));
+    read_best(best_file, &result.best_iteration, &result.best_score);
+    Log::info("resumed {} at iteration {} (best validation {:.2f} at {})", result.checkpoint, it, result.best_score,
+              result.best_iteration);
+  }
+
+  std::vector<const Scene*> val_scenes;
+  const size_t nv = std::min<size_t>(val.size(), std::max(0, c.val_scenes));
+  for (size_t i = 0; i < nv; ++i) val_scenes.push_back(&val[i * val.size() / nv]);
+  ClosedLoopOptions vo = val_options;
+  vo.mode = agent_mode_from_name(c.val_mode);
+  // Closed-loop validation of a snapshot, scenes in parallel (one torch
+  // thread each); the best snapshot is kept.
+  auto closed_loop_score = [&](int iteration) {
+    if (val_scenes.empty()) return -1.0;
+    TokenModel snapshot = clone_model(planner);
+    SamplingOptions greedy;
+    greedy.greedy = true;
+    configure_torch_threads(1);
+    const auto results = evaluate_planner(
+        val_scenes,
+        [&] {
+          return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(snapshot, vocab, io, greedy),
+                                                std::make_shared<LearnedTokenPolicy>(world, vocab, io, greedy), vocab,
+                                                "finetuned", io.max_agents);
+        },
+        vo, threads);
+    configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
+    const SplitSummary s = summarize_split(results);
+    Log::info("iteration {}: val14 {} closed-loop score {:.2f} ({} scenes; progress {:.2f}, no collision {:.2f}, drivable {:.2f})",
+              iteration, c.val_mode, s.score, results.size(), s.progress, s.no_at_fault_collisions,
+              s.drivable_area_compliance);
+    run.log_metrics("val", {{"iteration", iteration}, {"score", s.score}, {"progress", s.progress},
+                            {"no_at_fault_collisions", s.no_at_fault_collisions},
+                            {"drivable_area_compliance", s.drivable_area_compliance}, {"ttc", s.ttc},
+                            {"comfort", s.comfort}});
+    if (s.score > result.best_score) {
+      result.best_score = s.score;
+      result.best_iteration = iteration;
+      save_checkpoint(result.best_checkpoint, snapshot, nullptr, iteration);
+      write_file_atomic(best_file, std::to_string(iteration) + " " + std::to_string(s.score) + "\n");
+    }
+    return s.score;
+  };
+
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
+  ProgressBar bar("finetune", c.iterations);
+  for (; it < c.iterations; ++it) {
+    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
+    std::vector<const Scene*> ptrs;
+    for (const Scene& s : scenes) ptrs.push_back(&s);
+    const GrpoStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)));
+    const int done = it + 1;
+    GrpoStats sum = st;
+    sum.add_work(result.totals);
+    result.totals = sum;
+    run.log_metrics("train", {{"iteration", done}, {"reward", st.reward}, {"comfort", st.comfort}, {"ttc", st.ttc},
+                              {"speed_limit", st.speed_limit}, {"progress", st.progress},
+                              {"collision_rate", st.collision_rate}, {"offroad_rate", st.offroad_rate},
+                              {"counted_steps", st.counted_steps}, {"loss", st.loss}, {"surrogate", st.surrogate},
+                              {"kl", st.kl}, {"clip_fraction", st.clip_fraction}, {"entropy", st.entropy},
+                              {"grad_norm", st.grad_norm}, {"rollout_s", st.rollout_s}, {"reward_s", st.reward_s},
+                              {"update_s", st.update_s}});
+    bar.update(done);
+    if (done % c.checkpoint_every == 0 || done == c.iterations)
+      save_checkpoint(result.checkpoint, planner, &trainer.optimizer(), done);
+    if (done % c.val_every == 0 || done == c.iterations) result.final_score = closed_loop_score(done);
+  }
+  bar.finish();
+  result.iterations_done = it;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return result;
+}
+
+}  // namespace awm

@@ -1,0 +1,123 @@
+// GRPO fine-tuning of the planner against the frozen benign world model
+// (the Plan-R1-style nominal reference pi_plan^nom of paper Sec. 2-3,
+// Table 1; DESIGN.md 4.7): per scene a group of G planner rollouts in the
+// model's own token world (other agents from pi_pred), Plan-R1's per-step
+// reward, group-relative advantages as reward-to-go, the clipped surrogate
+// and a KL penalty to the frozen pretrained planner. Validation in closed
+// loop on val14 keeps the best checkpoint. No torch in this header.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sim/closed_loop.h"
+#include "scenario/scene.h"
+
+namespace awm {
+
+class RunDirectory;
+struct ModelConfig;
+struct TokenVocabulary;
+
+struct FinetuneConfig {
+  std::string planner;      ///< pretrained planner checkpoint: the start and the frozen KL reference
+  std::string world_model;  ///< pi_pred checkpoint driving the other agents (frozen)
+  int iterations = 200;
+  int scenes_per_iteration = 8;
+  int group_size = 4;        ///< G rollouts of the planner per scene
+  int horizon_tokens = 16;   ///< 8 s
+  double temperature = 1.0;  ///< planner sampling temperature (also of the log-probs in the loss)
+  int top_k = 50;
+  bool world_greedy = true;  ///< pi_pred greedy (else sampled at temperature 1)
+  std::string collision = "any";  ///< contacts that zero the reward: "any" or "at_fault"
+  int epochs = 2;            ///< updates over the same rollouts
+  double clip = 0.2;         ///< PPO ratio clip epsilon
+  double kl_beta = 0.1;
+  std::string advantage = "constant";  ///< "constant": divide by advantage_scale; "group_std": by the group std
+  double advantage_scale = 0.1;
+  double lr = 4e-6;
+  double weight_decay = 0.0;
+  double clip_norm = 1.0;
+  int val_every = 50;
+  int val_scenes = 28;       ///< val14 scenes of the closed-loop validation, spread over the split
+  std::string val_mode = "nr";
+  int checkpoint_every = 25;
+  int threads = 0;
+  uint64_t seed = 1;
+
+  template <class V>
+  void visit(V& v) {
+    v("planner", planner, "pretrained planner checkpoint (awm pretrain, target planner): start and KL reference");
+    v("world_model", world_model, "world-model checkpoint (pi_pred) driving the other agents in the rollouts");
+    v("iterations", iterations, "GRPO iterations (rollout, advantages, update)");
+    v("scenes_per_iteration", scenes_per_iteration, "training scenes rolled out per iteration");
+    v("group_size", group_size, "G: planner samples per scene (the group of the advantages)");
+    v("horizon_tokens", horizon_tokens, "tokens per rollout (16 = 8 s)");
+    v("temperature", temperature, "planner sampling temperature");
+    v("top_k", top_k, "planner sampling: the k most likely tokens (<= 0: all)");
+    v("world_greedy", world_greedy, "the world model picks its most likely token (else samples)");
+    v.choice("collision", collision, {"any", "at_fault"},
+             "contacts that zero Plan-R1's reward: any, or at-fault ones only (nuPlan's classification); both end the rollout");
+    v("epochs", epochs, "optimiser steps over the same rollouts");
+    v("clip", clip, "PPO ratio clip epsilon");
+    v("kl_beta", kl_beta, "weight of the KL to the frozen reference planner");
+    v.choice("advantage", advantage, {"constant", "group_std"}, "scale of the centred rewards: advantage_scale or the group std");
+    v("advantage_scale", advantage_scale, "constant scale: centred rewards are divided by it");
+    v("lr", lr, "learning rate (AdamW); Plan-R1 uses 4e-6 at paper scale");
+    v("weight_decay", weight_decay, "AdamW weight decay");
+    v("clip_norm", clip_norm, "gradient norm clip");
+    v("val_every", val_every, "iterations between closed-loop validations on val14 (also before the first and at the end)");
+    v("val_scenes", val_scenes, "val14 scenes of the validation, spread evenly over the split");
+    v.choice("val_mode", val_mode, {"nr", "r"}, "validation mode: non-reactive or reactive agents");
+    v("checkpoint_every", checkpoint_every, "iterations between checkpoints (and at the end)");
+    v("threads", threads, "torch threads; 0 = one per core");
+    v("seed", seed, "seed of the scene order and of the sampling");
+  }
+};
+
+/// Throws std::invalid_argument naming the first key with a value out of range.
+void validate(const FinetuneConfig& config);
+
+/// Per-iteration figures of a GRPO run (means over the iteration's rollouts).
+struct GrpoStats {
+  double reward = 0.0;            ///< Plan-R1 reward per counted step
+  double comfort = 0.0, ttc = 0.0, speed_limit = 0.0, progress = 0.0;  ///< its terms, per counted step
+  double collision_rate = 0.0;    ///< rollouts whose ego collides
+  double offroad_rate = 0.0;      ///< rollouts whose ego leaves the drivable area
+  double counted_steps = 0.0;     ///< share of steps before the first collision / off-road
+  double loss = 0.0, surrogate = 0.0, kl = 0.0, clip_fraction = 0.0, entropy = 0.0, grad_norm = 0.0;  ///< last epoch
+  double rollout_s = 0.0, reward_s = 0.0, update_s = 0.0;  ///< where the time went
+  int rollouts = 0;
+
+  /// Adds `other`'s timings and rollouts (the other fields are per iteration).
+  void add_work(const GrpoStats& other) {
+    rollout_s += other.rollout_s;
+    reward_s += other.reward_s;
+    update_s += other.update_s;
+    rollouts += other.rollouts;
+  }
+  double seconds() const { return rollout_s + reward_s + update_s; }
+};
+
+struct FinetuneResult {
+  int iterations_done = 0;
+  double initial_score = -1.0;  ///< validation score of the starting planner (-1: not measured)
+  double best_score = -1.0;
+  int best_iteration = -1;
+  double final_score = -1.0;
+  double seconds = 0.0;
+  GrpoStats totals;  ///< the last iteration, with timings and rollouts summed over the run (add_work)
+  std::string checkpoint, best_checkpoint;
+};
+
+/// Fine-tunes `config.planner` on `train`, validating on `val` in closed
+/// loop with `val_options` (its mode set from config.val_mode). Checkpoints
+/// go to <run>/checkpoint.pt (latest, with the optimiser state) and
+/// <run>/best.pt (best validation score); with `resume` the run continues
+/// from checkpoint.pt and reaches the parameters of an uninterrupted run.
+FinetuneResult run_finetuning(const FinetuneConfig& config, const ModelConfig& model, const TokenVocabulary& vocab,
+                              const std::vector<Scene>& train, const std::vector<Scene>& val,
+                              const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume);
+
+}  // namespace awm

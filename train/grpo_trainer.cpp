@@ -1,0 +1,137 @@
+#include "train/grpo_trainer.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include <torch/nn/utils/clip_grad.h>
+
+#include "models/model_inputs.h"
+#include "models/token_log_probs.h"
+#include "rollout/utility.h"
+
+namespace awm {
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel world, const TokenVocabulary& vocab,
+                         const FinetuneConfig& config, const InputOptions& inputs)
+    : planner_(std::move(planner)),
+      reference_(std::move(reference)),
+      world_(std::move(world)),
+      vocab_(vocab),
+      config_(config),
+      inputs_(inputs) {
+  validate(config);
+  reference_->eval();
+  world_->eval();
+  for (auto& p : reference_->parameters()) p.requires_grad_(false);
+  for (auto& p : world_->parameters()) p.requires_grad_(false);
+  optimizer_ = std::make_unique<torch::optim::AdamW>(
+      planner_->parameters(), torch::optim::AdamWOptions(config.lr).weight_decay(config.weight_decay));
+}
+
+GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t seed) {
+  const FinetuneConfig& c = config_;
+  const int S = static_cast<int>(scenes.size()), G = c.group_size, T = c.horizon_tokens;
+  GrpoStats st;
+  st.rollouts = S * G;
+  const int ego_type = token_type_index(scenes.at(0)->ego().type);
+  for (const Scene* s : scenes)
+    if (token_type_index(s->ego().type) != ego_type) throw std::invalid_argument("finetune: the egos of one batch must share a type");
+  const int64_t K = static_cast<int64_t>(vocab_.tokens[ego_type].size());
+
+  // Rollouts: G planner samples per scene against pi_pred, in token space.
+  auto t0 = std::chrono::steady_clock::now();
+  const RolloutBatch batch = RolloutBatch::make(scenes, G);  // rollout b = scene b / G, sample b % G
+  SamplingOptions ps;
+  ps.temperature = c.temperature;
+  ps.top_k = c.top_k;
+  SamplingOptions ws;
+  ws.greedy = c.world_greedy;
+  RolloutRecord rec;
+  {
+    LearnedTokenPolicy planner(planner_, vocab_, inputs_, ps), world(world_, vocab_, inputs_, ws);
+    rec = rollout(batch, vocab_, planner, world, T, seed);
+  }
+  st.rollout_s = seconds_since(t0);
+
+  // Rewards (Plan-R1, masked after the first collision / off-road) and
+  // group-relative advantages.
+  t0 = std::chrono::steady_clock::now();
+  const StepTerms terms = step_terms(batch, rec);
+  std::vector<float> reward, mask;
+  planr1_reward(terms, &reward, &mask, c.collision == "at_fault");
+  std::vector<int64_t> tokens(size_t(batch.B) * T);
+  for (int b = 0; b < batch.B; ++b) {
+    bool collided = false, offroad = false;
+    for (int t = 0; t < T; ++t) {
+      const size_t i = size_t(b) * T + t;
+      tokens[i] = rec.tokens[size_t(b) * batch.N * T + t];  // slot 0 = the ego
+      if (tokens[i] < 0) mask[i] = 0.f;
+      collided |= terms.cost[kCostCollision][i] > 0.f;
+      offroad |= terms.cost[kCostOffroad][i] > 0.f;
+      if (mask[i] == 0.f) continue;
+      st.counted_steps += 1.0;
+      st.reward += reward[i];
+      st.comfort += 1.0 - terms.cost[kCostComfort][i];
+      st.ttc += 1.0 - terms.cost[kCostTtc][i];
+      st.speed_limit += 1.0 - terms.cost[kCostSpeed][i];
+      st.progress += terms.progress[i];
+    }
+    st.collision_rate += collided;
+    st.offroad_rate += offroad;
+  }
+  const double counted = std::max(1.0, st.counted_steps);
+  for (double* v : {&st.reward, &st.comfort, &st.ttc, &st.speed_limit, &st.progress}) *v /= counted;
+  st.collision_rate /= batch.B;
+  st.offroad_rate /= batch.B;
+  st.counted_steps /= double(batch.B) * T;
+  const torch::Tensor mask_t = torch::tensor(mask).reshape({batch.B, T});
+  GroupAdvantageOptions ao;
+  ao.scale = c.advantage_scale;
+  ao.group_std = c.advantage == "group_std";
+  const torch::Tensor advantage =
+      group_advantages(torch::tensor(reward).reshape({S, G, T}), mask_t.reshape({S, G, T}), ao).reshape({batch.B, T});
+  st.reward_s = seconds_since(t0);
+
+  // Update: teacher-forced passes over the rolled-out sequences.
+  t0 = std::chrono::steady_clock::now();
+  const RolloutInputs feed(batch, vocab_, inputs_);
+  int H = 0;
+  const ModelInputs in = feed.record(rec, temporal_reach(planner_->options()), &H);
+  const torch::Tensor token_t = torch::tensor(tokens).reshape({batch.B, T});
+  torch::Tensor ref_logp;
+  {
+    torch::NoGradGuard no_grad;
+    ref_logp = ego_token_log_probs(reference_->forward(in), H, token_t, K, c.temperature);
+  }
+  planner_->train();
+  torch::Tensor old_logp;
+  for (int epoch = 0; epoch < c.epochs; ++epoch) {
+    torch::Tensor entropy;
+    const torch::Tensor logp = ego_token_log_probs(planner_->forward(in), H, token_t, K, c.temperature, &entropy);
+    if (epoch == 0) old_logp = logp.detach();
+    const SurrogateResult sur = clipped_surrogate(logp, old_logp, advantage, mask_t, c.clip);
+    const torch::Tensor kl = masked_mean(kl_estimate(logp, ref_logp), mask_t);
+    const torch::Tensor loss = sur.loss + c.kl_beta * kl;
+    optimizer_->zero_grad();
+    loss.backward();
+    st.grad_norm = torch::nn::utils::clip_grad_norm_(planner_->parameters(), c.clip_norm);
+    optimizer_->step();
+    st.loss = loss.item<double>();
+    st.surrogate = sur.loss.item<double>();
+    st.kl = kl.item<double>();
+    st.clip_fraction = sur.clip_fraction.item<double>();
+    st.entropy = masked_mean(entropy.detach(), mask_t).item<double>();
+  }
+  st.update_s = seconds_since(t0);
+  return st;
+}
+
+}  // namespace awm

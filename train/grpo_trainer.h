@@ -1,0 +1,40 @@
+// One GRPO iteration over a batch of scenes, phase by phase (rollout,
+// reward, advantages, update): the machinery reference fine-tuning uses and
+// Stage B extends with more branches.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include <torch/optim/adamw.h>
+
+#include "losses/grpo.h"
+#include "models/learned_policy.h"
+#include "train/finetune.h"
+
+namespace awm {
+
+class GrpoTrainer {
+ public:
+  /// `planner` is trained; `reference` (KL anchor) and `world` (pi_pred for
+  /// the other agents) stay frozen.
+  GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel world, const TokenVocabulary& vocab,
+              const FinetuneConfig& config, const InputOptions& inputs);
+
+  /// Rolls out config.group_size samples of every scene (each scene already
+  /// holds at most inputs.max_agents moving agents), scores them and updates
+  /// the planner config.epochs times. `seed` drives the sampling.
+  GrpoStats iterate(const std::vector<const Scene*>& scenes, uint64_t seed);
+
+  torch::optim::AdamW& optimizer() { return *optimizer_; }
+  TokenModel planner() const { return planner_; }
+
+ private:
+  TokenModel planner_, reference_, world_;
+  const TokenVocabulary& vocab_;
+  FinetuneConfig config_;
+  InputOptions inputs_;
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+};
+
+}  // namespace awm

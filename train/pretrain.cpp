@@ -1,0 +1,181 @@
+#include "train/pretrain.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <thread>
+
+#include <torch/nn/functional/loss.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adamw.h>
+
+#include "models/checkpoint.h"
+#include "models/learned_policy.h"
+#include "models/model_inputs.h"
+#include "models/threads.h"
+#include "core/progress.h"
+#include "core/random.h"
+#include "core/run_directory.h"
+
+namespace awm {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Warm-up then cosine decay to min_lr_ratio * lr.
+double learning_rate(const PretrainConfig& c, int step) {
+  if (step < c.warmup_steps) return c.lr * (step + 1) / c.warmup_steps;
+  const double p = std::min(1.0, double(step - c.warmup_steps) / std::max(1, c.steps - c.warmup_steps));
+  return c.lr * (c.min_lr_ratio + (1.0 - c.min_lr_ratio) * 0.5 * (1.0 + std::cos(kPi * p)));
+}
+
+// Steps the loss is taken on: valid targets, and only the ego for the planner.
+torch::Tensor scored(const TokenBatch& b, bool planner) {
+  torch::Tensor m = (b.target >= 0) & b.inputs.agent_valid;
+  if (planner) m = m & b.is_ego.unsqueeze(-1);
+  return m;
+}
+
+// Paper Eq. 1: teacher-forced next-token cross-entropy.
+torch::Tensor next_token_loss(const torch::Tensor& logits, const TokenBatch& b, const torch::Tensor& mask,
+                              double smoothing) {
+  const torch::Tensor rows = mask.reshape({-1}).nonzero().squeeze(-1);
+  const torch::Tensor l = logits.reshape({-1, logits.size(-1)}).index_select(0, rows);
+  const torch::Tensor t = b.target.reshape({-1}).index_select(0, rows);
+  return torch::nn::functional::cross_entropy(l, t, torch::nn::functional::CrossEntropyFuncOptions().label_smoothing(smoothing));
+}
+
+std::vector<const Scene*> batch_scenes(const std::vector<Scene>& scenes, uint64_t seed, int step, int count) {
+  Rng rng(derive_seed(seed, static_cast<uint64_t>(step)));
+  std::vector<const Scene*> out;
+  for (int i = 0; i < count; ++i) out.push_back(&scenes[rng.uniform_int(0, static_cast<int>(scenes.size()) - 1)]);
+  return out;
+}
+
+PretrainValidation validate(TokenModel& model, const std::vector<TokenBatch>& batches, bool planner, double smoothing) {
+  torch::NoGradGuard no_grad;
+  model->eval();
+  PretrainValidation v;
+  double loss_sum = 0.0;
+  int64_t rows = 0;
+  for (const TokenBatch& b : batches) {
+    const torch::Tensor mask = scored(b, planner);
+    const int64_t n = mask.sum().item<int64_t>();
+    if (n == 0) continue;
+    const torch::Tensor logits = model->forward(b.inputs);
+    loss_sum += next_token_loss(logits, b, mask, smoothing).item<double>() * n;
+    rows += n;
+    const torch::Tensor top5 = std::get<1>(logits.topk(5, -1));  // [B, N, T, 5]
+    const torch::Tensor hit1 = top5.select(-1, 0) == b.target;
+    const torch::Tensor hit5 = (top5 == b.target.unsqueeze(-1)).any(-1);
+    const torch::Tensor type = b.inputs.agent_type.unsqueeze(-1).expand_as(mask);
+    for (int ty = 0; ty < kNumTokenTypes; ++ty) {
+      const torch::Tensor m = mask & (type == ty);
+      v.counted[ty] += m.sum().item<int64_t>();
+      v.top1[ty] += (hit1 & m).sum().item<int64_t>();
+      v.top5[ty] += (hit5 & m).sum().item<int64_t>();
+    }
+  }
+  model->train();
+  v.loss = rows > 0 ? loss_sum / rows : 0.0;
+  for (int ty = 0; ty < kNumTokenTypes; ++ty)
+    if (v.counted[ty] > 0) {
+      v.top1[ty] /= v.counted[ty];
+      v.top5[ty] /= v.counted[ty];
+    }
+  return v;
+}
+
+}  // namespace
+
+PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
+                               const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
+                               bool resume) {
+  if (train.empty()) throw std::invalid_argument("pretrain: the training split has no scenes");
+  if (c.steps < 1 || c.batch_scenes < 1) throw std::invalid_argument("pretrain.steps and pretrain.batch_scenes must be >= 1");
+  if (m.hidden % m.heads != 0)
+    throw std::invalid_argument("model.hidden (" + std::to_string(m.hidden) + ") must be a multiple of model.heads (" +
+                                std::to_string(m.heads) + ")");
+  configure_torch_threads(c.threads, gemm_heavy(m.hidden));
+  const bool planner = c.target == "planner";
+  int vocab_size = 0;
+  for (const auto& t : vocab.tokens) vocab_size = std::max<int>(vocab_size, static_cast<int>(t.size()));
+  torch::manual_seed(c.seed);
+  TokenModel model(token_model_options(m, vocab_size));
+  torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+  const std::string checkpoint = run.file("checkpoint.pt");
+  int step = 0;
+  if (resume) {
+    step = static_cast<int>(load_checkpoint(checkpoint, model, &optimizer));
+    Log::info("resumed {} at step {}", checkpoint, step);
+  } else if (planner && !c.init.empty()) {
+    load_checkpoint(c.init, model);
+    Log::info("planner initialised from the world model {}", c.init);
+  }
+
+  InputOptions io;
+  io.max_agents = m.max_agents;
+  io.max_polygons = m.max_polygons;
+  std::vector<TokenBatch> val_batches;
+  for (size_t i = 0; i < std::min<size_t>(val.size(), c.val_scenes); i += c.batch_scenes) {
+    std::vector<const Scene*> chunk;
+    for (size_t j = i; j < std::min<size_t>({val.size(), size_t(c.val_scenes), i + c.batch_scenes}); ++j) chunk.push_back(&val[j]);
+    val_batches.push_back(make_token_batch(chunk, vocab, io));
+  }
+
+  PretrainResult result;
+  const auto t0 = std::chrono::steady_clock::now();
+  ProgressBar bar(std::string("pretrain ") + c.target, c.steps);
+  model->train();
+  auto report = [&](int done) {
+    result.validation = validate(model, val_batches, planner, c.label_smoothing);
+    const PretrainValidation& v = result.validation;
+    Log::info("step {}: val loss {:.3f}, top-1 / top-5: vehicle {:.3f} / {:.3f}, pedestrian {:.3f} / {:.3f}, cyclist {:.3f} / {:.3f}",
+              done, v.loss, v.top1[0], v.top5[0], v.top1[1], v.top5[1], v.top1[2], v.top5[2]);
+    run.log_metrics("val", {{"step", done}, {"loss", v.loss}, {"top1_vehicle", v.top1[0]}, {"top5_vehicle", v.top5[0]},
+                            {"top1_pedestrian", v.top1[1]}, {"top5_pedestrian", v.top5[1]},
+                            {"top1_cyclist", v.top1[2]}, {"top5_cyclist", v.top5[2]}});
+  };
+  for (; step < c.steps; ++step) {
+    // Rollout of the data, loss, update: one teacher-forced pass per batch.
+    const TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, io);
+    const torch::Tensor mask = scored(batch, planner);
+    if (mask.sum().item<int64_t>() == 0) continue;
+    const double lr = learning_rate(c, step);
+    for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    const torch::Tensor loss = next_token_loss(model->forward(batch.inputs), batch, mask, c.label_smoothing);
+    optimizer.zero_grad();
+    loss.backward();
+    const double grad_norm = torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip_norm);
+    optimizer.step();
+    result.final_loss = loss.item<double>();
+    const int done = step + 1;
+    run.log_metrics("train", {{"step", done}, {"loss", result.final_loss}, {"lr", lr}, {"grad_norm", grad_norm}});
+    bar.update(done);
+    if (done % c.checkpoint_every == 0 || done == c.steps) save_checkpoint(checkpoint, model, &optimizer, done);
+    if (done % c.val_every == 0 || done == c.steps) report(done);
+  }
+  bar.finish();
+  if (result.validation.counted[0] + result.validation.counted[1] + result.validation.counted[2] == 0 && !val_batches.empty())
+    report(step);
+  if (!planner && c.open_loop_scenes > 0 && !val.empty()) {
+    std::vector<const Scene*> scenes;
+    for (size_t i = 0; i < std::min<size_t>(val.size(), c.open_loop_scenes); ++i) scenes.push_back(&val[i]);
+    LearnedTokenPolicy world(model, vocab, io);
+    result.open_loop = evaluate_open_loop(world, vocab, scenes, 6, c.seed);
+    ConstantVelocityTokenPolicy cv(vocab);
+    result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
+    model->train();
+    for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
+                                  {"constant_velocity", result.constant_velocity}})
+      run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
+                             {"offroad_rate", f.offroad_rate}, {"vehicles", double(f.vehicles)}});
+  }
+  result.steps_done = step;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  result.checkpoint = checkpoint;
+  return result;
+}
+
+}  // namespace awm

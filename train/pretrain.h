@@ -1,0 +1,86 @@
+// Next-token pretraining (paper Eq. 1, App. B.1; DESIGN.md 4.5) of the
+// benign world model pi_pred (every agent) and the nominal planner (the
+// ego), both TokenModel instances: teacher-forced cross-entropy with label
+// smoothing over all valid agent steps in one causal pass, AdamW with
+// warm-up and cosine decay, gradient clipping, validation every N steps,
+// atomic checkpoints and exact resume. No torch in this header.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "models/model_config.h"
+#include "scenario/scene.h"
+#include "sim/open_loop.h"
+
+namespace awm {
+
+class RunDirectory;
+struct TokenVocabulary;
+
+struct PretrainConfig {
+  std::string target = "world";  ///< "world" (all agents) or "planner" (the ego)
+  std::string init;              ///< planner only: world-model checkpoint to start from; empty = scratch
+  int steps = 2000;
+  int batch_scenes = 8;
+  double lr = 1e-3;
+  double weight_decay = 0.01;
+  int warmup_steps = 100;
+  double min_lr_ratio = 0.05;
+  double clip_norm = 1.0;
+  double label_smoothing = 0.1;
+  int val_every = 200;
+  int val_scenes = 32;
+  int open_loop_scenes = 16;
+  int checkpoint_every = 200;
+  int threads = 0;
+  uint64_t seed = 1;
+
+  template <class V>
+  void visit(V& v) {
+    v.choice("target", target, {"world", "planner"}, "world = pi_pred on all agents, planner = the ego only");
+    v("init", init, "planner: checkpoint of a world model to start from (empty: from scratch)");
+    v("steps", steps, "optimiser steps");
+    v("batch_scenes", batch_scenes, "scenes per batch");
+    v("lr", lr, "peak learning rate (AdamW)");
+    v("weight_decay", weight_decay, "AdamW weight decay");
+    v("warmup_steps", warmup_steps, "linear warm-up steps before the cosine decay");
+    v("min_lr_ratio", min_lr_ratio, "final learning rate / peak");
+    v("clip_norm", clip_norm, "gradient norm clip");
+    v("label_smoothing", label_smoothing, "cross-entropy label smoothing");
+    v("val_every", val_every, "steps between validations (and at the end)");
+    v("val_scenes", val_scenes, "val14 scenes used for validation");
+    v("open_loop_scenes", open_loop_scenes, "world model: val14 scenes of the final open-loop rollouts (6 samples each)");
+    v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
+    v("threads", threads, "torch intra-op threads; 0 = one per core");
+    v("seed", seed, "seed of the initialisation and of the batch order");
+  }
+};
+
+/// Validation figures of one model.
+struct PretrainValidation {
+  double loss = 0.0;
+  double top1[3] = {0, 0, 0}, top5[3] = {0, 0, 0};  ///< per token type (vehicle, pedestrian, cyclist)
+  int64_t counted[3] = {0, 0, 0};                   ///< scored steps per type
+};
+
+struct PretrainResult {
+  int steps_done = 0;
+  double final_loss = 0.0;
+  PretrainValidation validation;
+  /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
+  /// constant velocity on the same scenes.
+  OpenLoopFigures open_loop, constant_velocity;
+  double seconds = 0.0;
+  std::string checkpoint;
+};
+
+/// Trains on `train`, validates on `val`, checkpoints to
+/// <run>/checkpoint.pt. With `resume`, continues from that checkpoint
+/// (same config and seed: the same parameters as an uninterrupted run).
+PretrainResult run_pretraining(const PretrainConfig& config, const ModelConfig& model, const TokenVocabulary& vocab,
+                               const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
+                               bool resume);
+
+}  // namespace awm
