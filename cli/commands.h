@@ -1,11 +1,24 @@
 // One function per `awm` command; each returns the process exit code.
 #pragma once
 
+#include <stdexcept>
 #include <string>
 
 #include "cli/awm_config.h"
+#include "core/config.h"
 
 namespace awm {
+
+/// Runs `check` (a library's validate()), reporting its
+/// std::invalid_argument as a config::ConfigError.
+template <class Check>
+void check_config(Check&& check) {
+  try {
+    check();
+  } catch (const std::invalid_argument& e) {
+    throw config::ConfigError(e.what());
+  }
+}
 
 /// `awm generate`: every configured split to <output_dir>/<split>.h5.
 int run_generate(const AwmConfig& cfg);

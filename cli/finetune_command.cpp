@@ -8,11 +8,7 @@ namespace awm {
 
 int run_finetune(const AwmConfig& cfg, bool resume) {
   const FinetuneConfig& fc = cfg.finetune;
-  try {
-    validate(fc);  // before the data is read
-  } catch (const std::invalid_argument& e) {
-    throw config::ConfigError(e.what());
-  }
+  check_config([&] { validate(fc); });  // before the data is read
   const std::string train_file = data_file(cfg, "train", "");
   const std::string val_file = data_file(cfg, "val14", "");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));

@@ -8,12 +8,7 @@ namespace awm {
 
 int run_pretrain(const AwmConfig& cfg, bool resume) {
   const PretrainConfig& pc = cfg.pretrain;
-  if (pc.steps < 1) throw config::ConfigError("pretrain.steps must be >= 1, got " + std::to_string(pc.steps));
-  if (pc.batch_scenes < 1) throw config::ConfigError("pretrain.batch_scenes must be >= 1");
-  if (pc.val_every < 1 || pc.checkpoint_every < 1)
-    throw config::ConfigError("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
-  if (cfg.model.hidden < 1 || cfg.model.heads < 1 || cfg.model.blocks < 1 || cfg.model.hidden % cfg.model.heads != 0)
-    throw config::ConfigError("model.hidden must be a positive multiple of model.heads, and model.blocks >= 1");
+  check_config([&] { validate(pc, cfg.model); });  // before the data is read
   const std::string train_file = data_file(cfg, "train", "");
   const std::string val_file = data_file(cfg, "val14", "");
   const std::string vocab_file = data_file(cfg, "tokens", cfg.tokens.output);

@@ -1,4 +1,3 @@
-#include <algorithm>
 #include <chrono>
 
 #include "cli/commands.h"
@@ -11,10 +10,7 @@ namespace awm {
 
 int run_tokenize(const AwmConfig& cfg) {
   const TokenizerConfig& tc = cfg.tokens;
-  if (tc.vocab_size < 1) throw config::ConfigError("tokens.vocab_size must be >= 1, got " + std::to_string(tc.vocab_size));
-  if (tc.max_samples < tc.vocab_size)
-    throw config::ConfigError("tokens.max_samples (" + std::to_string(tc.max_samples) +
-                              ") must be >= tokens.vocab_size (" + std::to_string(tc.vocab_size) + ")");
+  check_config([&] { tc.validate(); });
   const std::string train = data_file(cfg, "train", tc.train_file);
   const std::string eval = data_file(cfg, "val14", tc.eval_file);
   const std::string output = data_file(cfg, "tokens", tc.output);
@@ -28,10 +24,7 @@ int run_tokenize(const AwmConfig& cfg) {
   SegmentSampler sampler(tc.kdisks());
   {
     ProgressBar bar("sample segments", static_cast<long>(train_reader.size()));
-    for (size_t b = 0; b < train_reader.size(); b += 256) {
-      for (const Scene& s : train_reader.read_range(b, std::min(train_reader.size(), b + 256))) sampler.add(s);
-      bar.update(static_cast<long>(std::min(train_reader.size(), b + 256)));
-    }
+    sample_segments(train_reader, &sampler, [&](long done) { bar.update(done); });
   }
   const TokenVocabulary vocab = build_vocabulary(sampler.segments(), tc.kdisks());
   const double build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -191,16 +191,7 @@ std::string escape_cell(const std::string& s) {
     parse(node, source, key, out);                                                             \
   }                                                                                            \
   std::string type_name(const T&) { return name_of<T>(); }
-AWM_CONFIG_LEAF(bool)
-AWM_CONFIG_LEAF(int)
-AWM_CONFIG_LEAF(std::int64_t)
-AWM_CONFIG_LEAF(std::uint64_t)
-AWM_CONFIG_LEAF(float)
-AWM_CONFIG_LEAF(double)
-AWM_CONFIG_LEAF(std::string)
-AWM_CONFIG_LEAF(std::vector<int>)
-AWM_CONFIG_LEAF(std::vector<double>)
-AWM_CONFIG_LEAF(std::vector<std::string>)
+AWM_CONFIG_LEAF_TYPES(AWM_CONFIG_LEAF)
 #undef AWM_CONFIG_LEAF
 
 std::string format_value(const bool& v) { return v ? "true" : "false"; }

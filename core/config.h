@@ -48,21 +48,16 @@ namespace detail {
 
 // Leaf handling, one overload per supported field type (config.cpp).
 // parse_value throws ConfigError "<source>: key '<key>' has value ..., expected <type>".
+/// The leaf types a config section may hold (declared here, defined in config.cpp).
+#define AWM_CONFIG_LEAF_TYPES(X)                                                           \
+  X(bool) X(int) X(std::int64_t) X(std::uint64_t) X(float) X(double) X(std::string)      \
+  X(std::vector<int>) X(std::vector<double>) X(std::vector<std::string>)
 #define AWM_CONFIG_LEAF(T)                                                         \
   void parse_value(const YAML::Node& node, const std::string& source,             \
                    const std::string& key, T& out);                               \
   std::string format_value(const T& value);                                       \
   std::string type_name(const T& value);
-AWM_CONFIG_LEAF(bool)
-AWM_CONFIG_LEAF(int)
-AWM_CONFIG_LEAF(std::int64_t)
-AWM_CONFIG_LEAF(std::uint64_t)
-AWM_CONFIG_LEAF(float)
-AWM_CONFIG_LEAF(double)
-AWM_CONFIG_LEAF(std::string)
-AWM_CONFIG_LEAF(std::vector<int>)
-AWM_CONFIG_LEAF(std::vector<double>)
-AWM_CONFIG_LEAF(std::vector<std::string>)
+AWM_CONFIG_LEAF_TYPES(AWM_CONFIG_LEAF)
 #undef AWM_CONFIG_LEAF
 
 void check_choice(const std::string& value, const std::vector<std::string>& choices,

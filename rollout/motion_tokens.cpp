@@ -348,4 +348,19 @@ TokenVocabulary load_vocabulary(const std::string& path) {
   return vocab;
 }
 
+void TokenizerConfig::validate() const {
+  if (vocab_size < 1) throw std::invalid_argument("tokens.vocab_size must be >= 1, got " + std::to_string(vocab_size));
+  if (max_samples < vocab_size)
+    throw std::invalid_argument("tokens.max_samples (" + std::to_string(max_samples) +
+                                ") must be >= tokens.vocab_size (" + std::to_string(vocab_size) + ")");
+}
+
+void sample_segments(const DatasetReader& reader, SegmentSampler* sampler, const std::function<void(long)>& progress) {
+  for (size_t b = 0; b < reader.size(); b += 256) {
+    const size_t end = std::min(reader.size(), b + 256);
+    for (const Scene& s : reader.read_range(b, end)) sampler->add(s);
+    if (progress) progress(static_cast<long>(end));
+  }
+}
+
 }  // namespace awm

@@ -8,12 +8,14 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "core/geometry.h"
 #include "core/random.h"
+#include "scenario/dataset.h"
 #include "scenario/scene.h"
 
 namespace awm {
@@ -78,6 +80,8 @@ struct TokenizerConfig {
   std::string output;      ///< empty: <generate.output_dir>/tokens.h5
 
   KDisksOptions kdisks() const { return {vocab_size, max_samples, seed}; }
+  /// Throws std::invalid_argument naming the first key out of range.
+  void validate() const;
   template <class V>
   void visit(V& v) {
     v("vocab_size", vocab_size, "tokens per agent type (1024 as Plan-R1 / SMART)");
@@ -115,6 +119,11 @@ TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNum
                                  const KDisksOptions& options);
 /// The same from every segment a SegmentSampler draws from `scenes`.
 TokenVocabulary build_vocabulary(const std::vector<Scene>& scenes, const KDisksOptions& options);
+
+/// Feeds `sampler` every scene of `reader`, read in blocks of 256;
+/// `progress(done)` after each block.
+void sample_segments(const DatasetReader& reader, SegmentSampler* sampler,
+                     const std::function<void(long done)>& progress = {});
 
 /// One agent's log as tokens.
 struct TokenizedAgent {

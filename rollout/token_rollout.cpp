@@ -43,6 +43,15 @@ RolloutBatch RolloutBatch::make(const std::vector<const Scene*>& scenes, int sam
   return b;
 }
 
+bool RolloutState::place(size_t slot, const Agent& a, int step) {
+  type[slot] = a.type;
+  if (!a.valid[step]) return false;
+  alive[slot] = 1;
+  pose[slot] = a.states[step].pose();
+  velocity[slot] = {a.states[step].vx, a.states[step].vy};
+  return true;
+}
+
 double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step, int sample) {
   uint64_t s = seed ^ (scene_seed * 0x9E3779B97F4A7C15ull) ^ (uint64_t(agent + 1) * 0xC2B2AE3D27D4EB4Full) ^
                (uint64_t(token_step + 1) * 0x165667B19E3779F9ull) ^ (uint64_t(sample + 1) * 0xD6E8FEB86659FD93ull);
@@ -235,11 +244,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
     for (int i = 0; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
       const size_t s = size_t(b) * N + i;
       const Agent& a = scene.agents[i];
-      state.type[s] = a.type;
-      if (!a.valid[h]) continue;
-      state.alive[s] = 1;
-      state.pose[s] = a.states[h].pose();
-      state.velocity[s] = {a.states[h].vx, a.states[h].vy};
+      if (!state.place(s, a, h)) continue;
       rec.alive[s] = 1;
       rec.states[s * K] = a.states[h];
     }

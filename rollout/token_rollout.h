@@ -45,6 +45,10 @@ struct RolloutState {
   std::vector<uint8_t> alive;         ///< slot holds an agent valid at the start
   std::vector<AgentType> type;
   std::vector<int32_t> last_token;    ///< -1 before the first step
+
+  /// Puts agent `a` at scene step `step` into `slot`: its type, and when it
+  /// is valid there its pose and velocity, alive. Returns whether it is.
+  bool place(size_t slot, const Agent& a, int step);
 };
 
 /// Uniform in [0, 1): a pure function of its arguments (common random numbers).

@@ -31,37 +31,22 @@ DriverProfile background_driver(Rng& rng, Temper temper) {
     const double u = rng.uniform();
     temper = u < 0.2 ? Temper::kAssertive : u < 0.4 ? Temper::kCautious : Temper::kMixed;
   }
+  // Ranges of speed factor, headway, min gap, max accel, politeness, lane-change
+  // threshold and gap acceptance per temper (drawn in that order).
+  struct Ranges {
+    double lo, hi;
+  };
+  static const Ranges kRanges[3][7] = {
+      /* mixed */ {{0.85, 1.05}, {1.2, 1.7}, {2.0, 2.5}, {1.3, 1.9}, {0.2, 0.5}, {0.15, 0.3}, {1.3, 2.0}},
+      /* assertive */ {{1.0, 1.15}, {0.8, 1.1}, {1.5, 2.0}, {1.8, 2.5}, {0.0, 0.1}, {0.05, 0.15}, {0.8, 1.2}},
+      /* cautious */ {{0.75, 0.9}, {1.8, 2.4}, {2.5, 3.5}, {1.0, 1.4}, {0.4, 0.8}, {0.3, 0.5}, {2.0, 3.0}},
+  };
+  const Ranges* r = kRanges[static_cast<int>(temper)];
   DriverProfile p;
-  switch (temper) {
-    case Temper::kAssertive:
-      p.speed_factor = rng.uniform(1.0, 1.15);
-      p.headway = rng.uniform(0.8, 1.1);
-      p.min_gap = rng.uniform(1.5, 2.0);
-      p.max_accel = rng.uniform(1.8, 2.5);
-      p.politeness = rng.uniform(0.0, 0.1);
-      p.lc_threshold = rng.uniform(0.05, 0.15);
-      p.gap_acceptance = rng.uniform(0.8, 1.2);
-      p.max_jerk = 5.0;
-      break;
-    case Temper::kCautious:
-      p.speed_factor = rng.uniform(0.75, 0.9);
-      p.headway = rng.uniform(1.8, 2.4);
-      p.min_gap = rng.uniform(2.5, 3.5);
-      p.max_accel = rng.uniform(1.0, 1.4);
-      p.politeness = rng.uniform(0.4, 0.8);
-      p.lc_threshold = rng.uniform(0.3, 0.5);
-      p.gap_acceptance = rng.uniform(2.0, 3.0);
-      break;
-    case Temper::kMixed:
-      p.speed_factor = rng.uniform(0.85, 1.05);
-      p.headway = rng.uniform(1.2, 1.7);
-      p.min_gap = rng.uniform(2.0, 2.5);
-      p.max_accel = rng.uniform(1.3, 1.9);
-      p.politeness = rng.uniform(0.2, 0.5);
-      p.lc_threshold = rng.uniform(0.15, 0.3);
-      p.gap_acceptance = rng.uniform(1.3, 2.0);
-      break;
-  }
+  double* const fields[7] = {&p.speed_factor, &p.headway,      &p.min_gap,       &p.max_accel,
+                             &p.politeness,   &p.lc_threshold, &p.gap_acceptance};
+  for (int k = 0; k < 7; ++k) *fields[k] = rng.uniform(r[k].lo, r[k].hi);
+  if (temper == Temper::kAssertive) p.max_jerk = 5.0;
   p.comfort_decel = rng.uniform(1.8, 2.6);
   p.max_lat_accel = rng.uniform(1.8, 2.8);
   return p;

@@ -25,15 +25,8 @@ void PolicyHost::step(int t, Scene* world_scene) {
     rs.type.resize(n);
     rs.last_token.assign(n, -1);
     std::vector<uint8_t> control(n, 0);
-    for (size_t i = 0; i < n; ++i) {
-      const Agent& a = world.agents[i];
-      rs.type[i] = a.type;
-      if (!a.valid[t]) continue;
-      rs.alive[i] = 1;
-      rs.pose[i] = a.states[t].pose();
-      rs.velocity[i] = {a.states[t].vx, a.states[t].vy};
-      control[i] = i > 0 && token_type_index(a.type) >= 0;
-    }
+    for (size_t i = 0; i < n; ++i)
+      if (rs.place(i, world.agents[i], t)) control[i] = i > 0 && token_type_index(world.agents[i].type) >= 0;
     std::vector<int32_t> tokens(n, -1);
     std::vector<float> log_probs(n, 0.f);
     policy_.act(rs, control, seed_, &tokens, &log_probs);

@@ -10,6 +10,16 @@
 
 namespace awm::testing {
 
+/// A small TokenModel architecture (the other options at their defaults).
+inline TokenModelOptions small_options(int hidden, int heads, int blocks, int vocab_size) {
+  TokenModelOptions o;
+  o.hidden = hidden;
+  o.heads = heads;
+  o.blocks = blocks;
+  o.vocab_size = vocab_size;
+  return o;
+}
+
 /// Generated scenes, a vocabulary fitted to them and a training batch of
 /// the first two.
 struct TokenFixture {

@@ -196,9 +196,7 @@ namespace {
 
 TEST(ClosedLoop, PolicyHostDrivesTheOtherAgentsWithTokens) {
   const std::vector<Scene> ss = scenes(3, 8);
-  KDisksOptions opt;
-  opt.vocab_size = 256;
-  const TokenVocabulary vocab = build_vocabulary(ss, opt);
+  const TokenVocabulary vocab = testing::fitted_vocabulary(ss, 256);
   IdmTokenPolicy hosted(vocab);
   ClosedLoopOptions host;
   host.mode = AgentMode::kPolicyHost;

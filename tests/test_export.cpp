@@ -19,11 +19,7 @@ const testing::TokenFixture& fixture() {
 }
 
 TokenModelOptions small(bool roles) {
-  TokenModelOptions o;
-  o.hidden = 32;
-  o.heads = 4;
-  o.blocks = 2;
-  o.vocab_size = 48;
+  TokenModelOptions o = testing::small_options(32, 4, 2, 48);
   o.role_embeddings = roles;
   return o;
 }

@@ -8,6 +8,7 @@
 #include "models/flop_count.h"
 #include "models/model_inputs.h"
 #include "models/token_model.h"
+#include "tests/model_test_support.h"
 
 namespace awm {
 namespace {
@@ -83,11 +84,7 @@ double counted_forward_flops(const TokenModelOptions& o, const ModelInputs& in, 
 }
 
 TEST(FlopCount, EqualsTheMatrixProductsOfAForwardPass) {
-  TokenModelOptions o;
-  o.hidden = 16;
-  o.heads = 4;
-  o.blocks = 2;
-  o.vocab_size = 12;
+  TokenModelOptions o = testing::small_options(16, 4, 2, 12);
   o.temporal_window = 3;
   o.map_neighbours = 4;
   o.agent_neighbours = 2;
@@ -109,10 +106,7 @@ TEST(FlopCount, ScalesWithBlocksAsOneBlockCountedByHand) {
   // 2 x 2 key/value projections of the step + 2 of the polygon + 3 x (2 x 2 H
   // for q.k and a.v over the key + 2 x 2 x heads x H for the relative-pose
   // terms of the pair) + the MLP (2 x 2 H x 4H), in FLOPs (2 per MAC).
-  TokenModelOptions o;
-  o.hidden = 8;
-  o.heads = 2;
-  o.vocab_size = 5;
+  TokenModelOptions o = testing::small_options(8, 2, 1, 5);
   const double H = 8, lin = 2 * H * H;
   const double block = 3 * 4 * lin + 2 * 2 * lin + 2 * lin + 3 * (4 * H + 4 * 2 * H) + 2 * (2 * H * 4 * H);
   o.blocks = 1;

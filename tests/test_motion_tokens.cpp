@@ -145,11 +145,7 @@ TEST(Vocabulary, SaveLoadRoundTripAndErrors) {
 }
 
 TEST(Tokenizer, ReconstructionOnGeneratedScenesIsAccurate) {
-  GeneratorConfig cfg;
-  cfg.num_train = 27;
-  cfg.seed = 3;
-  cfg.threads = 2;
-  const std::vector<Scene> scenes = generate_split(cfg, Split::kTrain);
+  const std::vector<Scene> scenes = testing::generated_scenes(27, 3);
   KDisksOptions opt;
   opt.vocab_size = 256;
   SegmentSampler sampler(opt);

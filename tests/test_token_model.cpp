@@ -16,13 +16,14 @@
 namespace awm {
 namespace {
 
-TokenModelOptions tiny_options() {
-  TokenModelOptions o;
-  o.hidden = 32;
-  o.heads = 4;
-  o.blocks = 2;
-  o.vocab_size = 64;
-  return o;
+TokenModelOptions tiny_options() { return testing::small_options(32, 4, 2, 64); }
+
+// The model of seed 0 in eval mode (call under a NoGradGuard).
+TokenModel eval_model() {
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  model->eval();
+  return model;
 }
 
 const testing::TokenFixture& fixture() {
@@ -105,10 +106,8 @@ TEST(TokenModel, ShapesAndInputLayout) {
 
 TEST(TokenModel, PaddedAgentsAndPolygonsChangeNothing) {
   const TokenBatch& b = fixture().batch;
-  torch::manual_seed(0);
-  TokenModel model(tiny_options());
-  model->eval();
   torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
   const torch::Tensor ref = model->forward(b.inputs);
   // Append a padding slot full of junk (not valid) and a junk invalid polygon.
   ModelInputs in = clone(b.inputs);
@@ -159,10 +158,8 @@ TEST(TokenModel, AllBackgroundRolesGiveTheRoleFreeLogits) {
 
 TEST(TokenModel, AFutureTokenCannotChangeAnEarlierLogit) {
   const TokenBatch& b = fixture().batch;
-  torch::manual_seed(0);
-  TokenModel model(tiny_options());
-  model->eval();
   torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
   const torch::Tensor ref = model->forward(b.inputs);
   const int64_t t0 = 20;
   ModelInputs in = clone(b.inputs);
@@ -203,10 +200,8 @@ namespace {
 
 TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
   const TokenBatch& b = fixture().batch;
-  torch::manual_seed(0);
-  TokenModel model(tiny_options());
-  model->eval();
   torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
   const torch::Tensor full = model->forward(b.inputs);  // [B, N, T, V]
   const int64_t N = b.inputs.agent_pose.size(1), T = full.size(2);
   StepCache cache = model->begin_steps(b.inputs, N);

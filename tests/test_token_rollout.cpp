@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "rollout/token_rollout.h"
+#include "tests/test_support.h"
 #include "scenario/scenario_generator.h"
 #include "scenario/synthetic_scenes.h"
 
@@ -153,14 +154,8 @@ TEST(Rollout, CommonRandomNumbersAcrossBranches) {
 }
 
 TEST(Rollout, LogReplayFollowsTheLogAndPaddingStaysEmpty) {
-  GeneratorConfig cfg;
-  cfg.num_train = 6;
-  cfg.seed = 21;
-  cfg.threads = 2;
-  const std::vector<Scene> scenes = generate_split(cfg, Split::kTrain);
-  KDisksOptions opt;
-  opt.vocab_size = 512;
-  const TokenVocabulary vocab = build_vocabulary(scenes, opt);
+  const std::vector<Scene> scenes = testing::generated_scenes(6, 21);
+  const TokenVocabulary vocab = testing::fitted_vocabulary(scenes, 512);
   std::vector<const Scene*> ptrs;
   for (const Scene& s : scenes) ptrs.push_back(&s);
   const RolloutBatch batch = RolloutBatch::make(ptrs, 1);

@@ -89,14 +89,22 @@ PretrainValidation validate(TokenModel& model, const std::vector<TokenBatch>& ba
 
 }  // namespace
 
+void validate(const PretrainConfig& c, const ModelConfig& m) {
+  if (c.steps < 1) throw std::invalid_argument("pretrain.steps must be >= 1, got " + std::to_string(c.steps));
+  if (c.batch_scenes < 1) throw std::invalid_argument("pretrain.batch_scenes must be >= 1");
+  if (c.val_every < 1 || c.checkpoint_every < 1)
+    throw std::invalid_argument("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
+  if (m.hidden < 1 || m.heads < 1 || m.blocks < 1 || m.hidden % m.heads != 0)
+    throw std::invalid_argument("model.hidden must be a positive multiple of model.heads, and model.blocks >= 1 (got " +
+                                std::to_string(m.hidden) + " / " + std::to_string(m.heads) + " / " +
+                                std::to_string(m.blocks) + ")");
+}
+
 PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
                                const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
                                bool resume) {
+  validate(c, m);
   if (train.empty()) throw std::invalid_argument("pretrain: the training split has no scenes");
-  if (c.steps < 1 || c.batch_scenes < 1) throw std::invalid_argument("pretrain.steps and pretrain.batch_scenes must be >= 1");
-  if (m.hidden % m.heads != 0)
-    throw std::invalid_argument("model.hidden (" + std::to_string(m.hidden) + ") must be a multiple of model.heads (" +
-                                std::to_string(m.heads) + ")");
   configure_torch_threads(c.threads, gemm_heavy(m.hidden));
   const bool planner = c.target == "planner";
   int vocab_size = 0;

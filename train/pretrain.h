@@ -58,6 +58,10 @@ struct PretrainConfig {
   }
 };
 
+/// Throws std::invalid_argument naming the first key of `config` or `model`
+/// with a value out of range.
+void validate(const PretrainConfig& config, const ModelConfig& model);
+
 /// Validation figures of one model.
 struct PretrainValidation {
   double loss = 0.0;
