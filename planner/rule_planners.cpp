@@ -85,11 +85,12 @@ class Forecasts {
 
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& p, double ego_length, double ego_width, int steps,
-                              double dt, std::vector<double>* arc) {
+                              double dt, std::vector<double>* arc, const RoutePath::Leader* leader) {
   if (arc) arc->clear();
   PlannedTrajectory out;
   out.dt = dt;
-  const RoutePath::Leader lead = path.leader(world, now, s0, lateral, ego_length, 0.5 * ego_width + 0.3);
+  const RoutePath::Leader lead =
+      leader ? *leader : path.leader(world, now, s0, lateral, ego_length, 0.5 * ego_width + 0.3);
   const double stop = path.next_stop_line(world, now, s0 + 0.5 * ego_length, v0);
   const double path_end = path.line().length() - 0.5 * ego_length - 1.0;
   double s = s0, v = v0, lead_s = s0 + lead.gap;
@@ -150,14 +151,16 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   std::stable_sort(offsets.begin(), offsets.end(), [](double a, double b) { return std::abs(a) < std::abs(b); });
   std::vector<double> fractions = options_.speed_fractions;
   std::sort(fractions.rbegin(), fractions.rend());
-  for (double offset : offsets)
+  for (double offset : offsets) {
+    // The leader depends on the offset only: one search for all speed fractions.
+    const RoutePath::Leader lead = path_.leader(in.world, in.now, pr.s, offset, ego.length, 0.5 * ego.width + 0.3);
     for (double fraction : fractions) {
       IdmParams p;
       p.speed_fraction = fraction;
       Proposal prop;
       // Start from the ego's own offset and blend to the proposal's over the horizon.
       prop.traj = idm_rollout(path_, in.world, in.now, pr.s, v0, offset, p, ego.length, ego.width,
-                              options_.proposal_steps, dt, &prop.arc);
+                              options_.proposal_steps, dt, &prop.arc, &lead);
       const int n = static_cast<int>(prop.traj.states.size());
       for (int k = 0; k < n; ++k) {
         // Smoothstep from the ego's lateral offset to the proposal's in 3 s.
@@ -170,6 +173,7 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
       }
       proposals.push_back(std::move(prop));
     }
+  }
 
   const MapIndex& map = in.map;
   // Every proposal step (0.1 s) and its TTC look-ahead (+0.95 s) on a 0.05 s

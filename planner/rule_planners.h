@@ -28,10 +28,12 @@ struct IdmParams {
 /// Integrates IDM along `path` at lateral offset `lateral` for `steps` of
 /// `dt`, against the leader (moving at constant speed) and red lights seen
 /// at planning time; states are poses on the path.
-/// `arc` (optional) receives the path arc length of every state.
+/// `arc` (optional) receives the path arc length of every state; `leader`
+/// (optional) is path.leader() for these arguments, when already known.
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& params, double ego_length, double ego_width,
-                              int steps, double dt, std::vector<double>* arc = nullptr);
+                              int steps, double dt, std::vector<double>* arc = nullptr,
+                              const RoutePath::Leader* leader = nullptr);
 
 /// A planner along the expert's route: reset() builds the route path from
 /// the ego's pose at the history end.

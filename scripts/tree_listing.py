@@ -71,7 +71,7 @@ def main():
             print(f"tree_listing: README.md lists the {len(files)} tracked files")
             return 0
         have = set(block.split())
-        names = {f.rpartition("/")[2] for f in files} | {f.rpartition("/")[0] + "/" for f in files}
+        names = {f.rpartition("/")[2] for f in files} | {f.rpartition("/")[0] + "/" for f in files if "/" in f}
         print("tree_listing: README.md's tree listing differs from git ls-files; run scripts/tree_listing.py --write")
         print("  in git, not in README:", sorted(names - have))
         print("  in README, not in git:", sorted(have - names - {"./"}))

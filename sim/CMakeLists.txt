@@ -3,6 +3,7 @@
 # over splits, open-loop figures of world policies. Plain C++.
 awm_add_library(awm_sim
   SOURCES
+    agent_grid.cpp
     benchmarks.cpp
     closed_loop.cpp
     evaluation.cpp

@@ -9,6 +9,9 @@ namespace awm {
 
 namespace {
 
+constexpr double kAheadRange = 80.0;  // m along the path direction in which leaders are looked for
+constexpr double kSideRange = 40.0;   // m either side
+
 double idm_accel(double v, double v0, double gap, double v_lead) {
   return std::clamp(idm_acceleration(v, std::max(v0, 0.5), gap, v_lead, 1.5, 2.0, 2.0, 1.5), -6.0, 1.5);
 }
@@ -61,31 +64,50 @@ ReactiveAgents::Vehicle ReactiveAgents::make(const Scene& scene, const MapIndex&
 
 void ReactiveAgents::step(int t, double dt, Scene* world_scene) {
   Scene& world = *world_scene;
+  if (!vehicles_.empty()) grid_.build(world, t);
   for (Vehicle& r : vehicles_) {
     const Agent& me = log_.agents[r.index];
     const Pose2 pose = r.path.pose_at(r.s);
     const Vec2 forward = unit_from_angle(pose.heading);
+    // Candidates: the agents of the grid cells under the box ahead (80 m
+    // along, 40 m either side), filtered exactly below.
+    const Vec2 left(-forward.y, forward.x), p0 = pose.position(), p1 = p0 + forward * kAheadRange;
+    Vec2 lo = p0, hi = p0;
+    for (const Vec2& c : {p0 + left * kSideRange, p0 - left * kSideRange, p1 + left * kSideRange, p1 - left * kSideRange})
+      lo = {std::min(lo.x, c.x), std::min(lo.y, c.y)}, hi = {std::max(hi.x, c.x), std::max(hi.y, c.y)};
+    near_.clear();
+    grid_.query(lo, hi, &near_);
     ahead_.clear();
-    for (size_t j = 0; j < world.agents.size(); ++j) {
-      if (static_cast<int>(j) == r.index || !world.agents[j].valid[t]) continue;
+    for (const int j : near_) {
+      if (j == r.index) continue;
       const AgentState& o_state = world.agents[j].states[t];
       const Vec2 d = Vec2(o_state.x, o_state.y) - pose.position();
       const double along = d.dot(forward), across = d.x * forward.y - d.y * forward.x;
-      if (along > 0.0 && along <= 80.0 && std::abs(across) <= 40.0) ahead_.push_back({along, static_cast<int>(j)});
+      if (along > 0.0 && along <= kAheadRange && std::abs(across) <= kSideRange) ahead_.push_back({along, j});
     }
     // Nearest first. The path's arc length to a leader is at least its
     // distance ahead less its lateral offset, so once a gap is known most
     // agents further on need no projection.
     std::sort(ahead_.begin(), ahead_.end());
+    // Only the stretch of path ahead can hold a leader; a point farther than
+    // the lateral tolerance from the stretch's bounding box is farther than
+    // that from the stretch, so it needs no projection.
+    const int first = r.path.segment_at(r.s), last = r.path.segment_at(r.s + 90.0);
+    const std::vector<Vec2>& pts = r.path.points();
+    Vec2 box_lo = pts[first], box_hi = pts[first];
+    for (int i = first + 1; i <= last + 1 && i < static_cast<int>(pts.size()); ++i)
+      box_lo = {std::min(box_lo.x, pts[i].x), std::min(box_lo.y, pts[i].y)},
+      box_hi = {std::max(box_hi.x, pts[i].x), std::max(box_hi.y, pts[i].y)};
     double gap = 1e9, v_lead = 0.0;
     for (const auto& [dx, j] : ahead_) {
       const Agent& other = world.agents[j];
       const double lateral_tolerance = 0.5 * (me.width + other.width) + 0.3;
       if (dx - lateral_tolerance - 0.5 * (me.length + other.length) >= gap) continue;
       const AgentState& o_state = other.states[t];
-      // Only the stretch of path ahead can hold a leader.
-      const PolylineProjection pr =
-          r.path.project({o_state.x, o_state.y}, r.path.segment_at(r.s), r.path.segment_at(r.s + 90.0));
+      if (o_state.x < box_lo.x - lateral_tolerance || o_state.x > box_hi.x + lateral_tolerance ||
+          o_state.y < box_lo.y - lateral_tolerance || o_state.y > box_hi.y + lateral_tolerance)
+        continue;
+      const PolylineProjection pr = r.path.project({o_state.x, o_state.y}, first, last);
       if (pr.s <= r.s || std::abs(pr.lateral) > lateral_tolerance) continue;
       const double g = pr.s - r.s - 0.5 * (me.length + other.length);
       if (g < gap) {

@@ -10,6 +10,7 @@
 #include "core/geometry.h"
 #include "scenario/map_index.h"
 #include "scenario/scene.h"
+#include "sim/agent_grid.h"
 
 namespace awm {
 
@@ -36,6 +37,8 @@ class ReactiveAgents {
 
   const Scene& log_;
   std::vector<Vehicle> vehicles_;
+  AgentGrid grid_;                             // the world's agents at the current step
+  std::vector<int> near_;                      // scratch: grid candidates
   std::vector<std::pair<double, int>> ahead_;  // scratch: (distance ahead, agent)
 };
 

@@ -225,3 +225,60 @@ TEST(ClosedLoop, PolicyHostDrivesTheOtherAgentsWithTokens) {
 
 }  // namespace
 }  // namespace awm
+
+#include <random>
+#include <set>
+
+#include "sim/agent_grid.h"
+
+namespace awm {
+namespace {
+
+TEST(AgentGrid, QueriesHoldEveryAgentInsideTheBoxAndOnlyNearbyOnes) {
+  std::mt19937 gen(7);
+  std::uniform_real_distribution<double> pos(-300.0, 300.0), half(1.0, 60.0);
+  Scene s;
+  s.num_steps = 2;
+  for (int i = 0; i < 200; ++i) {
+    Agent a;
+    a.states.assign(2, {float(pos(gen)), float(pos(gen)), 0.f, 0.f, 0.f});
+    a.valid = {uint8_t(i % 7 != 0), 1};  // every 7th agent absent at step 0
+    s.agents.push_back(a);
+  }
+  AgentGrid grid(20.0);
+  grid.build(s, 0);
+  for (int q = 0; q < 200; ++q) {
+    const Vec2 c(pos(gen), pos(gen)), h(half(gen), half(gen));
+    const Vec2 lo = c - h, hi = c + h;
+    std::vector<int> found;
+    grid.query(lo, hi, &found);
+    const std::set<int> got(found.begin(), found.end());
+    EXPECT_EQ(got.size(), found.size()) << "an agent listed twice";
+    for (size_t j = 0; j < s.agents.size(); ++j) {
+      const AgentState& a = s.agents[j].states[0];
+      const bool inside = a.x >= lo.x && a.x <= hi.x && a.y >= lo.y && a.y <= hi.y;
+      if (inside && s.agents[j].valid[0]) {
+        EXPECT_TRUE(got.count(int(j))) << "agent " << j << " missed by query " << q;
+      }
+      if (!s.agents[j].valid[0]) {
+        EXPECT_FALSE(got.count(int(j))) << "absent agent " << j << " listed";
+      }
+      // Only agents of the cells under the box: within one cell of it.
+      if (got.count(int(j))) {
+        EXPECT_GE(a.x, lo.x - 20.0);
+        EXPECT_LE(a.x, hi.x + 20.0);
+        EXPECT_GE(a.y, lo.y - 20.0);
+        EXPECT_LE(a.y, hi.y + 20.0);
+      }
+    }
+  }
+  // Agents kilometres apart widen the cells instead of allocating millions.
+  s.agents[1].states[0] = {1e6f, -1e6f, 0.f, 0.f, 0.f};
+  grid.build(s, 0);
+  std::vector<int> far;
+  grid.query({1e6 - 1, -1e6 - 1}, {1e6 + 1, -1e6 + 1}, &far);
+  EXPECT_NE(std::find(far.begin(), far.end(), 1), far.end());
+}
+
+}  // namespace
+}  // namespace awm
