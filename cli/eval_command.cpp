@@ -81,6 +81,7 @@ int run_eval(const AwmConfig& cfg) {
             s.score, s.no_at_fault_collisions, s.drivable_area_compliance, s.driving_direction_compliance,
             s.making_progress, s.progress, s.ttc, s.speed_limit, s.comfort);
   const double sim_seconds = n * options.horizon_steps * 0.1;
+  Log::info("score = mean over scenarios (nuplan-devkit's weighted average); mean over types {:.2f}", s.type_mean_score);
   Log::info("{} scenarios in {} ({:.0f}x real time)", n, format_duration(seconds), sim_seconds / std::max(seconds, 1e-9));
   const std::string csv = run.file("eval_" + ec.split + "_" + ec.mode + "_" + label + ".csv");
   write_file_atomic(csv, results_csv(results));
@@ -92,6 +93,7 @@ int run_eval(const AwmConfig& cfg) {
   }
   run.log_metrics("eval",
                   {{"score", s.score},
+                   {"type_mean_score", s.type_mean_score},
                    {"no_at_fault_collisions", s.no_at_fault_collisions},
                    {"drivable_area_compliance", s.drivable_area_compliance},
                    {"driving_direction_compliance", s.driving_direction_compliance},

@@ -174,34 +174,30 @@ SplitSummary summarize_split(const std::vector<ScenarioResult>& results) {
     ++a.n;
   }
   int types = 0;
+  Acc all;
   for (int t = 0; t < kNumScenarioTypes; ++t) {
     const Acc& a = acc[t];
     s.type_count[t] = a.n;
     if (a.n == 0) continue;
     ++types;
     s.type_score[t] = 100.0 * a.score / a.n;
-    s.score += a.score / a.n;
-    s.no_at_fault_collisions += a.col / a.n;
-    s.drivable_area_compliance += a.drv / a.n;
-    s.driving_direction_compliance += a.dir / a.n;
-    s.making_progress += a.mk / a.n;
-    s.progress += a.prog / a.n;
-    s.ttc += a.ttc / a.n;
-    s.speed_limit += a.spd / a.n;
-    s.comfort += a.cmf / a.n;
+    s.type_mean_score += s.type_score[t];
+    all.score += a.score, all.col += a.col, all.drv += a.drv, all.dir += a.dir, all.mk += a.mk;
+    all.prog += a.prog, all.ttc += a.ttc, all.spd += a.spd, all.cmf += a.cmf, all.n += a.n;
   }
   s.scenarios = static_cast<int>(results.size());
-  if (types > 0) {
-    const double k = 100.0 / types;
-    s.score *= k;
-    s.no_at_fault_collisions *= k;
-    s.drivable_area_compliance *= k;
-    s.driving_direction_compliance *= k;
-    s.making_progress *= k;
-    s.progress *= k;
-    s.ttc *= k;
-    s.speed_limit *= k;
-    s.comfort *= k;
+  if (types > 0) s.type_mean_score /= types;
+  if (all.n > 0) {
+    const double k = 100.0 / all.n;
+    s.score = k * all.score;
+    s.no_at_fault_collisions = k * all.col;
+    s.drivable_area_compliance = k * all.drv;
+    s.driving_direction_compliance = k * all.dir;
+    s.making_progress = k * all.mk;
+    s.progress = k * all.prog;
+    s.ttc = k * all.ttc;
+    s.speed_limit = k * all.spd;
+    s.comfort = k * all.cmf;
   }
   return s;
 }

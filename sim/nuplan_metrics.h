@@ -81,12 +81,15 @@ struct ScenarioResult {
   ScenarioMetrics metrics;
 };
 
-/// Split-level means (x100), over scenario types, of the score and of every
-/// sub-metric; types without scenarios are skipped.
+/// Split-level figures (x100). As nuplan-devkit's weighted-average
+/// aggregator: each type's mean weighted by its count, i.e. the mean over
+/// scenarios, of the score and of every sub-metric. `type_mean_score` is the
+/// mean over types instead (every type counts once), printed beside it.
 struct SplitSummary {
   double score = 0.0;
   double no_at_fault_collisions = 0.0, drivable_area_compliance = 0.0, driving_direction_compliance = 0.0,
          making_progress = 0.0, progress = 0.0, ttc = 0.0, speed_limit = 0.0, comfort = 0.0;
+  double type_mean_score = 0.0;
   int scenarios = 0;
   std::array<double, kNumScenarioTypes> type_score = {};
   std::array<int, kNumScenarioTypes> type_count = {};

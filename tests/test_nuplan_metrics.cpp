@@ -209,15 +209,19 @@ TEST(NuplanMetrics, DrivableAreaTolerance) {
   EXPECT_DOUBLE_EQ(out.score, 0.0);
 }
 
-TEST(NuplanMetrics, SplitScoreIsTheMeanOverTypes) {
+TEST(NuplanMetrics, SplitScoreIsTheMeanOverScenariosAsNuplanWeightsTypes) {
   std::vector<ScenarioResult> r(3);
   r[0].type = r[1].type = ScenarioType::kChangingLane;
   r[2].type = ScenarioType::kJaywalker;
   r[0].metrics.score = 1.0;
   r[1].metrics.score = 0.0;
   r[2].metrics.score = 1.0;
+  r[1].metrics.ttc = 0.0;
   const SplitSummary s = summarize_split(r);
-  EXPECT_DOUBLE_EQ(s.score, 100.0 * (0.5 + 1.0) / 2.0);
+  // nuPlan: sum over types of (type mean x type count) / scenarios.
+  EXPECT_DOUBLE_EQ(s.score, 100.0 * (0.5 * 2 + 1.0 * 1) / 3.0);
+  EXPECT_DOUBLE_EQ(s.ttc, 100.0 * 2.0 / 3.0);
+  EXPECT_DOUBLE_EQ(s.type_mean_score, 100.0 * (0.5 + 1.0) / 2.0);
   EXPECT_DOUBLE_EQ(s.type_score[static_cast<int>(ScenarioType::kChangingLane)], 50.0);
   EXPECT_EQ(s.scenarios, 3);
 }
