@@ -1,11 +1,11 @@
 #include <algorithm>
 #include <cctype>
-#include <chrono>
 
 #include "cli/commands.h"
 #include "core/config.h"
 #include "core/progress.h"
 #include "core/run_directory.h"
+#include "core/stopwatch.h"
 #include "models/threads.h"
 #include "planner/planner_spec.h"
 #include "scenario/dataset.h"
@@ -60,13 +60,13 @@ int run_eval(const AwmConfig& cfg) {
   options.perfect_tracking = ec.perfect_tracking;
 
   ProgressBar bar("eval " + ec.planner, static_cast<long>(n));
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   std::vector<Scene> runs;
   const std::vector<ScenarioResult> results = evaluate_planner(
       reader, indices, planner_factory(ec.planner, resources), options, ec.threads, [&](long done) { bar.update(done); },
       ec.save_runs ? &runs : nullptr, host);
   bar.finish();
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double seconds = watch.seconds();
 
   const SplitSummary s = summarize_split(results);
   Log::info("");

@@ -1,5 +1,4 @@
 #include <algorithm>
-#include <chrono>
 #include <map>
 
 #include "cli/commands.h"
@@ -7,6 +6,7 @@
 #include "scenario/dataset.h"
 #include "core/progress.h"
 #include "core/run_directory.h"
+#include "core/stopwatch.h"
 
 namespace awm {
 
@@ -31,13 +31,13 @@ int run_generate(const AwmConfig& cfg) {
       continue;
     }
     GenerationStats stats;
-    const auto t0 = std::chrono::steady_clock::now();
+    const Stopwatch watch;
     std::vector<Scene> scenes;
     {
       ProgressBar bar("generate " + name, total);
       scenes = generate_split(g, split, [&](int done, int) { bar.update(done); }, &stats);
     }
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double seconds = watch.seconds();
     const std::string file = data_file(cfg, name);
     write_dataset(file, scenes);
     SplitReport r{name, file, seconds, stats, split_statistics(scenes, g.agent_radius)};

@@ -1,10 +1,10 @@
-#include <chrono>
 
 #include "cli/commands.h"
 #include "core/config.h"
 #include "scenario/dataset.h"
 #include "core/progress.h"
 #include "core/run_directory.h"
+#include "core/stopwatch.h"
 
 namespace awm {
 
@@ -20,19 +20,19 @@ int run_tokenize(const AwmConfig& cfg) {
   Log::info("awm tokenize: vocabulary of {} per type from {} ({} scenes), evaluated on {} ({} scenes)",
             tc.vocab_size, train, train_reader.size(), eval, eval_reader.size());
 
-  const auto t0 = std::chrono::steady_clock::now();
+  Stopwatch watch;
   SegmentSampler sampler(tc.kdisks());
   {
     ProgressBar bar("sample segments", static_cast<long>(train_reader.size()));
     sample_segments(train_reader, &sampler, [&](long done) { bar.update(done); });
   }
   const TokenVocabulary vocab = build_vocabulary(sampler.segments(), tc.kdisks());
-  const double build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double build_seconds = watch.seconds();
   save_vocabulary(output, vocab);
 
-  const auto t1 = std::chrono::steady_clock::now();
+  watch.restart();
   const ReconstructionError err = reconstruction_error(vocab, eval_reader.read_range(0, eval_reader.size()));
-  const double eval_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  const double eval_seconds = watch.seconds();
 
   Log::info("");
   Log::info("{:<11} {:>7} {:>11} {:>10} {:>15} {:>9} {:>9} {:>8}", "type", "tokens", "segments", "intervals",

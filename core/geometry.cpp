@@ -138,6 +138,13 @@ PolylineProjection Polyline::project(const Vec2& p, int first, int last) const {
   return best;
 }
 
+Box2 Polyline::section_box(int first, int last) const {
+  Box2 box;
+  const int n = static_cast<int>(points_.size());
+  for (int i = std::max(0, first); i <= last + 1 && i < n; ++i) box.add(points_[i]);
+  return box;
+}
+
 Polyline Polyline::resampled(double spacing) const {
   if (points_.size() < 2 || spacing <= 0.0) return *this;
   const double len = length();

@@ -4,7 +4,9 @@
 // these are hot-path helpers that must compile and run fast.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 namespace awm {
@@ -67,6 +69,22 @@ struct Pose2 {
   Vec2 inverse_transform(const Vec2& world) const;
 };
 
+/// An axis-aligned box [lo, hi]; empty until a point is added.
+struct Box2 {
+  Vec2 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+  Vec2 hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+
+  void add(const Vec2& p) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y)};
+  }
+  /// True when `p` lies more than `margin` outside the box along x or y,
+  /// so farther than `margin` from everything inside it.
+  bool farther_than(const Vec2& p, double margin) const {
+    return p.x < lo.x - margin || p.x > hi.x + margin || p.y < lo.y - margin || p.y > hi.y + margin;
+  }
+};
+
 /// Result of projecting a point onto a polyline.
 struct PolylineProjection {
   double s = 0.0;        ///< arc length of the closest point
@@ -103,6 +121,10 @@ class Polyline {
   /// Same, but only searches segments [first_segment, last_segment]; use it
   /// with the previous segment as a warm start to keep projection O(1).
   PolylineProjection project(const Vec2& p, int first_segment, int last_segment) const;
+  /// The bounding box of segments [first_segment, last_segment] (their
+  /// vertices, clamped to the line): a point farther than d from it is
+  /// farther than d from every point project() over those segments sees.
+  Box2 section_box(int first_segment, int last_segment) const;
   /// Points every `spacing` metres (both ends kept).
   Polyline resampled(double spacing) const;
   /// The polyline displaced by `lateral` metres to the left (per-vertex normals).

@@ -102,11 +102,7 @@ RoutePath::Leader RoutePath::leader(const Scene& world, int now, double s, doubl
   // than that from the stretch, so its lateral offset cannot pass the test
   // below: it needs no projection.
   const int first = line_.segment_at(s), last = line_.segment_at(s + horizon + 10.0);
-  const std::vector<Vec2>& pts = line_.points();
-  if (pts.empty()) return best;
-  Vec2 lo = pts[first], hi = pts[first];
-  for (int i = first + 1; i <= last + 1 && i < static_cast<int>(pts.size()); ++i)
-    lo = {std::min(lo.x, pts[i].x), std::min(lo.y, pts[i].y)}, hi = {std::max(hi.x, pts[i].x), std::max(hi.y, pts[i].y)};
+  const Box2 stretch = line_.section_box(first, last);
   for (size_t j = 1; j < world.agents.size(); ++j) {
     const Agent& a = world.agents[j];
     if (!a.valid[now]) continue;
@@ -115,7 +111,7 @@ RoutePath::Leader RoutePath::leader(const Scene& world, int now, double s, doubl
     const Vec2 rel = here.inverse_transform(p);
     if (rel.x <= 0.0 || rel.x > horizon + 10.0) continue;
     const double reach = std::abs(lateral) + half_width + 0.5 * a.width;
-    if (p.x < lo.x - reach || p.x > hi.x + reach || p.y < lo.y - reach || p.y > hi.y + reach) continue;
+    if (stretch.farther_than(p, reach)) continue;
     const PolylineProjection pr = line_.project(p, first, last);
     if (pr.s <= s || pr.s > s + horizon) continue;
     if (std::abs(pr.lateral - lateral) > half_width + 0.5 * a.width) continue;

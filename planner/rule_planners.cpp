@@ -206,7 +206,8 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
         if (boxes_overlap(eb, ab)) {
           // Only contacts the ego would be at fault for, as nuPlan judges them.
           bool at_fault = false;
-          classify_collision(map, eb, st[k].speed(), ab, a.type, a.states[in.now].speed(), 0.05, &at_fault);
+          classify_collision(map, eb, st[k].speed(), ab, a.type, a.states[in.now].speed(), kCollisionStoppedSpeed,
+                             &at_fault);
           if (!at_fault) continue;
           prop.multiplier = 0.0;
           prop.first_infraction = std::min(prop.first_infraction, tau);

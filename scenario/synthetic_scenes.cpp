@@ -56,8 +56,10 @@ Scene platoon_road_scene(int agents) {
     // half of them behind it.
     const int lane = i == 0 ? 2 : i % 5, slot = i == 0 ? 0 : i / 5 + (lane == 2 ? 1 : 0);
     const double start = i == 0 ? 0.0 : 14.0 * (slot - agents / 10);
-    // At `start` when the closed loop begins (10 m/s = 1 m per step).
-    scene.agents.push_back(straight_agent(start - scene.history_steps, 3.5 * (lane - 2), 10.0, scene.num_steps));
+    // At `start` when the closed loop begins, at the end of the history.
+    const double speed = 10.0;
+    scene.agents.push_back(
+        straight_agent(start - speed * 0.1 * scene.history_steps, 3.5 * (lane - 2), speed, scene.num_steps));
   }
   return scene;
 }

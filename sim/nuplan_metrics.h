@@ -1,5 +1,6 @@
 // The nuPlan closed-loop score (DESIGN.md 4.4), per scenario, with every
-// sub-metric, and its aggregation per split (mean over scenario types).
+// sub-metric, and its aggregation per split (mean over scenarios, as
+// nuplan-devkit weights each type by its count).
 //
 //   score = no_at_fault_collisions * drivable_area_compliance
 //         * driving_direction_compliance * making_progress

@@ -72,11 +72,11 @@ void ReactiveAgents::step(int t, double dt, Scene* world_scene) {
     // Candidates: the agents of the grid cells under the box ahead (80 m
     // along, 40 m either side), filtered exactly below.
     const Vec2 left(-forward.y, forward.x), p0 = pose.position(), p1 = p0 + forward * kAheadRange;
-    Vec2 lo = p0, hi = p0;
+    Box2 ahead_box;
     for (const Vec2& c : {p0 + left * kSideRange, p0 - left * kSideRange, p1 + left * kSideRange, p1 - left * kSideRange})
-      lo = {std::min(lo.x, c.x), std::min(lo.y, c.y)}, hi = {std::max(hi.x, c.x), std::max(hi.y, c.y)};
+      ahead_box.add(c);
     near_.clear();
-    grid_.query(lo, hi, &near_);
+    grid_.query(ahead_box.lo, ahead_box.hi, &near_);
     ahead_.clear();
     for (const int j : near_) {
       if (j == r.index) continue;
@@ -93,20 +93,14 @@ void ReactiveAgents::step(int t, double dt, Scene* world_scene) {
     // the lateral tolerance from the stretch's bounding box is farther than
     // that from the stretch, so it needs no projection.
     const int first = r.path.segment_at(r.s), last = r.path.segment_at(r.s + 90.0);
-    const std::vector<Vec2>& pts = r.path.points();
-    Vec2 box_lo = pts[first], box_hi = pts[first];
-    for (int i = first + 1; i <= last + 1 && i < static_cast<int>(pts.size()); ++i)
-      box_lo = {std::min(box_lo.x, pts[i].x), std::min(box_lo.y, pts[i].y)},
-      box_hi = {std::max(box_hi.x, pts[i].x), std::max(box_hi.y, pts[i].y)};
+    const Box2 stretch = r.path.section_box(first, last);
     double gap = 1e9, v_lead = 0.0;
     for (const auto& [dx, j] : ahead_) {
       const Agent& other = world.agents[j];
       const double lateral_tolerance = 0.5 * (me.width + other.width) + 0.3;
       if (dx - lateral_tolerance - 0.5 * (me.length + other.length) >= gap) continue;
       const AgentState& o_state = other.states[t];
-      if (o_state.x < box_lo.x - lateral_tolerance || o_state.x > box_hi.x + lateral_tolerance ||
-          o_state.y < box_lo.y - lateral_tolerance || o_state.y > box_hi.y + lateral_tolerance)
-        continue;
+      if (stretch.farther_than({o_state.x, o_state.y}, lateral_tolerance)) continue;
       const PolylineProjection pr = r.path.project({o_state.x, o_state.y}, first, last);
       if (pr.s <= r.s || std::abs(pr.lateral) > lateral_tolerance) continue;
       const double g = pr.s - r.s - 0.5 * (me.length + other.length);

@@ -191,3 +191,27 @@ TEST(Rng, DeterministicAndInRange) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(Polyline, SectionBoxBoundsTheSegmentsAndSeparatesFarPoints) {
+  const Polyline line({{0, 0}, {10, 0}, {10, 10}, {20, 10}, {20, 30}});
+  const Box2 box = line.section_box(1, 2);  // (10, 0) -> (10, 10) -> (20, 10)
+  EXPECT_EQ(box.lo.x, 10.0);
+  EXPECT_EQ(box.lo.y, 0.0);
+  EXPECT_EQ(box.hi.x, 20.0);
+  EXPECT_EQ(box.hi.y, 10.0);
+  EXPECT_EQ(line.section_box(3, 7).hi.y, 30.0);  // clamped to the last vertex
+  EXPECT_FALSE(box.farther_than({9.0, 5.0}, 1.0));
+  EXPECT_TRUE(box.farther_than({8.9, 5.0}, 1.0));
+  EXPECT_TRUE(box.farther_than({15.0, 11.5}, 1.0));
+  // Whatever is farther than the margin from the box is farther than it from
+  // every segment of the section.
+  for (const Vec2 p : {Vec2(8.9, 5.0), Vec2(15.0, 11.5), Vec2(25.0, -3.0)})
+    EXPECT_GT(line.project(p, 1, 2).distance, 1.0);
+  EXPECT_TRUE(Box2{}.farther_than({0.0, 0.0}, 1e9));  // an empty box holds nothing
+}
+
+}  // namespace
+}  // namespace awm

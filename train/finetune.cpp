@@ -1,6 +1,5 @@
 #include "train/finetune.h"
 
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 
@@ -13,6 +12,7 @@
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/run_directory.h"
+#include "core/stopwatch.h"
 
 namespace awm {
 
@@ -131,7 +131,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     return s.score;
   };
 
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
   ProgressBar bar("finetune", c.iterations);
   for (; it < c.iterations; ++it) {
@@ -157,7 +157,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   }
   bar.finish();
   result.iterations_done = it;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  result.seconds = watch.seconds();
   return result;
 }
 

@@ -1,23 +1,15 @@
 #include "train/grpo_trainer.h"
 
-#include <chrono>
 #include <stdexcept>
 
 #include <torch/nn/utils/clip_grad.h>
 
+#include "core/stopwatch.h"
 #include "models/model_inputs.h"
 #include "models/token_log_probs.h"
 #include "rollout/utility.h"
 
 namespace awm {
-
-namespace {
-
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-}  // namespace
 
 GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel world, const TokenVocabulary& vocab,
                          const FinetuneConfig& config, const InputOptions& inputs)
@@ -47,7 +39,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   const int64_t K = static_cast<int64_t>(vocab_.tokens[ego_type].size());
 
   // Rollouts: G planner samples per scene against pi_pred, in token space.
-  auto t0 = std::chrono::steady_clock::now();
+  Stopwatch watch;
   const RolloutBatch batch = RolloutBatch::make(scenes, G);  // rollout b = scene b / G, sample b % G
   SamplingOptions ps;
   ps.temperature = c.temperature;
@@ -59,11 +51,11 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
     LearnedTokenPolicy planner(planner_, vocab_, inputs_, ps), world(world_, vocab_, inputs_, ws);
     rec = rollout(batch, vocab_, planner, world, T, seed);
   }
-  st.rollout_s = seconds_since(t0);
+  st.rollout_s = watch.seconds();
 
   // Rewards (Plan-R1, masked after the first collision / off-road) and
   // group-relative advantages.
-  t0 = std::chrono::steady_clock::now();
+  watch.restart();
   const StepTerms terms = step_terms(batch, rec);
   std::vector<float> reward, mask;
   planr1_reward(terms, &reward, &mask, c.collision == "at_fault");
@@ -98,10 +90,10 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   ao.group_std = c.advantage == "group_std";
   const torch::Tensor advantage =
       group_advantages(torch::tensor(reward).reshape({S, G, T}), mask_t.reshape({S, G, T}), ao).reshape({batch.B, T});
-  st.reward_s = seconds_since(t0);
+  st.reward_s = watch.seconds();
 
   // Update: teacher-forced passes over the rolled-out sequences.
-  t0 = std::chrono::steady_clock::now();
+  watch.restart();
   const RolloutInputs feed(batch, vocab_, inputs_);
   int H = 0;
   const ModelInputs in = feed.record(rec, temporal_reach(planner_->options()), &H);
@@ -130,7 +122,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
     st.clip_fraction = sur.clip_fraction.item<double>();
     st.entropy = masked_mean(entropy.detach(), mask_t).item<double>();
   }
-  st.update_s = seconds_since(t0);
+  st.update_s = watch.seconds();
   return st;
 }
 

@@ -1,6 +1,5 @@
 #include "train/pretrain.h"
 
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <thread>
@@ -16,6 +15,7 @@
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/run_directory.h"
+#include "core/stopwatch.h"
 
 namespace awm {
 
@@ -133,7 +133,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   }
 
   PretrainResult result;
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   ProgressBar bar(std::string("pretrain ") + c.target, c.steps);
   model->train();
   auto report = [&](int done) {
@@ -181,7 +181,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
                              {"offroad_rate", f.offroad_rate}, {"vehicles", double(f.vehicles)}});
   }
   result.steps_done = step;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  result.seconds = watch.seconds();
   result.checkpoint = checkpoint;
   return result;
 }
