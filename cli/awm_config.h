@@ -34,6 +34,8 @@ struct EvalConfig {
   bool perfect_tracking = false;
   int threads = 0;
   bool save_runs = false;
+  bool score_final_state = false;
+  bool comfort_lateral_accel = false;
 
   template <class V>
   void visit(V& v) {
@@ -51,6 +53,10 @@ struct EvalConfig {
     v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
+    v("score_final_state", score_final_state,
+      "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");
+    v("comfort_lateral_accel", comfort_lateral_accel,
+      "check the kinematic lateral acceleration (speed x yaw rate) against comfort's 4.89 m/s^2; nuPlan records 0 there, so false matches it");
   }
 };
 

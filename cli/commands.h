@@ -6,6 +6,7 @@
 
 #include "cli/awm_config.h"
 #include "core/config.h"
+#include "sim/closed_loop.h"
 
 namespace awm {
 
@@ -27,6 +28,9 @@ int run_generate(const AwmConfig& cfg);
 int run_tokenize(const AwmConfig& cfg);
 /// `awm eval`: closed-loop nuPlan-style scores of a planner on a split.
 int run_eval(const AwmConfig& cfg);
+/// The closed-loop protocol and metric switches of `eval` (tracking,
+/// replanning, nuPlan-metric options); the agent mode is the caller's.
+ClosedLoopOptions closed_loop_options(const EvalConfig& ec);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or

@@ -13,6 +13,15 @@
 
 namespace awm {
 
+ClosedLoopOptions closed_loop_options(const EvalConfig& ec) {
+  ClosedLoopOptions options;
+  options.replan_interval = ec.replan_interval;
+  options.perfect_tracking = ec.perfect_tracking;
+  options.metrics.score_final_state = ec.score_final_state;
+  options.metrics.comfort.check_lat_accel = ec.comfort_lateral_accel;
+  return options;
+}
+
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
   const std::string file = data_file(cfg, ec.split, ec.file);
@@ -46,7 +55,7 @@ int run_eval(const AwmConfig& cfg) {
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
   Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
 
-  ClosedLoopOptions options;
+  ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);
   WorldPolicyFactory host;
   if (options.mode == AgentMode::kPolicyHost) {
@@ -56,8 +65,6 @@ int run_eval(const AwmConfig& cfg) {
     host = [&vocab] { return std::make_unique<IdmTokenPolicy>(vocab); };
     Log::info("hosting an IDM token policy on {}", tokens);
   }
-  options.replan_interval = ec.replan_interval;
-  options.perfect_tracking = ec.perfect_tracking;
 
   ProgressBar bar("eval " + ec.planner, static_cast<long>(n));
   const Stopwatch watch;

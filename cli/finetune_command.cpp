@@ -18,9 +18,7 @@ int run_finetune(const AwmConfig& cfg, bool resume) {
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
   Log::info("awm finetune: {} iterations of {} scenes x {} samples from {}; planner {}, world model {}", fc.iterations,
             fc.scenes_per_iteration, fc.group_size, train_file, fc.planner, fc.world_model);
-  ClosedLoopOptions val_options;
-  val_options.replan_interval = cfg.eval.replan_interval;
-  val_options.perfect_tracking = cfg.eval.perfect_tracking;
+  const ClosedLoopOptions val_options = closed_loop_options(cfg.eval);
   FinetuneResult r;
   try {
     r = run_finetuning(fc, cfg.model, vocab, train, val, val_options, run, resume);

@@ -18,7 +18,7 @@ int run_select_hard(const AwmConfig& cfg) {
   RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
   Log::info("awm select-hard: {} (mode {}) on {} ({} scenes), keeping the {} worst per type", sc.planner, sc.mode,
             pool_file, pool.size(), sc.per_type);
-  ClosedLoopOptions options;
+  ClosedLoopOptions options = closed_loop_options(cfg.eval);
   options.mode = agent_mode_from_name(sc.mode);
   std::vector<ScenarioResult> results;
   {

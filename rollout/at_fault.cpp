@@ -6,17 +6,12 @@
 
 namespace awm {
 
-namespace {
-
-// The ego straddles lanes (or is off every lane) when no lane holds every
-// corner, counting a lane's successors and predecessors as the same lane (at
-// a seam the front and rear corners sit on consecutive lanes).
-bool ego_in_multiple_lanes(const MapIndex& map, const OrientedBox& ego) {
+bool corners_share_lane(const MapIndex& map, const OrientedBox& ego) {
   Vec2 c[4];
   ego.corners(c);
   std::array<std::set<int>, 4> here;
   for (int i = 0; i < 4; ++i)
-    for (const LaneMatch& m : map.lanes_at(c[i])) here[i].insert(m.lane);
+    for (const LaneMatch& m : map.lanes_containing(c[i])) here[i].insert(m.lane);
   const auto& lanes = map.map().lanes;
   auto same_or_linked = [&](int a, int b) {
     if (a == b) return true;
@@ -29,12 +24,10 @@ bool ego_in_multiple_lanes(const MapIndex& map, const OrientedBox& ego) {
       bool holds_all = true;
       for (int k = 0; k < 4 && holds_all; ++k)
         holds_all = std::any_of(here[k].begin(), here[k].end(), [&](int m) { return same_or_linked(l, m); });
-      if (holds_all) return false;
+      if (holds_all) return true;
     }
-  return true;
+  return false;
 }
-
-}  // namespace
 
 const char* collision_type_name(CollisionType t) {
   switch (t) {
@@ -56,17 +49,16 @@ CollisionType classify_collision(const MapIndex& map, const OrientedBox& ego, do
     *at_fault = true;
     return CollisionType::kStoppedTrack;
   }
-  // nuPlan's order: an agent whose centre is behind the ego's rear axle
-  // (about 1 m in front of the rear bumper) ran into the ego.
-  if (Pose2(ego.center, ego.heading).inverse_transform(agent.center).x < -0.5 * ego.length + 1.0)
-    return CollisionType::kActiveRear;
+  // nuPlan's order: an agent whose centre lies more than 150 degrees from
+  // the heading, seen from the ego's rear axle, ran into the ego.
+  if (angle_from_rear_axle(ego, agent.center) > kRearContactAngle) return CollisionType::kActiveRear;
   Vec2 c[4];
   ego.corners(c);
   if (segment_hits_box(c[0], c[3], agent)) {  // front-left to front-right
     *at_fault = true;
     return CollisionType::kActiveFront;
   }
-  *at_fault = ego_in_multiple_lanes(map, ego);
+  *at_fault = !corners_share_lane(map, ego);
   return CollisionType::kActiveLateral;
 }
 

@@ -69,14 +69,12 @@ std::vector<double> savgol(const std::vector<double>& x, int window, int order, 
   window = std::min(window, n);
   if (window <= order || n == 0) return out;
   const double scale = std::pow(dt, -deriv);
-  // Interior samples are evaluated at their own position in the window (for an
-  // even window that is one sample left of the centre), so there is no shift.
-  const int half_lo = (window - 1) / 2;
-  const std::vector<double> mid = savgol_weights(window, order, deriv, half_lo);
+  const int half = window / 2;
+  // Interior: the window i - (w-1)/2 .. i + w/2, evaluated at its centre.
+  const std::vector<double> mid = savgol_weights(window, order, deriv, 0.5 * (window - 1));
   for (int i = 0; i < n; ++i) {
-    int start = i - half_lo;
-    const bool edge = start < 0 || start + window > n;
-    start = std::clamp(start, 0, n - window);
+    const bool edge = i < half || i >= n - half;
+    const int start = edge ? (i < half ? 0 : n - window) : i - (window - 1) / 2;
     const std::vector<double> w = edge ? savgol_weights(window, order, deriv, i - start) : mid;
     double acc = 0.0;
     for (int j = 0; j < window; ++j) acc += w[j] * x[start + j];
@@ -85,32 +83,63 @@ std::vector<double> savgol(const std::vector<double>& x, int window, int order, 
   return out;
 }
 
-ComfortSignals comfort_signals(const std::vector<AgentState>& states, double dt) {
+EgoDynamics dynamics_from_states(const std::vector<AgentState>& states, double dt, const AgentState* before) {
   const int n = static_cast<int>(states.size());
-  std::vector<double> vx(n), vy(n), heading(n);
+  EgoDynamics d;
+  d.accel.assign(n, 0.0);
+  d.yaw_rate.assign(n, 0.0);
+  for (int i = 1; i < n; ++i) {
+    d.accel[i] = (states[i].speed() - states[i - 1].speed()) / dt;
+    d.yaw_rate[i] = wrap_angle(double(states[i].heading) - states[i - 1].heading) / dt;
+  }
+  if (n > 0 && before) {
+    d.accel[0] = (states[0].speed() - before->speed()) / dt;
+    d.yaw_rate[0] = wrap_angle(double(states[0].heading) - before->heading) / dt;
+  } else if (n > 1) {
+    d.accel[0] = d.accel[1];
+    d.yaw_rate[0] = d.yaw_rate[1];
+  }
+  return d;
+}
+
+namespace {
+
+// scipy's deriv-0 filter of nuPlan's accelerations: window 8, order 2, then
+// rounded to 8 decimals (np.round).
+std::vector<double> filtered_acceleration(const std::vector<double>& a, double dt) {
+  std::vector<double> f = savgol(a, 8, 2, 0, dt);
+  for (double& v : f) v = std::nearbyint(v * 1e8) / 1e8;
+  return f;
+}
+
+}  // namespace
+
+ComfortSignals comfort_signals(const std::vector<AgentState>& states, const EgoDynamics& dyn, double dt) {
+  const int n = static_cast<int>(states.size());
+  std::vector<double> heading(n), centre_accel(n), magnitude(n), lateral(n);
   for (int i = 0; i < n; ++i) {
-    vx[i] = states[i].vx;
-    vy[i] = states[i].vy;
     heading[i] = states[i].heading;
+    if (i > 0) heading[i] = heading[i - 1] + wrap_angle(heading[i] - heading[i - 1]);
+    // DynamicCarState.build_from_rear_axle: the centre's x acceleration adds
+    // d w^2 + d dw/dt to the rear axle's (nuplan-devkit's formula).
+    const double w = dyn.yaw_rate[i];
+    const double dw = i > 0 ? (w - dyn.yaw_rate[i - 1]) / dt : (n > 1 ? (dyn.yaw_rate[1] - w) / dt : 0.0);
+    centre_accel[i] = dyn.accel[i] + kRearAxleToCenter * (w * w + dw);
+    magnitude[i] = std::abs(dyn.accel[i]);
+    lateral[i] = states[i].speed() * w;
   }
-  for (int i = 1; i < n; ++i) heading[i] = heading[i - 1] + wrap_angle(heading[i] - heading[i - 1]);
-  const std::vector<double> ax = savgol(vx, 8, 2, 1, dt);
-  const std::vector<double> ay = savgol(vy, 8, 2, 1, dt);
   ComfortSignals s;
-  s.lon_accel.resize(n);
-  s.lat_accel.resize(n);
-  std::vector<double> mag(n);
-  for (int i = 0; i < n; ++i) {
-    const double c = std::cos(heading[i]), sn = std::sin(heading[i]);
-    s.lon_accel[i] = ax[i] * c + ay[i] * sn;
-    s.lat_accel[i] = -ax[i] * sn + ay[i] * c;
-    mag[i] = std::hypot(ax[i], ay[i]);
-  }
-  s.jerk = savgol(mag, 15, 2, 1, dt);
+  s.lon_accel = filtered_acceleration(centre_accel, dt);
+  s.lat_accel = filtered_acceleration(lateral, dt);
+  s.jerk = savgol(filtered_acceleration(magnitude, dt), 15, 2, 1, dt);
   s.lon_jerk = savgol(s.lon_accel, 15, 2, 1, dt);
   s.yaw_rate = savgol(heading, 5, 2, 1, dt);
   s.yaw_accel = savgol(heading, 5, 3, 2, dt);
   return s;
+}
+
+ComfortSignals comfort_signals(const std::vector<AgentState>& states, double dt) {
+  return comfort_signals(states, dynamics_from_states(states, dt), dt);
 }
 
 namespace {
@@ -121,8 +150,9 @@ ComfortResult within_bounds(const ComfortSignals& s, size_t begin, size_t end, c
     return std::all_of(v.begin() + begin, v.begin() + end, [&](double x) { return x > lo && x < hi; });
   };
   ComfortResult r;
+  r.enough_samples = s.lon_accel.size() >= static_cast<size_t>(kMinComfortSamples);
   r.lon_accel = all_within(s.lon_accel, b.min_lon_accel, b.max_lon_accel);
-  r.lat_accel = all_within(s.lat_accel, -b.max_abs_lat_accel, b.max_abs_lat_accel);
+  r.lat_accel = !b.check_lat_accel || all_within(s.lat_accel, -b.max_abs_lat_accel, b.max_abs_lat_accel);
   r.jerk = all_within(s.jerk, -b.max_abs_jerk, b.max_abs_jerk);
   r.lon_jerk = all_within(s.lon_jerk, -b.max_abs_lon_jerk, b.max_abs_lon_jerk);
   r.yaw_rate = all_within(s.yaw_rate, -b.max_abs_yaw_rate, b.max_abs_yaw_rate);
@@ -131,6 +161,11 @@ ComfortResult within_bounds(const ComfortSignals& s, size_t begin, size_t end, c
 }
 
 }  // namespace
+
+ComfortResult check_comfort(const std::vector<AgentState>& states, const EgoDynamics& dynamics, double dt,
+                            const ComfortBounds& b) {
+  return within_bounds(comfort_signals(states, dynamics, dt), 0, states.size(), b);
+}
 
 ComfortResult check_comfort(const std::vector<AgentState>& states, double dt, int begin, int end,
                             const ComfortBounds& b) {

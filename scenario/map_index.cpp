@@ -68,6 +68,18 @@ std::vector<LaneMatch> MapIndex::lanes_at(const Vec2& p, double slack) const {
   return out;
 }
 
+std::vector<LaneMatch> MapIndex::lanes_containing(const Vec2& p) const {
+  std::vector<LaneMatch> out;
+  for (const LaneMatch& m : lanes_at(p)) {
+    const std::vector<Vec2>& pts = centerlines_[m.lane].points();
+    if (pts.size() < 2) continue;
+    if ((p - pts.front()).dot(pts[1] - pts[0]) < 0.0 || (p - pts.back()).dot(pts.back() - pts[pts.size() - 2]) > 0.0)
+      continue;
+    out.push_back(m);
+  }
+  return out;
+}
+
 LaneMatch MapIndex::locate(const Pose2& pose, double slack) const {
   LaneMatch best;
   double best_cost = std::numeric_limits<double>::infinity();

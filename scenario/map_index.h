@@ -29,6 +29,9 @@ class MapIndex {
   LaneMatch locate(const Pose2& pose, double slack = 0.5) const;
   /// Every lane whose centerline is within half its width (plus `slack`).
   std::vector<LaneMatch> lanes_at(const Vec2& p, double slack = 0.0) const;
+  /// The lanes whose polygon holds p: lanes_at without the round caps
+  /// beyond either end of the centreline (nuPlan's contains_point).
+  std::vector<LaneMatch> lanes_containing(const Vec2& p) const;
   /// The road ahead of `from` on lane m.lane: `from`, the lane's points past
   /// m.s, then its first successor's points (how agents are forecast).
   Polyline path_ahead(const Vec2& from, const LaneMatch& m) const;

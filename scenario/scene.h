@@ -8,6 +8,8 @@
 // `to_vec2` / `pose_at` to compute in double.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -93,6 +95,26 @@ struct Agent {
     return {{s.x, s.y}, s.heading, length, width};
   }
 };
+
+/// The ego's rear axle lies this far behind its box centre: nuplan-devkit's
+/// vehicle (get_pacifica_parameters, rear_axle_to_center), metres. nuPlan's
+/// comfort, TTC and at-fault rules measure from it.
+constexpr double kRearAxleToCenter = 1.461;
+
+/// The ego's rear axle: `kRearAxleToCenter` behind the centre of `box`.
+inline Vec2 rear_axle(const OrientedBox& box) {
+  return box.center - unit_from_angle(box.heading) * kRearAxleToCenter;
+}
+
+/// Angle in [0, pi] between the heading of `box` and the direction from its
+/// rear axle to `p` (nuplan-devkit's arccos of the normalised dot product;
+/// 0 when p is the rear axle itself).
+inline double angle_from_rear_axle(const OrientedBox& box, const Vec2& p) {
+  const Vec2 d = p - rear_axle(box);
+  const double n = d.norm();
+  if (n <= 0.0) return 0.0;
+  return std::acos(std::clamp(d.dot(unit_from_angle(box.heading)) / n, -1.0, 1.0));
+}
 
 enum class TrafficLightStatus : uint8_t { kGreen = 0, kYellow = 1, kRed = 2, kUnknown = 3 };
 

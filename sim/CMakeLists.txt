@@ -7,6 +7,7 @@ awm_add_library(awm_sim
     benchmarks.cpp
     closed_loop.cpp
     evaluation.cpp
+    lane_route.cpp
     nuplan_metrics.cpp
     open_loop.cpp
     planner.cpp

@@ -17,8 +17,9 @@ AgentState make_state(double x, double y, double h, double v) {
 }
 
 // Pure pursuit on the planned path plus speed tracking with feed-forward.
+// `accel` and `yaw_rate` receive what the model applied over the step.
 void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double dt, double* x, double* y, double* h,
-           double* v, double* steer) {
+           double* v, double* steer, double* accel, double* yaw_rate) {
   const int n = static_cast<int>(traj.states.size());
   k = std::clamp(k, 0, n - 1);
   const double v_ref = traj.states[k].speed();
@@ -31,7 +32,7 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
   // where the ego gets at the planned speed.
   const Vec2 ref(traj.states[k].x, traj.states[k].y);
   const double e_s = (ref - pose.position()).dot(unit_from_angle(*h)) - v_ref * traj.dt;
-  const double accel = std::clamp(a_ff + 1.5 * (v_ref - *v) + 1.0 * e_s, -bm.max_decel, bm.max_accel);
+  const double command = std::clamp(a_ff + 1.5 * (v_ref - *v) + 1.0 * e_s, -bm.max_decel, bm.max_accel);
   const double lookahead = std::max(2.5, 0.6 * *v + 2.0);
   Vec2 target(traj.states[n - 1].x, traj.states[n - 1].y);
   for (int i = k; i < n; ++i) {
@@ -47,11 +48,13 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
   if (*v < 0.2 && v_ref < 0.2) desired = *steer;  // standing still: hold the wheel
   desired = std::clamp(desired, -bm.max_steer, bm.max_steer);
   *steer += std::clamp(desired - *steer, -bm.max_steer_rate * dt, bm.max_steer_rate * dt);
-  const double v_new = std::max(0.0, *v + accel * dt);
+  const double v_new = std::max(0.0, *v + command * dt);
   const double v_mid = 0.5 * (*v + v_new);
+  *accel = (v_new - *v) / dt;  // the command, unless the ego came to a stop
+  *yaw_rate = v_mid / bm.wheelbase * std::tan(*steer);
   *x += v_mid * std::cos(*h) * dt;
   *y += v_mid * std::sin(*h) * dt;
-  *h = wrap_angle(*h + v_mid / bm.wheelbase * std::tan(*steer) * dt);
+  *h = wrap_angle(*h + *yaw_rate * dt);
   *v = v_new;
 }
 
@@ -101,6 +104,10 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
   PlannedTrajectory traj;
   int planned_at = start;
   const double dt = scene.dt;
+  // The recorded dynamics: sample 0 is the log's, then what the model applied.
+  EgoDynamics dynamics = dynamics_from_states({e0}, dt, start > 0 && scene.ego().valid[start - 1]
+                                                            ? &scene.ego().states[start - 1]
+                                                            : nullptr);
   for (int t = start; t < start + H; ++t) {
     if ((t - start) % std::max(1, o.replan_interval) == 0) {
       traj = planner.plan({world, map, t});
@@ -110,16 +117,21 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
     // Ego.
     const int k = t - planned_at;  // traj.states[k] is the state at t + 1
     AgentState next;
+    double accel = 0.0, yaw_rate = 0.0;
     if (o.perfect_tracking) {
       next = traj.states[std::min<int>(k, static_cast<int>(traj.states.size()) - 1)];
+      accel = (next.speed() - v) / dt;
+      yaw_rate = wrap_angle(next.heading - h) / dt;
       x = next.x;
       y = next.y;
       h = next.heading;
       v = next.speed();
     } else {
-      track(traj, k, bm, dt, &x, &y, &h, &v, &steer);
+      track(traj, k, bm, dt, &x, &y, &h, &v, &steer, &accel, &yaw_rate);
       next = make_state(x, y, h, v);
     }
+    dynamics.accel.push_back(accel);
+    dynamics.yaw_rate.push_back(yaw_rate);
     world.agents[0].states[t + 1] = next;
     world.agents[0].valid[t + 1] = 1;
     // Others: the log, IDM along their logged paths, or the hosted policy.
@@ -144,7 +156,8 @@ ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const Closed
   }
   MetricOptions mo = o.metrics;
   mo.dt = dt;
-  run.metrics = evaluate_scenario(scene, map, start, run.ego, run.others, mo);
+  run.metrics = evaluate_scenario(scene, map, start, run.ego, dynamics, run.others, mo);
+  run.ego_dynamics = std::move(dynamics);
   return run;
 }
 

@@ -55,6 +55,7 @@ struct ClosedLoopOptions {
 /// agents over the same window, and the scenario metrics.
 struct ClosedLoopRun {
   std::vector<AgentState> ego;
+  EgoDynamics ego_dynamics;  ///< [H+1] what the motion model applied (comfort)
   std::vector<Agent> others;
   ScenarioMetrics metrics;
 };

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -45,7 +46,7 @@ struct ScenarioMetrics {
   // Details.
   double ego_progress_m = 0.0, expert_progress_m = 0.0;
   double min_ttc_s = 1e9;
-  double max_wrong_way_m = 0.0;
+  double max_wrong_way_m = 0.0;  ///< worst backward progress along the lanes over a 1 s window
   double max_offroad_m = 0.0;
   double overspeed_integral = 0.0;  ///< sum of overspeed * dt, m
   ComfortResult comfort_bounds;     ///< which comfort bound held
@@ -59,18 +60,32 @@ struct MetricOptions {
   double ttc_horizon = 2.9;  ///< projections at 0.1 .. 2.9 s
   double ttc_step = 0.1;
   double ttc_threshold = 0.95;
+  double ttc_cone = 30.0 * M_PI / 180.0;    ///< in its lane the ego minds agents within +-30 degrees
+  double ttc_behind = 150.0 * M_PI / 180.0;  ///< off it, all but those beyond 150 degrees
   double stopped_speed = 5e-3;  ///< ego at or below: TTC is infinite
   double collision_stopped_speed = kCollisionStoppedSpeed;
   double max_overspeed = 2.23;  ///< m/s, normaliser of the speed-limit score
   double progress_floor = 2.0;  ///< m
+  double min_progress = -2.0;   ///< m: ego progress below it gives a progress ratio of 0
   double making_progress_ratio = 0.2;
+  double direction_horizon = 1.0;      ///< s: window of the driving-direction sums (n + 1 samples)
   std::array<int, 3> collision_thresholds = {0, 0, 1};  ///< vehicle, VRU, object
+  ComfortBounds comfort;
+  /// nuPlan's history holds every iteration but the last, so a run of H
+  /// steps is scored on its first H of H + 1 states; true scores all.
+  bool score_final_state = false;
 };
 
 /// Evaluates one closed-loop run. `ego` [H+1] are the ego states from the
-/// closed-loop start (scene step `start`), `others` the other agents over
-/// the same window (states/valid [H+1]: the log in NR mode, the simulated
-/// agents otherwise). The expert log over the window gives the route.
+/// closed-loop start (scene step `start`) and `dynamics` [H+1] what its
+/// motion model applied (EgoDynamics), `others` the other agents over the
+/// same window (states/valid [H+1]: the log in NR mode, the simulated agents
+/// otherwise). The expert log over the window gives the route.
+ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int start,
+                                  const std::vector<AgentState>& ego, const EgoDynamics& dynamics,
+                                  const std::vector<Agent>& others, const MetricOptions& options = {});
+/// The same with the dynamics taken from the states (dynamics_from_states,
+/// sample 0 from the log's state before `start`).
 ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int start,
                                   const std::vector<AgentState>& ego, const std::vector<Agent>& others,
                                   const MetricOptions& options = {});

@@ -100,8 +100,21 @@ TEST(ClosedLoop, PerfectlyTrackedLogReplayReproducesTheExpert) {
     ASSERT_EQ(r.ego.size(), 151u);
     for (int k = 0; k <= 150; ++k) EXPECT_EQ(r.ego[k], s.ego().states[s.history_steps + k]) << k;
     EXPECT_TRUE(r.metrics.collisions.empty() || !r.metrics.collisions[0].at_fault);
-    EXPECT_DOUBLE_EQ(r.metrics.progress, 1.0);
+    // nuPlan scores all but the last state against the expert's whole run.
+    EXPECT_LT(r.metrics.progress, 1.0);
+    EXPECT_GT(r.metrics.progress, 0.97);
+    // The recorded dynamics: sample 0 the log's, then the applied speed
+    // change per step.
+    ASSERT_EQ(r.ego_dynamics.accel.size(), 151u);
+    const auto& log = s.ego().states;
+    const int t0 = s.history_steps;
+    EXPECT_NEAR(r.ego_dynamics.accel[0], (log[t0].speed() - log[t0 - 1].speed()) / s.dt, 1e-3);
+    for (int k = 1; k <= 150; ++k)
+      EXPECT_NEAR(r.ego_dynamics.accel[k], (log[t0 + k].speed() - log[t0 + k - 1].speed()) / s.dt, 1e-3) << k;
   }
+  ClosedLoopOptions all = o;
+  all.metrics.score_final_state = true;
+  for (const Scene& s : scenes(6, 4)) EXPECT_DOUBLE_EQ(run_closed_loop(s, planner, all).metrics.progress, 1.0);
 }
 
 TEST(ClosedLoop, TrackedLogReplayStaysCloseToTheExpert) {

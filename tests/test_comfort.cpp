@@ -31,7 +31,11 @@ TEST(SavitzkyGolay, ExactOnPolynomialsIncludingEdges) {
   const std::vector<double> smooth = savgol(quad, 7, 2, 0, dt);
   for (int i = 0; i < 30; ++i) {
     const double t = i * dt;
-    EXPECT_NEAR(d1[i], 6.0 * t - 1.0, 1e-8) << i;
+    // scipy's even window: interior outputs (4 <= i < 26 for 8 of 30) are
+    // evaluated at the window centre, half a sample after i; the edge fits
+    // at their own sample.
+    const double at = i >= 4 && i < 26 ? t + 0.5 * dt : t;
+    EXPECT_NEAR(d1[i], 6.0 * at - 1.0, 1e-8) << i;
     EXPECT_NEAR(d1_odd[i], 6.0 * t - 1.0, 1e-8) << i;
     EXPECT_NEAR(d2[i], 6.0 * t, 1e-7) << i;
     EXPECT_NEAR(smooth[i], quad[i], 1e-9) << i;
@@ -99,12 +103,70 @@ TEST(Comfort, JerkAndYawRateBounds) {
   }
   const ComfortResult c = check_comfort(circle, 0.1);
   EXPECT_FALSE(c.yaw_rate);
-  EXPECT_FALSE(c.lat_accel);
+  // nuPlan's kinematic bicycle records no lateral acceleration: that bound
+  // holds unless the kinematic one is asked for.
+  EXPECT_TRUE(c.lat_accel);
+  ComfortBounds lateral;
+  lateral.check_lat_accel = true;
+  EXPECT_FALSE(check_comfort(circle, 0.1, 0, -1, lateral).lat_accel);
   EXPECT_TRUE(c.lon_accel);
   EXPECT_TRUE(c.yaw_accel);
   const ComfortSignals sig = comfort_signals(circle, 0.1);
   EXPECT_NEAR(sig.yaw_rate[30], 1.2, 1e-3);
   EXPECT_NEAR(sig.lat_accel[30], 14.4, 0.5);  // the filter attenuates a little
+}
+
+// Recorded accelerations [n]: 0 before sample `at`, `a` from it on.
+EgoDynamics step(int n, int at, double a) {
+  EgoDynamics d;
+  d.accel.assign(n, 0.0);
+  d.yaw_rate.assign(n, 0.0);
+  for (int i = at; i < n; ++i) d.accel[i] = a;
+  return d;
+}
+
+TEST(Comfort, NuplansFilterOvershootsAnAccelerationStep) {
+  // The window-8 quadratic evaluated at the window centre (+-0.5 .. +-3.5
+  // samples) weighs the samples (388.5 - 42 x^2) / 1344:
+  // -3/32, 3/32, 7/32, 9/32, 9/32, 7/32, 3/32, -3/32. Output 22 fits samples
+  // 19 .. 26, one before a step at 20 to a, so it reads a (1 + 3/32).
+  const int n = 60;
+  const std::vector<AgentState> states(n);
+  const ComfortSignals sig = comfort_signals(states, step(n, 20, -3.8), 0.1);
+  EXPECT_DOUBLE_EQ(sig.lon_accel[22], -3.8 * 35.0 / 32.0);  // -4.15625 < -4.05
+  EXPECT_DOUBLE_EQ(sig.lon_accel[23], -3.8);
+  EXPECT_DOUBLE_EQ(sig.lon_accel[16], -3.8 * -3.0 / 32.0);  // only sample 20 in window 13 .. 20
+  EXPECT_FALSE(check_comfort(states, step(n, 20, -3.8), 0.1).lon_accel);
+  EXPECT_TRUE(check_comfort(states, step(n, 20, -3.6), 0.1).lon_accel);  // -3.9375
+}
+
+TEST(Comfort, CentreAccelerationAddsNuplansRearAxleShift) {
+  // Constant yaw rate w: the centre's x acceleration is a + d w^2.
+  const int n = 30;
+  std::vector<AgentState> states(n);
+  EgoDynamics d = step(n, 0, 1.0);
+  d.yaw_rate.assign(n, 0.5);
+  const ComfortSignals sig = comfort_signals(states, d, 0.1);
+  for (int i = 0; i < n; ++i) EXPECT_NEAR(sig.lon_accel[i], 1.0 + kRearAxleToCenter * 0.25, 1e-8) << i;
+}
+
+TEST(Comfort, FewerThanFourSamplesAreNotComfortable) {
+  // nuplan-devkit's filters raise on them; a metric that cannot be computed passes nothing.
+  for (int n = 1; n <= 3; ++n) {
+    const ComfortResult r = check_comfort(std::vector<AgentState>(n), step(n, 0, 0.0), 0.1);
+    EXPECT_FALSE(r.enough_samples) << n;
+    EXPECT_FALSE(r.comfortable()) << n;
+  }
+  EXPECT_TRUE(check_comfort(std::vector<AgentState>(4), step(4, 0, 0.0), 0.1).comfortable());
+}
+
+TEST(Comfort, DynamicsFromStatesAreBackwardDifferences) {
+  std::vector<AgentState> s = straight(5, 0.1, [](double t) { return 10.0 * t + t * t; });  // a = 2
+  const AgentState before{-1.f, 0.f, 0.f, 9.0f, 0.f};
+  const EgoDynamics d = dynamics_from_states(s, 0.1, &before);
+  EXPECT_NEAR(d.accel[0], (10.0 - 9.0) / 0.1, 1e-4);
+  for (int i = 1; i < 5; ++i) EXPECT_NEAR(d.accel[i], 2.0, 1e-3) << i;
+  EXPECT_DOUBLE_EQ(dynamics_from_states(s, 0.1).accel[0], dynamics_from_states(s, 0.1).accel[1]);
 }
 
 }  // namespace
