@@ -57,6 +57,9 @@ Polyline::Polyline(std::vector<Vec2> points) : points_(std::move(points)) {
     const Vec2 d = points_[i + 1] - points_[i];
     seg_heading_[i] = d.squared_norm() > 0.0 || i == 0 ? d.angle() : seg_heading_[i - 1];
   }
+  const int segments = static_cast<int>(seg_heading_.size());
+  if (segments > 4 * kChunk)
+    for (int c = 0; c * kChunk < segments; ++c) chunk_boxes_.push_back(section_box(c * kChunk, std::min(segments, (c + 1) * kChunk) - 1));
 }
 
 int Polyline::segment_at(double s) const {
@@ -104,7 +107,60 @@ Pose2 Polyline::pose_at(double s, double lateral) const {
 }
 
 PolylineProjection Polyline::project(const Vec2& p) const {
-  return project(p, 0, static_cast<int>(points_.size()) - 2);
+  if (chunk_boxes_.empty()) return project(p, 0, static_cast<int>(points_.size()) - 2);
+  // An upper bound from the chunk whose box is nearest, then the chunks in
+  // order, skipping those whose box is farther than it: the same closest
+  // segment (the first of equals) as scanning every segment.
+  const int chunks = static_cast<int>(chunk_boxes_.size()), segments = static_cast<int>(points_.size()) - 1;
+  int nearest = 0;
+  for (int c = 1; c < chunks; ++c)
+    if (chunk_boxes_[c].squared_distance(p) < chunk_boxes_[nearest].squared_distance(p)) nearest = c;
+  double bound = std::numeric_limits<double>::infinity(), unused_t = 0.0;
+  int unused_segment = 0;
+  scan(p, nearest * kChunk, std::min(segments, (nearest + 1) * kChunk) - 1, &bound, &unused_segment, &unused_t);
+  bound = bound * (1.0 + 1e-9) + 1e-12;
+  double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
+  int best_segment = 0;
+  for (int c = 0; c < chunks; ++c)
+    if (chunk_boxes_[c].squared_distance(p) <= bound)
+      scan(p, c * kChunk, std::min(segments, (c + 1) * kChunk) - 1, &best_d2, &best_segment, &best_t);
+  PolylineProjection best;
+  best.segment = best_segment;
+  best.s = s_[best_segment] + best_t * (s_[best_segment + 1] - s_[best_segment]);
+  const double side = (points_[best_segment + 1] - points_[best_segment]).cross(p - points_[best_segment]);
+  best.distance = std::sqrt(best_d2);
+  best.lateral = side >= 0.0 ? best.distance : -best.distance;
+  return best;
+}
+
+PolylineProjection Polyline::project(const Vec2& p, const std::vector<int>& segments) const {
+  PolylineProjection best;
+  double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
+  for (int i : segments) scan(p, i, i, &best_d2, &best.segment, &best_t);
+  if (segments.empty() || points_.size() < 2) return best;
+  const int i = best.segment;
+  best.s = s_[i] + best_t * (s_[i + 1] - s_[i]);
+  const double side = (points_[i + 1] - points_[i]).cross(p - points_[i]);
+  best.distance = std::sqrt(best_d2);
+  best.lateral = side >= 0.0 ? best.distance : -best.distance;
+  return best;
+}
+
+void Polyline::scan(const Vec2& p, int first, int last, double* best_d2, int* best_segment, double* best_t) const {
+  for (int i = first; i <= last; ++i) {
+    const Vec2 a = points_[i];
+    const Vec2 ab = points_[i + 1] - a;
+    const double len2 = ab.squared_norm();
+    double t = len2 > 0.0 ? (p - a).dot(ab) / len2 : 0.0;
+    t = std::clamp(t, 0.0, 1.0);
+    const Vec2 q = a + ab * t;
+    const double d2 = (p - q).squared_norm();
+    if (d2 < *best_d2) {
+      *best_d2 = d2;
+      *best_segment = i;
+      *best_t = t;
+    }
+  }
 }
 
 PolylineProjection Polyline::project(const Vec2& p, int first, int last) const {
@@ -117,24 +173,13 @@ PolylineProjection Polyline::project(const Vec2& p, int first, int last) const {
   }
   first = std::clamp(first, 0, n - 2);
   last = std::clamp(last, first, n - 2);
-  double best_d2 = std::numeric_limits<double>::infinity();
-  for (int i = first; i <= last; ++i) {
-    const Vec2 a = points_[i];
-    const Vec2 ab = points_[i + 1] - a;
-    const double len2 = ab.squared_norm();
-    double t = len2 > 0.0 ? (p - a).dot(ab) / len2 : 0.0;
-    t = std::clamp(t, 0.0, 1.0);
-    const Vec2 q = a + ab * t;
-    const double d2 = (p - q).squared_norm();
-    if (d2 < best_d2) {
-      best_d2 = d2;
-      best.segment = i;
-      best.s = s_[i] + t * (s_[i + 1] - s_[i]);
-      const double side = ab.cross(p - a);
-      best.distance = std::sqrt(d2);
-      best.lateral = side >= 0.0 ? best.distance : -best.distance;
-    }
-  }
+  double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
+  scan(p, first, last, &best_d2, &best.segment, &best_t);
+  const int i = best.segment;
+  best.s = s_[i] + best_t * (s_[i + 1] - s_[i]);
+  const double side = (points_[i + 1] - points_[i]).cross(p - points_[i]);
+  best.distance = std::sqrt(best_d2);
+  best.lateral = side >= 0.0 ? best.distance : -best.distance;
   return best;
 }
 

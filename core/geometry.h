@@ -83,6 +83,11 @@ struct Box2 {
   bool farther_than(const Vec2& p, double margin) const {
     return p.x < lo.x - margin || p.x > hi.x + margin || p.y < lo.y - margin || p.y > hi.y + margin;
   }
+  /// Squared distance from `p` to the box (0 inside).
+  double squared_distance(const Vec2& p) const {
+    const double dx = std::max({lo.x - p.x, 0.0, p.x - hi.x}), dy = std::max({lo.y - p.y, 0.0, p.y - hi.y});
+    return dx * dx + dy * dy;
+  }
 };
 
 /// Result of projecting a point onto a polyline.
@@ -121,6 +126,9 @@ class Polyline {
   /// Same, but only searches segments [first_segment, last_segment]; use it
   /// with the previous segment as a warm start to keep projection O(1).
   PolylineProjection project(const Vec2& p, int first_segment, int last_segment) const;
+  /// Same over the given segments only (ascending): the full projection
+  /// whenever they include every segment as close as the closest one.
+  PolylineProjection project(const Vec2& p, const std::vector<int>& segments) const;
   /// The bounding box of segments [first_segment, last_segment] (their
   /// vertices, clamped to the line): a point farther than d from it is
   /// farther than d from every point project() over those segments sees.
@@ -138,6 +146,11 @@ class Polyline {
   std::vector<Vec2> points_;
   std::vector<double> s_;
   std::vector<double> seg_heading_;  ///< direction of each segment, [size() - 1]
+  /// Long lines: bounding boxes of kChunk consecutive segments, so that a
+  /// projection skips the chunks that cannot hold the closest point.
+  static constexpr int kChunk = 16;
+  std::vector<Box2> chunk_boxes_;
+  void scan(const Vec2& p, int first, int last, double* best_d2, int* best_segment, double* best_t) const;
 };
 
 /// A rectangle of `length` x `width` centred at `center`, rotated by `heading`.

@@ -70,6 +70,8 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
     if (dk > 1e-6) v = std::min(v, std::sqrt(1.0 / dk));
     curve_v_[i] = v;
   }
+  next_curved_.assign(pts.size() + 1, pts.size());
+  for (size_t i = pts.size(); i-- > 0;) next_curved_[i] = curve_v_[i] < 1e8 ? i : next_curved_[i + 1];
   for (const auto& [first, lane] : lane_of_point) {
     const double s = arc[std::min(first, arc.size() - 1)];
     limit_s_.push_back(s);
@@ -82,8 +84,10 @@ RoutePath::RoutePath(const Scene& scene, const Pose2& start, double blend) {
 double RoutePath::curve_speed(double s, double decel, double lookahead) const {
   const auto& arc = line_.arc_lengths();
   double v = 1e9;
-  for (size_t i = std::lower_bound(arc.begin(), arc.end(), s) - arc.begin(); i < arc.size() && arc[i] < s + lookahead; ++i)
-    if (curve_v_[i] < 1e8) v = std::min(v, std::sqrt(curve_v_[i] * curve_v_[i] + 2.0 * decel * std::max(0.0, arc[i] - s)));
+  const size_t first = std::lower_bound(arc.begin(), arc.end(), s) - arc.begin();
+  for (size_t i = first < arc.size() ? next_curved_[first] : arc.size(); i < arc.size() && arc[i] < s + lookahead;
+       i = next_curved_[i + 1])
+    v = std::min(v, std::sqrt(curve_v_[i] * curve_v_[i] + 2.0 * decel * std::max(0.0, arc[i] - s)));
   return v;
 }
 

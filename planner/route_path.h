@@ -42,6 +42,7 @@ class RoutePath {
  private:
   Polyline line_;
   std::vector<double> curve_v_;                      ///< per vertex, from the curvature there
+  std::vector<size_t> next_curved_;                  ///< [size + 1]: first vertex >= i with a curve speed
   std::vector<double> limit_s_, limit_;              ///< piecewise-constant speed limit
   std::vector<std::pair<double, int>> lights_;       ///< (entry arc length, traffic light index)
 };

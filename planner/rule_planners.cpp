@@ -85,7 +85,8 @@ class Forecasts {
 
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& p, double ego_length, double ego_width, int steps,
-                              double dt, std::vector<double>* arc, const RoutePath::Leader* leader) {
+                              double dt, std::vector<double>* arc, const RoutePath::Leader* leader,
+                              const std::vector<double>* laterals) {
   if (arc) arc->clear();
   PlannedTrajectory out;
   out.dt = dt;
@@ -112,7 +113,7 @@ PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now
     v = v_new;
     lead_s += lead.v * dt;
     if (arc) arc->push_back(s);
-    const Pose2 pose = path.line().pose_at(s, lateral);
+    const Pose2 pose = path.line().pose_at(s, laterals ? (*laterals)[k] : lateral);
     out.states.push_back({float(pose.x), float(pose.y), float(pose.heading), float(v * std::cos(pose.heading)),
                           float(v * std::sin(pose.heading))});
   }
@@ -154,23 +155,19 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   for (double offset : offsets) {
     // The leader depends on the offset only: one search for all speed fractions.
     const RoutePath::Leader lead = path_.leader(in.world, in.now, pr.s, offset, ego.length, 0.5 * ego.width + 0.3);
+    // Start from the ego's own offset and blend to the proposal's: smoothstep over 3 s.
+    std::vector<double> laterals(options_.proposal_steps);
+    for (int k = 0; k < options_.proposal_steps; ++k) {
+      const double u = std::min(1.0, (k + 1) / 30.0);
+      const double w = u * u * (3.0 - 2.0 * u);
+      laterals[k] = (1.0 - w) * pr.lateral + w * offset;
+    }
     for (double fraction : fractions) {
       IdmParams p;
       p.speed_fraction = fraction;
       Proposal prop;
-      // Start from the ego's own offset and blend to the proposal's over the horizon.
       prop.traj = idm_rollout(path_, in.world, in.now, pr.s, v0, offset, p, ego.length, ego.width,
-                              options_.proposal_steps, dt, &prop.arc, &lead);
-      const int n = static_cast<int>(prop.traj.states.size());
-      for (int k = 0; k < n; ++k) {
-        // Smoothstep from the ego's lateral offset to the proposal's in 3 s.
-        const double u = std::min(1.0, (k + 1) / 30.0);
-        const double w = u * u * (3.0 - 2.0 * u);
-        AgentState& st = prop.traj.states[k];
-        const Pose2 pose = path_.line().pose_at(prop.arc[k], (1.0 - w) * pr.lateral + w * offset);
-        st.x = float(pose.x);
-        st.y = float(pose.y);
-      }
+                              options_.proposal_steps, dt, &prop.arc, &lead, &laterals);
       proposals.push_back(std::move(prop));
     }
   }
@@ -183,6 +180,34 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   const double reach = (v0 + 1.5 * horizon) * horizon + 0.5 * std::hypot(ego.length, ego.width) + 1.0;
   Forecasts forecasts(in.world, map, in.now, {e.x, e.y}, reach, horizon);
   forecasts.precompute(0.05, static_cast<int>(std::lround(horizon / 0.05)));
+  // Per step, the agents whose forecast box can meet any proposal's ego box
+  // (a circle around all of them) at that time, and those whose box can meet
+  // a 0.95 s constant-velocity look-ahead of one: the proposals check only
+  // these, in index order as before.
+  const double ego_radius = 0.5 * std::hypot(ego.length, ego.width);
+  size_t steps = 0;
+  for (const Proposal& prop : proposals) steps = std::max(steps, prop.traj.states.size());
+  std::vector<std::vector<int>> near(steps), near_ahead(steps);
+  for (size_t k = 0; k < steps; ++k) {
+    const double tau = (k + 1) * dt;
+    for (int ahead = 0; ahead < 2; ++ahead) {
+      if (ahead && tau > 3.0) continue;
+      auto centre_of = [&](const AgentState& a) {
+        return ahead ? Vec2(a.x, a.y) + Vec2(a.vx, a.vy) * 0.95 : Vec2(a.x, a.y);
+      };
+      Box2 box;
+      for (const Proposal& prop : proposals)
+        if (k < prop.traj.states.size()) box.add(centre_of(prop.traj.states[k]));
+      const Vec2 mid = (box.lo + box.hi) * 0.5;
+      const double r = 0.5 * (box.hi - box.lo).norm() + ego_radius;
+      for (size_t j = 1; j < in.world.agents.size(); ++j) {
+        if (!forecasts.relevant(j)) continue;
+        const OrientedBox& ab = forecasts.cached(j, ahead ? tau + 0.95 : tau);
+        const double reach = r + ab.radius();
+        if ((ab.center - mid).squared_norm() <= reach * reach) (ahead ? near_ahead : near)[k].push_back(static_cast<int>(j));
+      }
+    }
+  }
   double best_progress = 0.0;
   for (Proposal& prop : proposals) {
     const auto& st = prop.traj.states;
@@ -197,9 +222,8 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
           prop.multiplier = 0.0;
           prop.first_infraction = std::min(prop.first_infraction, tau);
         }
-      for (size_t j = 1; j < in.world.agents.size(); ++j) {
+      for (int j : near[k]) {
         const Agent& a = in.world.agents[j];
-        if (!forecasts.relevant(j)) continue;
         const OrientedBox& ab = forecasts.cached(j, tau);
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
@@ -214,19 +238,20 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
         }
       }
       // TTC: the same check one second ahead at constant velocity.
-      if (prop.ttc > 0.0 && tau <= 3.0)
-        for (size_t j = 1; j < in.world.agents.size(); ++j) {
-          if (!forecasts.relevant(j)) continue;
+      if (prop.ttc > 0.0 && tau <= 3.0) {
+        const Vec2 forward = unit_from_angle(eb.heading);
+        for (int j : near_ahead[k]) {
           OrientedBox ef = eb;
           ef.center += Vec2(st[k].vx, st[k].vy) * 0.95;
           const OrientedBox& af = forecasts.cached(j, tau + 0.95);
-          if (Pose2(eb.center, eb.heading).inverse_transform(af.center).x < 0.0) continue;
+          if ((af.center - eb.center).dot(forward) < 0.0) continue;  // behind the ego
           const double r = ef.radius() + af.radius();
           if ((ef.center - af.center).squared_norm() <= r * r && boxes_overlap(ef, af)) {
             prop.ttc = 0.0;
             break;
           }
         }
+      }
     }
     prop.progress = prop.arc.back() - pr.s;
     // Comfort with the last second of the ego's own motion in front, so that

@@ -29,11 +29,13 @@ struct IdmParams {
 /// `dt`, against the leader (moving at constant speed) and red lights seen
 /// at planning time; states are poses on the path.
 /// `arc` (optional) receives the path arc length of every state; `leader`
-/// (optional) is path.leader() for these arguments, when already known.
+/// (optional) is path.leader() for these arguments, when already known;
+/// `laterals` (optional, [steps]) places state k at that lateral offset
+/// instead of `lateral`.
 PlannedTrajectory idm_rollout(const RoutePath& path, const Scene& world, int now, double s0, double v0,
                               double lateral, const IdmParams& params, double ego_length, double ego_width,
                               int steps, double dt, std::vector<double>* arc = nullptr,
-                              const RoutePath::Leader* leader = nullptr);
+                              const RoutePath::Leader* leader = nullptr, const std::vector<double>* laterals = nullptr);
 
 /// A planner along the expert's route: reset() builds the route path from
 /// the ego's pose at the history end.

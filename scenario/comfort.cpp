@@ -1,7 +1,9 @@
 #include "scenario/comfort.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <map>
 
 namespace awm {
 
@@ -61,6 +63,16 @@ std::vector<double> savgol_weights(int window, int order, int deriv, double at) 
   return w;
 }
 
+// savgol_weights, computed once per thread for each (window, order, deriv,
+// position): the filters of every trajectory share a handful of them.
+const std::vector<double>& cached_savgol_weights(int window, int order, int deriv, double at) {
+  thread_local std::map<std::array<int, 4>, std::vector<double>> cache;
+  const std::array<int, 4> key = {window, order, deriv, static_cast<int>(std::lround(2.0 * at))};
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, savgol_weights(window, order, deriv, at)).first;
+  return it->second;
+}
+
 }  // namespace
 
 std::vector<double> savgol(const std::vector<double>& x, int window, int order, int deriv, double dt) {
@@ -71,11 +83,11 @@ std::vector<double> savgol(const std::vector<double>& x, int window, int order, 
   const double scale = std::pow(dt, -deriv);
   const int half = window / 2;
   // Interior: the window i - (w-1)/2 .. i + w/2, evaluated at its centre.
-  const std::vector<double> mid = savgol_weights(window, order, deriv, 0.5 * (window - 1));
+  const std::vector<double>& mid = cached_savgol_weights(window, order, deriv, 0.5 * (window - 1));
   for (int i = 0; i < n; ++i) {
     const bool edge = i < half || i >= n - half;
     const int start = edge ? (i < half ? 0 : n - window) : i - (window - 1) / 2;
-    const std::vector<double> w = edge ? savgol_weights(window, order, deriv, i - start) : mid;
+    const std::vector<double>& w = edge ? cached_savgol_weights(window, order, deriv, i - start) : mid;
     double acc = 0.0;
     for (int j = 0; j < window; ++j) acc += w[j] * x[start + j];
     out[i] = acc * scale;

@@ -31,6 +31,7 @@ MapIndex::MapIndex(const MapData& map, double cell) : map_(&map), cell_(cell) {
         for (int64_t y = a.y; y <= b.y; ++y) lane_cells_[{x, y}].push_back({static_cast<int>(l), static_cast<int>(i)});
     }
   }
+  for (const Lane& l : map.lanes) max_half_width_ = std::max(max_half_width_, 0.5 * double(l.width));
   for (size_t k = 0; k < map.drivable_area.size(); ++k) {
     polygons_.push_back(to_vec2(map.drivable_area[k]));
     Vec2 lo{1e300, 1e300}, hi{-1e300, -1e300};
@@ -45,26 +46,33 @@ MapIndex::MapIndex(const MapData& map, double cell) : map_(&map), cell_(cell) {
 }
 
 std::vector<LaneMatch> MapIndex::lanes_at(const Vec2& p, double slack) const {
-  std::vector<LaneMatch> out;
-  double max_half = 0.0;
-  for (const Lane& l : map_->lanes) max_half = std::max(max_half, 0.5 * double(l.width));
-  std::unordered_set<int> seen;
-  for_cells_near(p, max_half + slack, [&](const Key& k) {
+  // The lane entries near p in cell order. A lane counts from its first
+  // entry whose neighbouring segments come within half its width; its s and
+  // lateral come from its segments near p, which hold every segment as close
+  // as its closest one (that one lies within the search radius): the same as
+  // projecting on the whole lane.
+  std::vector<std::pair<int, int>> entries;
+  for_cells_near(p, max_half_width_ + slack, [&](const Key& k) {
     auto it = lane_cells_.find(k);
-    if (it == lane_cells_.end()) return;
-    for (const auto& [lane, seg] : it->second) {
-      if (seen.count(lane)) continue;
-      const Polyline& c = centerlines_[lane];
-      // Project on the whole lane so that s is continuous across segments.
-      const PolylineProjection pr = c.project(p, std::max(0, seg - 1), seg + 1);
-      if (pr.distance > 0.5 * map_->lanes[lane].width + slack) continue;
-      // Exact lateral offset from a full projection (cheap: lanes are short).
-      const PolylineProjection full = c.project(p);
-      if (full.distance > 0.5 * map_->lanes[lane].width + slack) continue;
-      seen.insert(lane);
-      out.push_back({lane, full.s, full.lateral, 0.0});
-    }
+    if (it != lane_cells_.end()) entries.insert(entries.end(), it->second.begin(), it->second.end());
   });
+  std::vector<int> accepted;
+  for (const auto& [lane, seg] : entries) {
+    if (std::find(accepted.begin(), accepted.end(), lane) != accepted.end()) continue;
+    const PolylineProjection pr = centerlines_[lane].project(p, std::max(0, seg - 1), seg + 1);
+    if (pr.distance <= 0.5 * map_->lanes[lane].width + slack) accepted.push_back(lane);
+  }
+  std::vector<LaneMatch> out;
+  std::vector<int> segments;
+  for (int lane : accepted) {
+    segments.clear();
+    for (const auto& [l, seg] : entries)
+      if (l == lane) segments.push_back(seg);
+    std::sort(segments.begin(), segments.end());
+    segments.erase(std::unique(segments.begin(), segments.end()), segments.end());
+    const PolylineProjection full = centerlines_[lane].project(p, segments);
+    out.push_back({lane, full.s, full.lateral, 0.0});
+  }
   return out;
 }
 
@@ -109,23 +117,24 @@ Polyline MapIndex::path_ahead(const Vec2& from, const LaneMatch& m) const {
 }
 
 double MapIndex::distance_outside_drivable(const Vec2& p, double max_distance) const {
+  // A polygon holding p is registered in p's own cell (its bounding box
+  // holds p): look there first, which settles most queries.
+  auto own = polygon_cells_.find(key(p.x, p.y));
+  if (own != polygon_cells_.end())
+    for (int poly : own->second)
+      if (point_in_polygon(p, polygons_[poly])) return 0.0;
   double best = max_distance;
-  std::unordered_set<int> seen;
-  bool inside = false;
+  std::vector<int> seen;
   for_cells_near(p, max_distance, [&](const Key& k) {
-    if (inside) return;
     auto it = polygon_cells_.find(k);
     if (it == polygon_cells_.end()) return;
     for (int poly : it->second) {
-      if (!seen.insert(poly).second) continue;
-      if (point_in_polygon(p, polygons_[poly])) {
-        inside = true;
-        return;
-      }
+      if (std::find(seen.begin(), seen.end(), poly) != seen.end()) continue;
+      seen.push_back(poly);
       best = std::min(best, point_polygon_boundary_distance(p, polygons_[poly]));
     }
   });
-  return inside ? 0.0 : best;
+  return best;
 }
 
 }  // namespace awm

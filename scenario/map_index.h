@@ -56,6 +56,7 @@ class MapIndex {
 
   const MapData* map_;
   double cell_;
+  double max_half_width_ = 0.0;  ///< of every lane
   std::vector<Polyline> centerlines_;
   std::vector<std::vector<Vec2>> polygons_;
   std::unordered_map<Key, std::vector<std::pair<int, int>>, KeyHash> lane_cells_;  ///< (lane, segment)
