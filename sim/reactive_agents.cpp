@@ -65,18 +65,22 @@ ReactiveAgents::Vehicle ReactiveAgents::make(const Scene& scene, const MapIndex&
 void ReactiveAgents::step(int t, double dt, Scene* world_scene) {
   Scene& world = *world_scene;
   if (!vehicles_.empty()) grid_.build(world, t);
+  double widest = 0.0;
+  for (const Agent& a : world.agents) widest = std::max(widest, double(a.width));
   for (Vehicle& r : vehicles_) {
     const Agent& me = log_.agents[r.index];
     const Pose2 pose = r.path.pose_at(r.s);
     const Vec2 forward = unit_from_angle(pose.heading);
-    // Candidates: the agents of the grid cells under the box ahead (80 m
-    // along, 40 m either side), filtered exactly below.
-    const Vec2 left(-forward.y, forward.x), p0 = pose.position(), p1 = p0 + forward * kAheadRange;
-    Box2 ahead_box;
-    for (const Vec2& c : {p0 + left * kSideRange, p0 - left * kSideRange, p1 + left * kSideRange, p1 - left * kSideRange})
-      ahead_box.add(c);
+    // Only the stretch of path ahead can hold a leader; a point farther than
+    // the lateral tolerance from the stretch's bounding box is farther than
+    // that from the stretch, so it needs no projection. The candidates are
+    // the agents of the grid cells under that box grown by the widest
+    // tolerance, ahead of the vehicle (80 m along, 40 m either side).
+    const int first = r.path.segment_at(r.s), last = r.path.segment_at(r.s + 90.0);
+    const Box2 stretch = r.path.section_box(first, last);
+    const double reach = 0.5 * (me.width + widest) + 0.3;
     near_.clear();
-    grid_.query(ahead_box.lo, ahead_box.hi, &near_);
+    grid_.query(stretch.lo - Vec2(reach, reach), stretch.hi + Vec2(reach, reach), &near_);
     ahead_.clear();
     for (const int j : near_) {
       if (j == r.index) continue;
@@ -89,11 +93,6 @@ void ReactiveAgents::step(int t, double dt, Scene* world_scene) {
     // distance ahead less its lateral offset, so once a gap is known most
     // agents further on need no projection.
     std::sort(ahead_.begin(), ahead_.end());
-    // Only the stretch of path ahead can hold a leader; a point farther than
-    // the lateral tolerance from the stretch's bounding box is farther than
-    // that from the stretch, so it needs no projection.
-    const int first = r.path.segment_at(r.s), last = r.path.segment_at(r.s + 90.0);
-    const Box2 stretch = r.path.section_box(first, last);
     double gap = 1e9, v_lead = 0.0;
     for (const auto& [dx, j] : ahead_) {
       const Agent& other = world.agents[j];
