@@ -23,7 +23,14 @@ void PolicyHost::step(int t, Scene* world_scene) {
     rs.velocity.resize(n);
     rs.alive.assign(n, 0);
     rs.type.resize(n);
-    rs.last_token.assign(n, -1);
+    // The tokens the agents moved by last: what the hosted agents were given,
+    // and for the planner-driven ego the token nearest to its last 0.5 s.
+    if (last_token_.size() != n) last_token_.assign(n, -1);
+    const Agent& ego = world.agents[0];
+    const int ego_type = token_type_index(ego.type);
+    if (t > start_ && ego_type >= 0 && ego.valid[t] && ego.valid[t - kStepsPerToken])
+      last_token_[0] = vocab_.nearest(ego_type, ego.states[t - kStepsPerToken].pose(), ego.states[t].pose());
+    rs.last_token = last_token_;
     std::vector<uint8_t> control(n, 0);
     for (size_t i = 0; i < n; ++i)
       if (rs.place(i, world.agents[i], t)) control[i] = i > 0 && token_type_index(world.agents[i].type) >= 0;
@@ -32,6 +39,7 @@ void PolicyHost::step(int t, Scene* world_scene) {
     policy_.act(rs, control, seed_, &tokens, &log_probs);
     transition(vocab_, tokens, &rs, &substeps_);
     alive_ = rs.alive;
+    for (size_t i = 1; i < n; ++i) last_token_[i] = control[i] ? tokens[i] : -1;
   }
   // Revealed one step at a time, so the planner never sees ahead.
   const int j = (t - start_) % kStepsPerToken;

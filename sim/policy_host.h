@@ -32,6 +32,7 @@ class PolicyHost {
   RolloutBatch batch_;
   std::vector<AgentState> substeps_;  // [N * 5] of the current token
   std::vector<uint8_t> alive_;        // [N]
+  std::vector<int32_t> last_token_;   // [N] each agent's token of the step before (-1: none)
 };
 
 }  // namespace awm

@@ -295,3 +295,72 @@ TEST(AgentGrid, QueriesHoldEveryAgentInsideTheBoxAndOnlyNearbyOnes) {
 
 }  // namespace
 }  // namespace awm
+
+#include <torch/types.h>
+
+#include "models/learned_policy.h"
+
+namespace awm {
+namespace {
+
+// A model policy that records the token inputs it is given each step and
+// picks token (3 k + n) mod 7 for agent n at token step k.
+class RecordingModelPolicy : public ModelTokenPolicy {
+ public:
+  explicit RecordingModelPolicy(const TokenVocabulary& vocab) : ModelTokenPolicy(vocab, {}, greedy()) {}
+  static int chosen(int k, int n) { return (3 * k + n) % 7; }
+  std::vector<torch::Tensor> seen;  ///< per token step: agent_token [B, N, 1]
+
+ private:
+  static SamplingOptions greedy() {
+    SamplingOptions s;
+    s.greedy = true;
+    return s;
+  }
+  void begin(const ModelInputs&, const ModelInputs&) override {}
+  torch::Tensor step(const ModelInputs& now) override {
+    seen.push_back(now.agent_token.clone());
+    const int64_t B = now.agent_token.size(0), N = now.agent_token.size(1);
+    torch::Tensor logits = torch::zeros({B, N, 16});
+    for (int64_t n = 0; n < N; ++n) logits.index_put_({0, n, chosen(static_cast<int>(seen.size()) - 1, n)}, 1.0);
+    return logits;
+  }
+};
+
+TEST(ClosedLoop, PolicyHostFeedsALearnedPolicyTheTokensOfTheStepBefore) {
+  // The host used to rebuild the rollout state with no last token at every
+  // token step, so a learned policy saw "no token" from the second step on.
+  const std::vector<Scene> ss = scenes(2, 8);
+  const TokenVocabulary vocab = testing::fitted_vocabulary(ss, 64);
+  IdmPlanner planner;
+  for (const Scene& s : ss) {
+    RecordingModelPolicy hosted(vocab);
+    ClosedLoopOptions host;
+    host.mode = AgentMode::kPolicyHost;
+    host.world_policy = &hosted;
+    host.world_vocab = &vocab;
+    const ClosedLoopRun r = run_closed_loop(s, planner, host);
+    ASSERT_EQ(hosted.seen.size(), 30u);  // 15 s of 0.5 s tokens
+    int checked = 0;
+    for (int k = 1; k < 30; ++k) {
+      const auto seen = hosted.seen[k].accessor<int64_t, 3>();
+      // The ego: the token nearest to the motion the planner gave it.
+      const Pose2 from = r.ego[kStepsPerToken * (k - 1)].pose(), to = r.ego[kStepsPerToken * k].pose();
+      EXPECT_EQ(seen[0][0][0], vocab.nearest(0, from, to)) << k;
+      // Hosted agents alive over the step before: the token they were given.
+      for (size_t n = 1; n < s.agents.size() && n < static_cast<size_t>(seen.size(1)); ++n) {
+        const Agent& a = r.others[n - 1];
+        if (token_type_index(a.type) < 0 || !a.valid[kStepsPerToken * (k - 1)] || !a.valid[kStepsPerToken * k]) continue;
+        // Greedy over the type's vocabulary: all logits 0 past its size.
+        const int pick = RecordingModelPolicy::chosen(k - 1, static_cast<int>(n));
+        const int size = static_cast<int>(vocab.tokens[token_type_index(a.type)].size());
+        EXPECT_EQ(seen[0][n][0], pick < size ? pick : 0) << k << " " << n;
+        ++checked;
+      }
+    }
+    EXPECT_GT(checked, 50);
+  }
+}
+
+}  // namespace
+}  // namespace awm
