@@ -14,11 +14,12 @@ torch::Tensor group_advantages(const torch::Tensor& reward, const torch::Tensor&
   TORCH_CHECK(reward.dim() == 3 && reward.sizes() == mask.sizes(), "group_advantages: reward and mask must be [S, G, T]");
   const torch::Tensor m = mask.to(torch::kFloat32);
   const torch::Tensor r = reward.to(torch::kFloat32) * m;
-  const torch::Tensor count = m.sum(1, true);
-  const torch::Tensor mean = r.sum(1, true) / count.clamp_min(1.0);
+  const std::vector<int64_t> over = o.centre == AdvantageCentre::kScene ? std::vector<int64_t>{1, 2} : std::vector<int64_t>{1};
+  const torch::Tensor count = m.sum(over, true);
+  const torch::Tensor mean = r.sum(over, true) / count.clamp_min(1.0);
   torch::Tensor centred = (r - mean) * m;
   if (o.group_std) {
-    const torch::Tensor var = (centred * centred).sum(1, true) / count.clamp_min(1.0);
+    const torch::Tensor var = (centred * centred).sum(over, true) / count.clamp_min(1.0);
     centred = centred / (var.sqrt() + 1e-6);
   } else {
     centred = centred / o.scale;

@@ -11,16 +11,27 @@ namespace awm {
 /// Masked mean of x over the entries where mask is 1 (0 when there are none).
 torch::Tensor masked_mean(const torch::Tensor& x, const torch::Tensor& mask);
 
+/// Which rewards the centring mean runs over.
+enum class AdvantageCentre {
+  kScene,  ///< Plan-R1: one mean per scene over all its rollouts and their counted steps
+  kStep,   ///< one mean per (scene, step) over the rollouts counted at that step
+};
+
 struct GroupAdvantageOptions {
+  AdvantageCentre centre = AdvantageCentre::kScene;
   double scale = 0.1;      ///< divide the centred rewards by this ...
-  bool group_std = false;  ///< ... or by the group's standard deviation at the step (+ 1e-6)
+  bool group_std = false;  ///< ... or by the standard deviation over the same rewards as the mean (+ 1e-6)
 };
 
 /// reward, mask [S, G, T] (S groups of G rollouts over T steps; mask 1 on
-/// the steps that count) -> advantages [S, G, T]:
-///   rt_{s,g,t} = (r_{s,g,t} - mean_{g' valid at t} r_{s,g',t}) / scale,
-///   A_{s,g,t} = sum_{t' >= t} mask_{s,g,t'} rt_{s,g,t'}, 0 where masked.
-/// The mean and standard deviation run over the rollouts valid at that step.
+/// the steps that count) -> advantages [S, G, T], reward-to-go of the
+/// centred rewards (Plan-R1's process supervision):
+///   rt_{s,g,t} = (r_{s,g,t} - mean) / scale,
+///   A_{s,g,t} = sum_{t' >= t} mask_{s,g,t'} rt_{s,g,t'}, 0 where masked,
+/// the mean (and standard deviation) over the counted rewards of scene s
+/// (kScene), or of scene s at step t (kStep). With kScene a rollout that
+/// survives longer collects the above-average rewards of its extra steps;
+/// with kStep the survivors are only compared among themselves.
 torch::Tensor group_advantages(const torch::Tensor& reward, const torch::Tensor& mask,
                                const GroupAdvantageOptions& options = {});
 

@@ -18,7 +18,9 @@ double forward_flops(const TokenModelOptions& o, double B, double N, double T, d
   const double dense_keys = T + P + N;
   double f = polygons * kPolygonPoints * (2.0 * 2 * H + lin) + polygons * (2.0 * H + lin);  // map encoder
   f += steps * (2.0 * 3 * H + lin);                                                        // motion MLP
-  f += steps * pairs * (2.0 * 5 * H + lin);  // shared pair embeddings (5 -> H -> H), once per pass
+  // Shared pair embeddings (6 -> H -> H for the temporal pairs with their
+  // time offset, 5 -> H -> H for the others), once per pass.
+  f += steps * (W * (2.0 * kTemporalFeatures * H + lin) + (pairs - W) * (2.0 * kPoseFeatures * H + lin));
   f += o.blocks * (steps * 3 * 4 * lin                 // q, out, U_k^T q and U_v of the three attentions
                    + steps * 2 * 2 * lin                // k, v of the agent steps (temporal, agents)
                    + polygons * 2 * lin                 // k, v of the polygons

@@ -39,6 +39,12 @@ void nearest(const torch::Tensor& query_pose, const torch::Tensor& query_valid, 
 
 }  // namespace
 
+torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& steps_back) {
+  std::vector<int64_t> shape = rel.sizes().vec();
+  shape.back() = 1;
+  return torch::cat({rel, (steps_back.to(rel.dtype()) * -kTimeOffsetScale).unsqueeze(-1).expand(shape)}, -1);
+}
+
 torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j) {
   const torch::Tensor dx = pose_j.select(-1, 0) - pose_i.select(-1, 0);
   const torch::Tensor dy = pose_j.select(-1, 1) - pose_i.select(-1, 1);
@@ -173,7 +179,7 @@ Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOption
   const torch::Tensor key_pose = pose.gather(1, nb.temporal_index.reshape({B * N, T * W, 1}).expand({B * N, T * W, 3}))
                                      .reshape({B * N, T, W, 3});
   const torch::Tensor key_valid = valid.gather(1, nb.temporal_index.reshape({B * N, T * W})).reshape({B * N, T, W});
-  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), key_pose);
+  nb.temporal_rel = with_time_offset(relative_pose_features(pose.unsqueeze(2), key_pose), torch::arange(W, torch::kInt64));
   nb.temporal_mask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2);
   nearest(in.agent_pose.reshape({B, N * T, 3}), in.agent_valid.reshape({B, N * T}), in.map_pose, in.map_valid,
           o.map_neighbours, o.map_radius, false, &nb.map_index, &nb.map_rel, &nb.map_mask);
@@ -187,14 +193,14 @@ Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOption
 InteractionBackboneImpl::InteractionBackboneImpl(const TokenModelOptions& o) {
   blocks_ = register_module("blocks", torch::nn::ModuleList());
   for (int i = 0; i < o.blocks; ++i) blocks_->push_back(InteractionBlock(o));
-  auto embedding = [&] {
-    torch::nn::Sequential e = mlp(5, o.hidden, o.hidden);
+  auto embedding = [&](int features) {
+    torch::nn::Sequential e = mlp(features, o.hidden, o.hidden);
     e->push_back(torch::nn::ReLU());
     return e;
   };
-  rel_temporal_ = register_module("rel_temporal", embedding());
-  rel_map_ = register_module("rel_map", embedding());
-  rel_agents_ = register_module("rel_agents", embedding());
+  rel_temporal_ = register_module("rel_temporal", embedding(kTemporalFeatures));
+  rel_map_ = register_module("rel_map", embedding(kPoseFeatures));
+  rel_agents_ = register_module("rel_agents", embedding(kPoseFeatures));
 }
 
 PairEmbeddings InteractionBackboneImpl::embed_pairs(const Neighbourhoods& nb) {
@@ -288,7 +294,9 @@ torch::Tensor TokenModelImpl::step(const ModelInputs& in, StepCache* c) {
   c->valid = torch::cat({c->valid.narrow(1, 1, W - 1), valid}, 1);
   Neighbourhoods nb;
   nb.temporal_index = torch::arange(W, torch::kInt64).view({1, 1, W}).expand({B * N, 1, W});
-  nb.temporal_rel = relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1));  // [BN, 1, W, 5]
+  // Cache slot w holds the step W - 1 - w steps back.
+  nb.temporal_rel = with_time_offset(relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1)),  // [BN, 1, W, 6]
+                                     torch::arange(W - 1, -1, -1, torch::kInt64));
   nb.temporal_mask = (c->valid & valid).unsqueeze(1);
   const torch::Tensor now = in.agent_pose.reshape({B, N, 3});
   const torch::Tensor alive = in.agent_valid.reshape({B, N});

@@ -61,6 +61,15 @@ constexpr int kNumRoles = 3;
 /// cos dtheta, sin dtheta, distance), lengths in units of 10 m, from poses
 /// [..., 3] (broadcast).
 torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j);
+constexpr int kPoseFeatures = 5;
+
+/// Temporal pairs also carry their interval (QCNet, Plan-R1): `rel` [..., 5]
+/// with -kTimeOffsetScale * steps_back appended ([..., 6]); steps_back [W]
+/// counts token steps (0.5 s) from the query back to each key. Without it
+/// the past steps of a standing agent look alike.
+torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& steps_back);
+constexpr double kTimeOffsetScale = 0.125;  ///< per token step: the interval in s / 4
+constexpr int kTemporalFeatures = kPoseFeatures + 1;
 
 /// Multi-head attention of Q queries over K keys per group, where query i
 /// attends to the keys index[g, i, :] and each pair carries its relative
@@ -108,7 +117,7 @@ TORCH_MODULE(MapEncoder);
 /// The relative poses `*_rel` [..., 5] come from relative_pose_features.
 struct Neighbourhoods {
   torch::Tensor temporal_index; ///< [B*N, T, W] int64: steps t, t - 1, ..., t - W + 1 (clamped)
-  torch::Tensor temporal_rel;   ///< [B*N, T, W, 5]
+  torch::Tensor temporal_rel;   ///< [B*N, T, W, 6]: relative pose and time offset
   torch::Tensor temporal_mask;  ///< [B*N, T, W] inside the window and valid
   torch::Tensor map_index;      ///< [B, N*T, Km] int64 polygon indices
   torch::Tensor map_rel;        ///< [B, N*T, Km, 5]

@@ -166,14 +166,21 @@ TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
   terms.at_fault[1] = 1.f;
   std::vector<float> reward, mask;
   planr1_reward(terms, &reward, &mask);
-  const torch::Tensor a = group_advantages(torch::tensor(reward).reshape({1, 2, 4}), torch::tensor(mask).reshape({1, 2, 4}));
+  const torch::Tensor r = torch::tensor(reward).reshape({1, 2, 4}), m = torch::tensor(mask).reshape({1, 2, 4});
+  const torch::Tensor a = group_advantages(r, m);
   EXPECT_EQ(a[0][0][2].item<float>(), 0.f);
   EXPECT_EQ(a[0][0][3].item<float>(), 0.f);
   // The collision step itself earns 0 against the other's 1: negative.
   EXPECT_LT(a[0][0][1].item<float>(), 0.f);
   EXPECT_GT(a[0][1][1].item<float>(), 0.f);
-  // Steps 2, 3: only the second rollout counts, so it is its own mean.
-  EXPECT_EQ(a[0][1][2].item<float>(), 0.f);
+  // Plan-R1's per-scene mean: surviving steps 2 and 3 earn more than the
+  // mean, which the collision step pulled down.
+  EXPECT_GT(a[0][1][2].item<float>(), 0.f);
+  EXPECT_GT(a[0][1][3].item<float>(), 0.f);
+  // Per step, only the second rollout counts there: it is its own mean.
+  GroupAdvantageOptions per_step;
+  per_step.centre = AdvantageCentre::kStep;
+  EXPECT_EQ(group_advantages(r, m, per_step)[0][1][2].item<float>(), 0.f);
 }
 
 TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {

@@ -12,7 +12,39 @@
 namespace awm {
 namespace {
 
-// Naive reference of group_advantages.
+// Naive reference of group_advantages, per step (kStep) ...
+std::vector<double> naive_advantages(const torch::Tensor& r, const torch::Tensor& m, double scale, bool group_std);
+
+// ... and Plan-R1's per scene (compute_ae_process_supervision): one mean
+// over every counted reward of the scene, then reward-to-go.
+std::vector<double> naive_scene_advantages(const torch::Tensor& r, const torch::Tensor& m, double scale, bool group_std) {
+  const int S = r.size(0), G = r.size(1), T = r.size(2);
+  auto R = r.accessor<float, 3>();
+  auto M = m.accessor<float, 3>();
+  std::vector<double> out(S * G * T, 0.0);
+  for (int s = 0; s < S; ++s) {
+    double sum = 0.0, n = 0.0;
+    for (int g = 0; g < G; ++g)
+      for (int t = 0; t < T; ++t)
+        if (M[s][g][t] > 0) sum += R[s][g][t], n += 1;
+    const double mean = n > 0 ? sum / n : 0.0;
+    double var = 0.0;
+    for (int g = 0; g < G; ++g)
+      for (int t = 0; t < T; ++t)
+        if (M[s][g][t] > 0) var += (R[s][g][t] - mean) * (R[s][g][t] - mean);
+    const double div = group_std ? std::sqrt(n > 0 ? var / n : 0.0) + 1e-6 : scale;
+    for (int g = 0; g < G; ++g) {
+      double to_go = 0.0;
+      for (int t = T - 1; t >= 0; --t) {
+        if (M[s][g][t] == 0) continue;
+        to_go += (R[s][g][t] - mean) / div;
+        out[(s * G + g) * T + t] = to_go;
+      }
+    }
+  }
+  return out;
+}
+
 std::vector<double> naive_advantages(const torch::Tensor& r, const torch::Tensor& m, double scale, bool group_std) {
   const int S = r.size(0), G = r.size(1), T = r.size(2);
   auto R = r.accessor<float, 3>();
@@ -43,15 +75,24 @@ std::vector<double> naive_advantages(const torch::Tensor& r, const torch::Tensor
 }
 
 TEST(GroupAdvantages, SmallCaseByHand) {
-  // One group of two over two steps: step 0 rewards 1 and 0 (mean 0.5),
-  // step 1 both 0. Divided by 0.1: +-5 at step 0, reward-to-go the same.
+  // One group of two over two steps: step 0 rewards 1 and 0, step 1 both 0.
   const torch::Tensor r = torch::tensor({1.f, 0.f, 0.f, 0.f}).reshape({1, 2, 2});
   const torch::Tensor m = torch::ones({1, 2, 2});
+  // Plan-R1 (per scene): mean 0.25; centred / 0.1 is 7.5, -2.5 | -2.5, -2.5,
+  // reward-to-go 5, -2.5 | -5, -2.5.
   const torch::Tensor a = group_advantages(r, m);
   EXPECT_NEAR(a[0][0][0].item<float>(), 5.f, 1e-5);
-  EXPECT_NEAR(a[0][0][1].item<float>(), 0.f, 1e-6);
+  EXPECT_NEAR(a[0][0][1].item<float>(), -2.5f, 1e-5);
   EXPECT_NEAR(a[0][1][0].item<float>(), -5.f, 1e-5);
-  EXPECT_NEAR(a[0][1][1].item<float>(), 0.f, 1e-6);
+  EXPECT_NEAR(a[0][1][1].item<float>(), -2.5f, 1e-5);
+  // Per step: means 0.5 and 0, so +-5 at step 0 and 0 at step 1.
+  GroupAdvantageOptions per_step;
+  per_step.centre = AdvantageCentre::kStep;
+  const torch::Tensor b = group_advantages(r, m, per_step);
+  EXPECT_NEAR(b[0][0][0].item<float>(), 5.f, 1e-5);
+  EXPECT_NEAR(b[0][0][1].item<float>(), 0.f, 1e-6);
+  EXPECT_NEAR(b[0][1][0].item<float>(), -5.f, 1e-5);
+  EXPECT_NEAR(b[0][1][1].item<float>(), 0.f, 1e-6);
 }
 
 TEST(GroupAdvantages, MatchTheNaiveLoopWithMasksInBothScalings) {
@@ -64,15 +105,20 @@ TEST(GroupAdvantages, MatchTheNaiveLoopWithMasksInBothScalings) {
   m[1][0].narrow(0, 4, T - 4).zero_();
   m[2][3].narrow(0, 1, T - 1).zero_();
   m[2][2].zero_();
-  for (bool group_std : {false, true}) {
-    GroupAdvantageOptions o;
-    o.scale = 0.1;
-    o.group_std = group_std;
-    const torch::Tensor a = group_advantages(r, m, o).contiguous();
-    const std::vector<double> want = naive_advantages(r, m, o.scale, group_std);
-    const float* got = a.data_ptr<float>();
-    for (int i = 0; i < S * G * T; ++i) EXPECT_NEAR(got[i], want[i], 1e-4 * (1 + std::abs(want[i]))) << i << " std " << group_std;
-  }
+  for (AdvantageCentre centre : {AdvantageCentre::kScene, AdvantageCentre::kStep})
+    for (bool group_std : {false, true}) {
+      GroupAdvantageOptions o;
+      o.centre = centre;
+      o.scale = 0.1;
+      o.group_std = group_std;
+      const torch::Tensor a = group_advantages(r, m, o).contiguous();
+      const std::vector<double> want = centre == AdvantageCentre::kScene ? naive_scene_advantages(r, m, o.scale, group_std)
+                                                                         : naive_advantages(r, m, o.scale, group_std);
+      const float* got = a.data_ptr<float>();
+      for (int i = 0; i < S * G * T; ++i)
+        EXPECT_NEAR(got[i], want[i], 1e-4 * (1 + std::abs(want[i]))) << i << " std " << group_std << " scene "
+                                                                       << (centre == AdvantageCentre::kScene);
+    }
   // Masked steps (after the first collision) carry no advantage.
   EXPECT_EQ(group_advantages(r, m).masked_select(m == 0).abs().sum().item<float>(), 0.f);
 }

@@ -246,3 +246,26 @@ TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(TokenModel, TemporalPairsOfAStandingAgentDifferByTheirInterval) {
+  // One agent standing at the same pose for 5 steps: its relative poses are
+  // all alike, the sixth feature is -0.125 per token step back.
+  ModelInputs in = clone(fixture().batch.inputs);
+  in.agent_pose.narrow(2, 0, 5).copy_(torch::tensor({3.f, -2.f, 0.4f}).view({1, 1, 1, 3}).expand({2, in.agent_pose.size(1), 5, 3}));
+  in.agent_valid.fill_(true);
+  const TokenModelOptions o = tiny_options();
+  const Neighbourhoods nb = find_neighbourhoods(in, o);
+  ASSERT_EQ(nb.temporal_rel.size(-1), kTemporalFeatures);
+  const torch::Tensor at4 = nb.temporal_rel[0][4];  // agent 0 at step 4, its window back to step 4 - W + 1
+  for (int w = 0; w <= 4; ++w) {
+    EXPECT_NEAR(at4[w][5].item<float>(), -0.125f * w, 1e-7) << w;
+    EXPECT_TRUE(torch::allclose(at4[w].narrow(0, 0, kPoseFeatures), at4[0].narrow(0, 0, kPoseFeatures))) << w;
+  }
+  EXPECT_FALSE(torch::allclose(at4[1], at4[2]));
+}
+
+}  // namespace
+}  // namespace awm

@@ -6,6 +6,7 @@ awm_add_library(awm_train
     benchmarks.cpp
     finetune.cpp
     grpo_trainer.cpp
+    optimizer.cpp
     pretrain.cpp
   DEPS
     awm_adversary

@@ -1,5 +1,7 @@
 #include "train/finetune.h"
 
+#include <cmath>
+
 #include <filesystem>
 #include <fstream>
 
@@ -8,6 +10,7 @@
 #include "planner/token_planner.h"
 #include "sim/evaluation.h"
 #include "train/grpo_trainer.h"
+#include "train/optimizer.h"
 #include "train/pretrain.h"
 #include "core/progress.h"
 #include "core/random.h"
@@ -52,6 +55,10 @@ void validate(const FinetuneConfig& c) {
     fail("horizon_tokens must be in [1, 16], got " + std::to_string(c.horizon_tokens));
   if (c.temperature <= 0.0 || c.advantage_scale <= 0.0 || c.clip <= 0.0)
     fail("temperature, finetune.advantage_scale and finetune.clip must be > 0");
+  if (c.warmup_fraction < 0.0 || c.warmup_fraction > 1.0)
+    fail("warmup_fraction must be in [0, 1], got " + std::to_string(c.warmup_fraction));
+  if (c.min_lr_ratio < 0.0 || c.min_lr_ratio > 1.0) fail("min_lr_ratio must be in [0, 1], got " + std::to_string(c.min_lr_ratio));
+  if (c.weight_decay < 0.0) fail("weight_decay must be >= 0, got " + std::to_string(c.weight_decay));
 }
 
 FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
@@ -138,12 +145,17 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
     std::vector<const Scene*> ptrs;
     for (const Scene& s : scenes) ptrs.push_back(&s);
+    const double lr = c.lr_schedule == "cosine"
+                          ? warmup_cosine_lr(c.lr, it, static_cast<int>(std::lround(c.warmup_fraction * c.iterations)),
+                                             c.iterations, c.min_lr_ratio)
+                          : c.lr;
+    set_learning_rate(trainer.optimizer(), lr);
     const GrpoStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)));
     const int done = it + 1;
     GrpoStats sum = st;
     sum.add_work(result.totals);
     result.totals = sum;
-    run.log_metrics("train", {{"iteration", done}, {"reward", st.reward}, {"comfort", st.comfort}, {"ttc", st.ttc},
+    run.log_metrics("train", {{"iteration", done}, {"lr", lr}, {"reward", st.reward}, {"comfort", st.comfort}, {"ttc", st.ttc},
                               {"speed_limit", st.speed_limit}, {"progress", st.progress},
                               {"collision_rate", st.collision_rate}, {"offroad_rate", st.offroad_rate},
                               {"counted_steps", st.counted_steps}, {"loss", st.loss}, {"surrogate", st.surrogate},

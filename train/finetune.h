@@ -34,10 +34,14 @@ struct FinetuneConfig {
   int epochs = 2;            ///< updates over the same rollouts
   double clip = 0.2;         ///< PPO ratio clip epsilon
   double kl_beta = 0.1;
+  std::string advantage_centre = "scene";  ///< "scene": Plan-R1's one mean per scene; "step": per (scene, step)
   std::string advantage = "constant";  ///< "constant": divide by advantage_scale; "group_std": by the group std
   double advantage_scale = 0.1;
   double lr = 4e-6;
-  double weight_decay = 0.0;
+  double weight_decay = 1e-4;     ///< Plan-R1's, on linear weights only (train/optimizer.h)
+  std::string lr_schedule = "cosine";
+  double warmup_fraction = 0.125;  ///< Plan-R1: 4 warm-up epochs of 32
+  double min_lr_ratio = 0.0;
   double clip_norm = 1.0;
   int val_every = 50;
   int val_scenes = 28;       ///< val14 scenes of the closed-loop validation, spread over the split
@@ -62,10 +66,15 @@ struct FinetuneConfig {
     v("epochs", epochs, "optimiser steps over the same rollouts");
     v("clip", clip, "PPO ratio clip epsilon");
     v("kl_beta", kl_beta, "weight of the KL to the frozen reference planner");
+    v.choice("advantage_centre", advantage_centre, {"scene", "step"},
+             "mean the rewards are centred on: scene = Plan-R1's, over all samples and counted steps of the scene; step = per step over the rollouts still counted");
     v.choice("advantage", advantage, {"constant", "group_std"}, "scale of the centred rewards: advantage_scale or the group std");
     v("advantage_scale", advantage_scale, "constant scale: centred rewards are divided by it");
-    v("lr", lr, "learning rate (AdamW); Plan-R1 uses 4e-6 at paper scale");
-    v("weight_decay", weight_decay, "AdamW weight decay");
+    v("lr", lr, "peak learning rate (AdamW); Plan-R1 uses 4e-6 at paper scale");
+    v("weight_decay", weight_decay, "AdamW weight decay on the linear layers' weights (biases, norms and embeddings get none), Plan-R1's 1e-4");
+    v.choice("lr_schedule", lr_schedule, {"cosine", "constant"}, "cosine: linear warm-up then cosine decay over the iterations (Plan-R1); constant: lr throughout");
+    v("warmup_fraction", warmup_fraction, "share of the iterations spent warming up (cosine schedule)");
+    v("min_lr_ratio", min_lr_ratio, "final learning rate / peak (cosine schedule)");
     v("clip_norm", clip_norm, "gradient norm clip");
     v("val_every", val_every, "iterations between closed-loop validations on val14 (also before the first and at the end)");
     v("val_scenes", val_scenes, "val14 scenes of the validation, spread evenly over the split");

@@ -8,6 +8,7 @@
 #include "models/model_inputs.h"
 #include "models/token_log_probs.h"
 #include "rollout/utility.h"
+#include "train/optimizer.h"
 
 namespace awm {
 
@@ -24,8 +25,7 @@ GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel wo
   world_->eval();
   for (auto& p : reference_->parameters()) p.requires_grad_(false);
   for (auto& p : world_->parameters()) p.requires_grad_(false);
-  optimizer_ = std::make_unique<torch::optim::AdamW>(
-      planner_->parameters(), torch::optim::AdamWOptions(config.lr).weight_decay(config.weight_decay));
+  optimizer_ = make_adamw(*planner_, config.lr, config.weight_decay);
 }
 
 GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t seed) {
@@ -88,6 +88,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   GroupAdvantageOptions ao;
   ao.scale = c.advantage_scale;
   ao.group_std = c.advantage == "group_std";
+  ao.centre = c.advantage_centre == "step" ? AdvantageCentre::kStep : AdvantageCentre::kScene;
   const torch::Tensor advantage =
       group_advantages(torch::tensor(reward).reshape({S, G, T}), mask_t.reshape({S, G, T}), ao).reshape({batch.B, T});
   st.reward_s = watch.seconds();

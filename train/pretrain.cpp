@@ -16,19 +16,11 @@
 #include "core/random.h"
 #include "core/run_directory.h"
 #include "core/stopwatch.h"
+#include "train/optimizer.h"
 
 namespace awm {
 
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-
-// Warm-up then cosine decay to min_lr_ratio * lr.
-double learning_rate(const PretrainConfig& c, int step) {
-  if (step < c.warmup_steps) return c.lr * (step + 1) / c.warmup_steps;
-  const double p = std::min(1.0, double(step - c.warmup_steps) / std::max(1, c.steps - c.warmup_steps));
-  return c.lr * (c.min_lr_ratio + (1.0 - c.min_lr_ratio) * 0.5 * (1.0 + std::cos(kPi * p)));
-}
 
 // Steps the loss is taken on: valid targets, and only the ego for the planner.
 torch::Tensor scored(const TokenBatch& b, bool planner) {
@@ -111,7 +103,8 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   for (const auto& t : vocab.tokens) vocab_size = std::max<int>(vocab_size, static_cast<int>(t.size()));
   torch::manual_seed(c.seed);
   TokenModel model(token_model_options(m, vocab_size));
-  torch::optim::AdamW optimizer(model->parameters(), torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+  const std::unique_ptr<torch::optim::AdamW> adamw = make_adamw(*model, c.lr, c.weight_decay);
+  torch::optim::AdamW& optimizer = *adamw;
   const std::string checkpoint = run.file("checkpoint.pt");
   int step = 0;
   if (resume) {
@@ -150,8 +143,8 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     const TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, io);
     const torch::Tensor mask = scored(batch, planner);
     if (mask.sum().item<int64_t>() == 0) continue;
-    const double lr = learning_rate(c, step);
-    for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    const double lr = warmup_cosine_lr(c.lr, step, c.warmup_steps, c.steps, c.min_lr_ratio);
+    set_learning_rate(optimizer, lr);
     const torch::Tensor loss = next_token_loss(model->forward(batch.inputs), batch, mask, c.label_smoothing);
     optimizer.zero_grad();
     loss.backward();

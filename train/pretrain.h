@@ -25,7 +25,7 @@ struct PretrainConfig {
   int steps = 2000;
   int batch_scenes = 8;
   double lr = 1e-3;
-  double weight_decay = 0.01;
+  double weight_decay = 1e-4;  ///< Plan-R1's, on linear weights only (train/optimizer.h)
   int warmup_steps = 100;
   double min_lr_ratio = 0.05;
   double clip_norm = 1.0;
@@ -44,7 +44,7 @@ struct PretrainConfig {
     v("steps", steps, "optimiser steps");
     v("batch_scenes", batch_scenes, "scenes per batch");
     v("lr", lr, "peak learning rate (AdamW)");
-    v("weight_decay", weight_decay, "AdamW weight decay");
+    v("weight_decay", weight_decay, "AdamW weight decay on the linear layers' weights (biases, norms and embeddings get none), Plan-R1's 1e-4");
     v("warmup_steps", warmup_steps, "linear warm-up steps before the cosine decay");
     v("min_lr_ratio", min_lr_ratio, "final learning rate / peak");
     v("clip_norm", clip_norm, "gradient norm clip");
