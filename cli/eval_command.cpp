@@ -77,10 +77,17 @@ int run_eval(const AwmConfig& cfg) {
 
   const SplitSummary s = summarize_split(results);
   Log::info("");
-  Log::info("{:<55} {:>5} {:>7}", "scenario type", "n", "score");
+  // Per type, every sub-metric: where each type loses its points.
+  Log::info("{:<55} {:>4} {:>7} | {:>6} {:>6} {:>6} {:>6} | {:>6} {:>6} {:>6} {:>6}", "scenario type", "n", "score",
+            "no_col", "drive", "dir", "making", "prog", "ttc", "speed", "comf");
   for (int t = 0; t < kNumScenarioTypes; ++t)
-    if (s.type_count[t] > 0)
-      Log::info("{:<55} {:>5} {:>7.2f}", scenario_type_name(static_cast<ScenarioType>(t)), s.type_count[t], s.type_score[t]);
+    if (s.type_count[t] > 0) {
+      const MetricMeans& m = s.type_metrics[t];
+      Log::info("{:<55} {:>4} {:>7.2f} | {:>6.1f} {:>6.1f} {:>6.1f} {:>6.1f} | {:>6.1f} {:>6.1f} {:>6.1f} {:>6.1f}",
+                scenario_type_name(static_cast<ScenarioType>(t)), s.type_count[t], m.score, m.no_at_fault_collisions,
+                m.drivable_area_compliance, m.driving_direction_compliance, m.making_progress, m.progress, m.ttc,
+                m.speed_limit, m.comfort);
+    }
   Log::info("");
   Log::info("{:<12} {:>7} | {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8}", "planner", "score", "no_col",
             "drivable", "dir", "making", "progress", "ttc", "speed", "comfort");

@@ -265,6 +265,8 @@ SplitSummary summarize_split(const std::vector<ScenarioResult>& results) {
     if (a.n == 0) continue;
     ++types;
     s.type_score[t] = 100.0 * a.score / a.n;
+    const double k = 100.0 / a.n;
+    s.type_metrics[t] = {k * a.score, k * a.col, k * a.drv, k * a.dir, k * a.mk, k * a.prog, k * a.ttc, k * a.spd, k * a.cmf};
     s.type_mean_score += s.type_score[t];
     all.score += a.score, all.col += a.col, all.drv += a.drv, all.dir += a.dir, all.mk += a.mk;
     all.prog += a.prog, all.ttc += a.ttc, all.spd += a.spd, all.cmf += a.cmf, all.n += a.n;

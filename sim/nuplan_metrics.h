@@ -101,6 +101,13 @@ struct ScenarioResult {
 /// aggregator: each type's mean weighted by its count, i.e. the mean over
 /// scenarios, of the score and of every sub-metric. `type_mean_score` is the
 /// mean over types instead (every type counts once), printed beside it.
+/// Means x100 of the score and every sub-metric over some scenarios.
+struct MetricMeans {
+  double score = 0.0;
+  double no_at_fault_collisions = 0.0, drivable_area_compliance = 0.0, driving_direction_compliance = 0.0,
+         making_progress = 0.0, progress = 0.0, ttc = 0.0, speed_limit = 0.0, comfort = 0.0;
+};
+
 struct SplitSummary {
   double score = 0.0;
   double no_at_fault_collisions = 0.0, drivable_area_compliance = 0.0, driving_direction_compliance = 0.0,
@@ -108,6 +115,7 @@ struct SplitSummary {
   double type_mean_score = 0.0;
   int scenarios = 0;
   std::array<double, kNumScenarioTypes> type_score = {};
+  std::array<MetricMeans, kNumScenarioTypes> type_metrics = {};  ///< per type: where its points go
   std::array<int, kNumScenarioTypes> type_count = {};
 };
 SplitSummary summarize_split(const std::vector<ScenarioResult>& results);

@@ -361,6 +361,10 @@ TEST(NuplanMetrics, SplitScoreIsTheMeanOverScenariosAsNuplanWeightsTypes) {
   EXPECT_DOUBLE_EQ(s.ttc, 100.0 * 2.0 / 3.0);
   EXPECT_DOUBLE_EQ(s.type_mean_score, 100.0 * (0.5 + 1.0) / 2.0);
   EXPECT_DOUBLE_EQ(s.type_score[static_cast<int>(ScenarioType::kChangingLane)], 50.0);
+  // Per type, every sub-metric: changing_lane's TTC is 1 and 0.
+  EXPECT_DOUBLE_EQ(s.type_metrics[static_cast<int>(ScenarioType::kChangingLane)].ttc, 50.0);
+  EXPECT_DOUBLE_EQ(s.type_metrics[static_cast<int>(ScenarioType::kJaywalker)].ttc, 100.0);
+  EXPECT_DOUBLE_EQ(s.type_metrics[static_cast<int>(ScenarioType::kChangingLane)].score, 50.0);
   EXPECT_EQ(s.scenarios, 3);
 }
 
