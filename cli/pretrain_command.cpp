@@ -29,13 +29,18 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
       Log::info("{:<28} {:>10.3f} {:>10.3f}", names[t], r.validation.top1[t], r.validation.top5[t]);
   Log::info("val loss {:.3f}, {} steps in {:.1f}s", r.validation.loss, r.steps_done, r.seconds);
   if (r.open_loop.vehicles > 0) {
+    // Rates per generated vehicle; collisions split by the first agent hit,
+    // off-road by where the vehicle first left the drivable area.
     Log::info("");
-    Log::info("{:<36} {:>9} {:>9} {:>11} {:>9}", "open loop, 8 s (val14 vehicles)", "minADE", "minFDE", "collision",
-              "off-road");
-    Log::info("{:<36} {:>9.2f} {:>9.2f} {:>11.3f} {:>9.3f}", "world model, 6 samples", r.open_loop.min_ade,
-              r.open_loop.min_fde, r.open_loop.collision_rate, r.open_loop.offroad_rate);
-    Log::info("{:<36} {:>9.2f} {:>9.2f} {:>11.3f} {:>9.3f}", "constant velocity", r.constant_velocity.min_ade,
-              r.constant_velocity.min_fde, r.constant_velocity.collision_rate, r.constant_velocity.offroad_rate);
+    Log::info("{:<28} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}", "open loop, 8 s (val14)",
+              "minADE", "minFDE", "collide", "vehicle", "ped", "cyclist", "object", "offroad", "edge", "junct", "away");
+    const std::pair<const char*, const OpenLoopFigures*> rows[] = {
+        {"world model, 6 samples", &r.open_loop}, {"constant velocity", &r.constant_velocity}, {"log", &r.logged}};
+    for (const auto& [name, f] : rows)
+      Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
+                name, f->min_ade, f->min_fde, f->collision_rate, f->collision_with[0], f->collision_with[1],
+                f->collision_with[2], f->collision_with[3], f->offroad_rate, f->offroad_at[1], f->offroad_at[2],
+                f->offroad_at[3]);
     Log::info("({} vehicles moving at the history end)", r.open_loop.vehicles);
   }
   Log::info("checkpoint: {}", r.checkpoint);

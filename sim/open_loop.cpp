@@ -2,17 +2,102 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "scenario/map_index.h"
 
 namespace awm {
 
+namespace {
+
+constexpr int kTokens = 16, kSteps = kTokens * kStepsPerToken;
+
+// What one 8 s trajectory of vehicle i does: its first contact's partner
+// type (-1: none) and where it first leaves the drivable area.
+struct TrajectoryEvents {
+  int hit_type = -1;
+  OffroadPlace off = OffroadPlace::kNone;
+};
+
+// `state(j, k)` is agent j at step k after the history end, `present(j, k)`
+// whether it is there.
+TrajectoryEvents trajectory_events(const Scene& scene, const MapIndex& map, int i,
+                                   const std::function<AgentState(int, int)>& state,
+                                   const std::function<bool(int, int)>& present) {
+  TrajectoryEvents e;
+  const Agent& a = scene.agents[i];
+  for (int k = 1; k <= kSteps; ++k) {
+    const AgentState s = state(i, k);
+    const OrientedBox box{{s.x, s.y}, s.heading, a.length, a.width};
+    if (e.off == OffroadPlace::kNone) {
+      Vec2 c[4];
+      box.corners(c);
+      bool out = false;
+      for (const Vec2& p : c) out = out || map.distance_outside_drivable(p) > 0.3;
+      if (out) {
+        const std::vector<LaneMatch> lanes = map.lanes_at(box.center, 2.0);
+        const bool junction = std::any_of(lanes.begin(), lanes.end(),
+                                          [&](const LaneMatch& m) { return scene.map.lanes[m.lane].is_connector; });
+        e.off = lanes.empty() ? OffroadPlace::kAwayFromLanes : junction ? OffroadPlace::kJunction : OffroadPlace::kRoadEdge;
+      }
+    }
+    for (int j = 0; j < static_cast<int>(scene.agents.size()) && e.hit_type < 0; ++j) {
+      if (j == i || !present(j, k)) continue;
+      const AgentState o = state(j, k);
+      const Agent& other = scene.agents[j];
+      const OrientedBox ob{{o.x, o.y}, o.heading, other.length, other.width};
+      const double rr = box.radius() + ob.radius();
+      if ((box.center - ob.center).squared_norm() <= rr * rr && boxes_overlap(box, ob)) e.hit_type = static_cast<int>(other.type);
+    }
+  }
+  return e;
+}
+
+bool scored_vehicle(const Scene& scene, const Agent& a) {
+  const int h = scene.history_steps;
+  return a.type == AgentType::kVehicle && h + kSteps < scene.num_steps && a.valid[h] && a.valid[h + kSteps] &&
+         a.states[h].speed() >= 1.0;
+}
+
+void add_events(const TrajectoryEvents& e, double weight, OpenLoopFigures* f) {
+  if (e.hit_type >= 0) {
+    f->collision_rate += weight;
+    f->collision_with[e.hit_type] += weight;
+  }
+  if (e.off != OffroadPlace::kNone) {
+    f->offroad_rate += weight;
+    f->offroad_at[static_cast<int>(e.off)] += weight;
+  }
+}
+
+void normalise(double ade, double fde, OpenLoopFigures* f) {
+  if (f->vehicles == 0) return;
+  const double n = f->vehicles;
+  f->min_ade = ade / n;
+  f->min_fde = fde / n;
+  f->collision_rate /= n;
+  f->offroad_rate /= n;
+  for (double& r : f->collision_with) r /= n;
+  for (double& r : f->offroad_at) r /= n;
+}
+
+}  // namespace
+
+const char* offroad_place_name(OffroadPlace p) {
+  switch (p) {
+    case OffroadPlace::kNone: return "none";
+    case OffroadPlace::kRoadEdge: return "road_edge";
+    case OffroadPlace::kJunction: return "junction";
+    case OffroadPlace::kAwayFromLanes: return "away_from_lanes";
+  }
+  return "invalid";
+}
+
 OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& vocab,
                                    const std::vector<const Scene*>& scenes, int samples, uint64_t seed) {
-  constexpr int kTokens = 16, kSteps = kTokens * kStepsPerToken;
   OpenLoopFigures f;
   f.samples = samples;
-  double ade = 0.0, fde = 0.0, collisions = 0.0, offroad = 0.0;
+  double ade = 0.0, fde = 0.0;
   for (const Scene* scene : scenes) {
     const RolloutBatch batch = RolloutBatch::make({scene}, samples);
     const RolloutRecord r = rollout(batch, vocab, policy, policy, kTokens, seed);
@@ -20,50 +105,50 @@ OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& v
     const int h = scene->history_steps;
     for (int i = 0; i < static_cast<int>(scene->agents.size()); ++i) {
       const Agent& a = scene->agents[i];
-      if (a.type != AgentType::kVehicle || h + kSteps >= scene->num_steps || !a.valid[h] || !a.valid[h + kSteps] ||
-          a.states[h].speed() < 1.0)
-        continue;
+      if (i >= r.N || !scored_vehicle(*scene, a)) continue;
       double best_ade = 1e18, best_fde = 1e18;
       for (int b = 0; b < r.B; ++b) {
         double sum = 0.0;
         int n = 0;
-        bool hit = false, off = false;
         for (int k = 1; k <= kSteps; ++k) {
           const AgentState& s = r.state(b, i, k);
-          if (a.valid[h + k]) {
-            sum += std::hypot(double(s.x) - a.states[h + k].x, double(s.y) - a.states[h + k].y);
-            ++n;
-          }
-          const OrientedBox box{{s.x, s.y}, s.heading, a.length, a.width};
-          Vec2 c[4];
-          box.corners(c);
-          for (const Vec2& p : c) off = off || map.distance_outside_drivable(p) > 0.3;
-          for (int j = 0; j < r.N && !hit; ++j) {
-            if (j == i || j >= static_cast<int>(scene->agents.size()) || !r.alive[size_t(b) * r.N + j]) continue;
-            const AgentState& o = r.state(b, j, k);
-            const Agent& other = scene->agents[j];
-            const OrientedBox ob{{o.x, o.y}, o.heading, other.length, other.width};
-            const double rr = box.radius() + ob.radius();
-            hit = (box.center - ob.center).squared_norm() <= rr * rr && boxes_overlap(box, ob);
-          }
+          if (!a.valid[h + k]) continue;
+          sum += std::hypot(double(s.x) - a.states[h + k].x, double(s.y) - a.states[h + k].y);
+          ++n;
         }
+        const TrajectoryEvents e = trajectory_events(
+            *scene, map, i, [&](int j, int k) { return r.state(b, j, k); },
+            [&](int j, int) { return j < r.N && r.alive[size_t(b) * r.N + j]; });
         const AgentState& last = r.state(b, i, kSteps);
         best_ade = std::min(best_ade, sum / std::max(1, n));
         best_fde = std::min(best_fde, std::hypot(double(last.x) - a.states[h + kSteps].x, double(last.y) - a.states[h + kSteps].y));
-        collisions += hit ? 1.0 / r.B : 0.0;
-        offroad += off ? 1.0 / r.B : 0.0;
+        add_events(e, 1.0 / r.B, &f);
       }
       ade += best_ade;
       fde += best_fde;
       ++f.vehicles;
     }
   }
-  if (f.vehicles > 0) {
-    f.min_ade = ade / f.vehicles;
-    f.min_fde = fde / f.vehicles;
-    f.collision_rate = collisions / f.vehicles;
-    f.offroad_rate = offroad / f.vehicles;
+  normalise(ade, fde, &f);
+  return f;
+}
+
+OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scenes) {
+  OpenLoopFigures f;
+  f.samples = 1;
+  for (const Scene* scene : scenes) {
+    const MapIndex map(scene->map);
+    const int h = scene->history_steps;
+    for (int i = 0; i < static_cast<int>(scene->agents.size()); ++i) {
+      if (!scored_vehicle(*scene, scene->agents[i])) continue;
+      const TrajectoryEvents e = trajectory_events(
+          *scene, map, i, [&](int j, int k) { return scene->agents[j].states[h + k]; },
+          [&](int j, int k) { return scene->agents[j].valid[h + k] != 0; });
+      add_events(e, 1.0, &f);
+      ++f.vehicles;
+    }
   }
+  normalise(0.0, 0.0, &f);
   return f;
 }
 

@@ -3,17 +3,28 @@
 // logs, and the realism of what it generates.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <vector>
 
 #include "rollout/token_rollout.h"
 
 namespace awm {
 
+/// Where a vehicle first leaves the drivable area: its centre near a lane
+/// (within half its width + 2 m), near a lane connector, or near none.
+enum class OffroadPlace : uint8_t { kNone = 0, kRoadEdge = 1, kJunction = 2, kAwayFromLanes = 3 };
+const char* offroad_place_name(OffroadPlace p);
+
 struct OpenLoopFigures {
   double min_ade = 0.0;         ///< m, mean over vehicles of the best sample's ADE over 8 s
   double min_fde = 0.0;         ///< m, the same at 8 s
   double collision_rate = 0.0;  ///< vehicles whose box meets another agent's at some step (mean over samples)
   double offroad_rate = 0.0;    ///< vehicles with a corner > 0.3 m outside the drivable area at some step
+  /// collision_rate split by the type of the first agent hit (AgentType).
+  std::array<double, kNumAgentTypes> collision_with = {};
+  /// offroad_rate split by where the vehicle first left (OffroadPlace; [0] unused).
+  std::array<double, 4> offroad_at = {};
   int vehicles = 0;             ///< scored vehicles: moving (> 1 m/s) at the history end, valid for 8 s
   int samples = 0;
 };
@@ -22,5 +33,9 @@ struct OpenLoopFigures {
 /// (common random numbers by sample index, seed `seed`).
 OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& vocab,
                                    const std::vector<const Scene*>& scenes, int samples, uint64_t seed);
+
+/// The same rates of the logged vehicles themselves (minADE / minFDE 0):
+/// what a realistic world model should reproduce.
+OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scenes);
 
 }  // namespace awm

@@ -364,3 +364,34 @@ TEST(ClosedLoop, PolicyHostFeedsALearnedPolicyTheTokensOfTheStepBefore) {
 
 }  // namespace
 }  // namespace awm
+
+#include "sim/open_loop.h"
+
+namespace awm {
+namespace {
+
+TEST(OpenLoop, LoggedRatesSplitByPartnerAndPlace) {
+  // Four moving logged vehicles on a straight road (drivable |y| <= 3.5):
+  // one catches up with a slower one (their contact counts for both, a
+  // vehicle partner each), one drifts beyond the road edge, one keeps clear.
+  StraightRoad road;
+  road.num_steps = 121;
+  Scene s = straight_road_scene(road);
+  s.agents.push_back(straight_agent(10.0, 0.0, 2.0, road.num_steps));   // 0: the ego, clear ahead of nothing
+  s.agents.push_back(straight_agent(100.0, 0.0, 10.0, road.num_steps));  // 1: catches 2 after about 4 s
+  s.agents.push_back(straight_agent(140.0, 0.0, 2.0, road.num_steps));   // 2
+  Agent drift = straight_agent(300.0, 0.0, 5.0, road.num_steps);         // 3: leaves the road sideways
+  for (int t = 0; t < road.num_steps; ++t) drift.states[t].y = float(0.05 * std::max(0, t - road.history_steps));
+  s.agents.push_back(drift);
+  const OpenLoopFigures f = evaluate_logged_open_loop({&s});
+  ASSERT_EQ(f.vehicles, 4);
+  EXPECT_DOUBLE_EQ(f.collision_rate, 0.5);
+  EXPECT_DOUBLE_EQ(f.collision_with[static_cast<int>(AgentType::kVehicle)], 0.5);
+  EXPECT_DOUBLE_EQ(f.collision_with[static_cast<int>(AgentType::kPedestrian)], 0.0);
+  EXPECT_DOUBLE_EQ(f.offroad_rate, 0.25);
+  EXPECT_DOUBLE_EQ(f.offroad_at[static_cast<int>(OffroadPlace::kRoadEdge)], 0.25);
+  EXPECT_DOUBLE_EQ(f.min_ade, 0.0);
+}
+
+}  // namespace
+}  // namespace awm

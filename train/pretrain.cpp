@@ -167,11 +167,16 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     result.open_loop = evaluate_open_loop(world, vocab, scenes, 6, c.seed);
     ConstantVelocityTokenPolicy cv(vocab);
     result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
+    result.logged = evaluate_logged_open_loop(scenes);
     model->train();
     for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
-                                  {"constant_velocity", result.constant_velocity}})
+                                  {"constant_velocity", result.constant_velocity}, {"logged", result.logged}})
       run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
-                             {"offroad_rate", f.offroad_rate}, {"vehicles", double(f.vehicles)}});
+                             {"collision_vehicle", f.collision_with[0]}, {"collision_pedestrian", f.collision_with[1]},
+                             {"collision_cyclist", f.collision_with[2]}, {"collision_object", f.collision_with[3]},
+                             {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]},
+                             {"offroad_junction", f.offroad_at[2]}, {"offroad_away", f.offroad_at[3]},
+                             {"vehicles", double(f.vehicles)}});
   }
   result.steps_done = step;
   result.seconds = watch.seconds();

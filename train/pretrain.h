@@ -75,7 +75,7 @@ struct PretrainResult {
   PretrainValidation validation;
   /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
   /// constant velocity on the same scenes.
-  OpenLoopFigures open_loop, constant_velocity;
+  OpenLoopFigures open_loop, constant_velocity, logged;  ///< logged: the same rates of the logs themselves
   double seconds = 0.0;
   std::string checkpoint;
 };
