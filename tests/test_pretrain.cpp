@@ -126,3 +126,40 @@ TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(Pretrain, EgoStateDropoutBlanksOnlyTheEgosTokensAndSpeed) {
+  ModelInputs in;
+  in.agent_token = torch::arange(2 * 3 * 4, torch::kInt64).reshape({2, 3, 4});
+  in.agent_speed = torch::ones({2, 3, 4});
+  ModelInputs all = in;
+  all.agent_token = in.agent_token.clone();
+  all.agent_speed = in.agent_speed.clone();
+  drop_ego_state(&all, 1.0, 7, 0);
+  for (int b = 0; b < 2; ++b) {
+    EXPECT_TRUE((all.agent_token[b][0] == -1).all().item<bool>());
+    EXPECT_TRUE((all.agent_speed[b][0] == 0).all().item<bool>());
+    EXPECT_TRUE(all.agent_token[b].narrow(0, 1, 2).equal(in.agent_token[b].narrow(0, 1, 2)));
+    EXPECT_TRUE(all.agent_speed[b].narrow(0, 1, 2).equal(in.agent_speed[b].narrow(0, 1, 2)));
+  }
+  ModelInputs none = in;
+  none.agent_token = in.agent_token.clone();
+  drop_ego_state(&none, 0.0, 7, 0);
+  EXPECT_TRUE(none.agent_token.equal(in.agent_token));
+  // About half of 400 scenes at p = 0.5, the same ones for the same seed and step.
+  auto dropped = [](uint64_t seed) {
+    ModelInputs m;
+    m.agent_token = torch::zeros({400, 1, 1}, torch::kInt64);
+    m.agent_speed = torch::ones({400, 1, 1});
+    drop_ego_state(&m, 0.5, seed, 3);
+    return m.agent_token.eq(-1).sum().item<int64_t>();
+  };
+  EXPECT_EQ(dropped(7), dropped(7));
+  EXPECT_GT(dropped(7), 160);
+  EXPECT_LT(dropped(7), 240);
+}
+
+}  // namespace
+}  // namespace awm

@@ -81,9 +81,22 @@ PretrainValidation validate(TokenModel& model, const std::vector<TokenBatch>& ba
 
 }  // namespace
 
+void drop_ego_state(ModelInputs* in, double p, uint64_t seed, int step) {
+  if (p <= 0.0) return;
+  const int64_t B = in->agent_token.size(0);
+  for (int64_t b = 0; b < B; ++b) {
+    Rng rng(derive_seed(derive_seed(seed ^ 0x5eedd0d0ULL, static_cast<uint64_t>(step)), static_cast<uint64_t>(b)));
+    if (!rng.bernoulli(p)) continue;
+    in->agent_token[b][0].fill_(-1);
+    in->agent_speed[b][0].fill_(0.0);
+  }
+}
+
 void validate(const PretrainConfig& c, const ModelConfig& m) {
   if (c.steps < 1) throw std::invalid_argument("pretrain.steps must be >= 1, got " + std::to_string(c.steps));
   if (c.batch_scenes < 1) throw std::invalid_argument("pretrain.batch_scenes must be >= 1");
+  if (c.ego_state_dropout < 0.0 || c.ego_state_dropout > 1.0)
+    throw std::invalid_argument("pretrain.ego_state_dropout must be in [0, 1], got " + std::to_string(c.ego_state_dropout));
   if (c.val_every < 1 || c.checkpoint_every < 1)
     throw std::invalid_argument("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
   if (m.hidden < 1 || m.heads < 1 || m.blocks < 1 || m.hidden % m.heads != 0)
@@ -140,8 +153,9 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   };
   for (; step < c.steps; ++step) {
     // Rollout of the data, loss, update: one teacher-forced pass per batch.
-    const TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, io);
+    TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, io);
     const torch::Tensor mask = scored(batch, planner);
+    if (planner) drop_ego_state(&batch.inputs, c.ego_state_dropout, c.seed, step);
     if (mask.sum().item<int64_t>() == 0) continue;
     const double lr = warmup_cosine_lr(c.lr, step, c.warmup_steps, c.steps, c.min_lr_ratio);
     set_learning_rate(optimizer, lr);

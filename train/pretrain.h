@@ -36,6 +36,7 @@ struct PretrainConfig {
   int checkpoint_every = 200;
   int threads = 0;
   uint64_t seed = 1;
+  double ego_state_dropout = 0.0;  ///< planner: share of training scenes whose ego inputs lose tokens and speed
 
   template <class V>
   void visit(V& v) {
@@ -55,8 +56,18 @@ struct PretrainConfig {
     v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
     v("threads", threads, "torch intra-op threads; 0 = one per core");
     v("seed", seed, "seed of the initialisation and of the batch order");
+    v("ego_state_dropout", ego_state_dropout,
+      "planner: share of training scenes whose ego is fed no motion tokens and zero speed (PlanTF-style state dropout against copying its own past); 0 = off");
   }
 };
+
+struct ModelInputs;
+
+/// PlanTF-style state dropout: in each scene b of the batch, with
+/// probability p (a pure function of seed, step and b), the ego slot's
+/// motion-token inputs become "no token" and its speed 0 at every step; its
+/// poses, and so its temporal attention, stay. Targets are untouched.
+void drop_ego_state(ModelInputs* inputs, double p, uint64_t seed, int step);
 
 /// Throws std::invalid_argument naming the first key of `config` or `model`
 /// with a value out of range.
