@@ -41,8 +41,8 @@ int run_select_hard(const AwmConfig& cfg) {
   Log::info("{:<55} {:>10} {:>10}", "scenario type", "pool", "selected");
   for (int t = 0; t < kNumScenarioTypes; ++t)
     if (hard.type_count[t] > 0)
-      Log::info("{:<55} {:>10.2f} {:>10.2f}", scenario_type_name(static_cast<ScenarioType>(t)), all.type_score[t],
-                hard.type_score[t]);
+      Log::info("{:<55} {:>10.2f} {:>10.2f}", scenario_type_name(static_cast<ScenarioType>(t)), all.type_metrics[t].score,
+                hard.type_metrics[t].score);
   Log::info("{:<55} {:>10.2f} {:>10.2f}", "overall (mean over scenarios)", all.score, hard.score);
   Log::info("{:<55} {:>10.2f} {:>10.2f}", "mean over types", all.type_mean_score, hard.type_mean_score);
   Log::info("{} scenes written to {}", scenes.size(), out_file);

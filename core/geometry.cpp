@@ -112,9 +112,12 @@ PolylineProjection Polyline::project(const Vec2& p) const {
   // order, skipping those whose box is farther than it: the same closest
   // segment (the first of equals) as scanning every segment.
   const int chunks = static_cast<int>(chunk_boxes_.size()), segments = static_cast<int>(points_.size()) - 1;
+  std::vector<double> box_d2(chunks);
   int nearest = 0;
-  for (int c = 1; c < chunks; ++c)
-    if (chunk_boxes_[c].squared_distance(p) < chunk_boxes_[nearest].squared_distance(p)) nearest = c;
+  for (int c = 0; c < chunks; ++c) {
+    box_d2[c] = chunk_boxes_[c].squared_distance(p);
+    if (box_d2[c] < box_d2[nearest]) nearest = c;
+  }
   double bound = std::numeric_limits<double>::infinity(), unused_t = 0.0;
   int unused_segment = 0;
   scan(p, nearest * kChunk, std::min(segments, (nearest + 1) * kChunk) - 1, &bound, &unused_segment, &unused_t);
@@ -122,7 +125,7 @@ PolylineProjection Polyline::project(const Vec2& p) const {
   double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
   int best_segment = 0;
   for (int c = 0; c < chunks; ++c)
-    if (chunk_boxes_[c].squared_distance(p) <= bound)
+    if (box_d2[c] <= bound)
       scan(p, c * kChunk, std::min(segments, (c + 1) * kChunk) - 1, &best_d2, &best_segment, &best_t);
   PolylineProjection best;
   best.segment = best_segment;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 
 #include "scenario/comfort.h"
 #include "sim/lane_route.h"
@@ -185,10 +186,18 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
     if (ego_speed <= o.stopped_speed) continue;
     const OrientedBox& eb = boxes[t];
     // Off the ego's lane (straddling or outside) or in an intersection, nuPlan
-    // minds every agent not behind; in its lane only those ahead.
-    bool wide = !corners_share_lane(map, eb);
-    if (!wide)
-      for (const LaneMatch& h : map.lanes_containing(rear_axle(eb))) wide = wide || scene.map.lanes[h.lane].is_connector;
+    // minds every agent not behind; in its lane only those ahead. Asked only
+    // for an agent outside the cone.
+    std::optional<bool> wide_cache;
+    auto wide = [&] {
+      if (!wide_cache) {
+        bool w = !corners_share_lane(map, eb);
+        if (!w)
+          for (const LaneMatch& h : map.lanes_containing(rear_axle(eb))) w = w || scene.map.lanes[h.lane].is_connector;
+        wide_cache = w;
+      }
+      return *wide_cache;
+    };
     const double reach = ego_speed * o.ttc_horizon + eb.radius();
     for (size_t i = 0; i < others.size(); ++i) {
       const Agent& a = others[i];
@@ -199,7 +208,7 @@ ScenarioMetrics evaluate_scenario(const Scene& scene, const MapIndex& map, int s
       const double r = reach + s.speed() * o.ttc_horizon + ab.radius();
       if ((eb.center - ab.center).squared_norm() > r * r) continue;
       const double angle = angle_from_rear_axle(eb, ab.center);
-      if (!(angle < o.ttc_cone || (wide && angle <= o.ttc_behind))) continue;
+      if (!(angle < o.ttc_cone || (angle <= o.ttc_behind && wide()))) continue;
       for (int k = 1; k <= n_tau && k * o.ttc_step < m.min_ttc_s; ++k) {
         const double tau = k * o.ttc_step;
         // Constant speed along each heading, as nuplan-devkit projects.
@@ -257,6 +266,10 @@ SplitSummary summarize_split(const std::vector<ScenarioResult>& results) {
     a.cmf += m.comfort;
     ++a.n;
   }
+  auto means = [](const Acc& a) {
+    const double k = 100.0 / a.n;
+    return MetricMeans{k * a.score, k * a.col, k * a.drv, k * a.dir, k * a.mk, k * a.prog, k * a.ttc, k * a.spd, k * a.cmf};
+  };
   int types = 0;
   Acc all;
   for (int t = 0; t < kNumScenarioTypes; ++t) {
@@ -264,27 +277,14 @@ SplitSummary summarize_split(const std::vector<ScenarioResult>& results) {
     s.type_count[t] = a.n;
     if (a.n == 0) continue;
     ++types;
-    s.type_score[t] = 100.0 * a.score / a.n;
-    const double k = 100.0 / a.n;
-    s.type_metrics[t] = {k * a.score, k * a.col, k * a.drv, k * a.dir, k * a.mk, k * a.prog, k * a.ttc, k * a.spd, k * a.cmf};
-    s.type_mean_score += s.type_score[t];
+    s.type_metrics[t] = means(a);
+    s.type_mean_score += s.type_metrics[t].score;
     all.score += a.score, all.col += a.col, all.drv += a.drv, all.dir += a.dir, all.mk += a.mk;
     all.prog += a.prog, all.ttc += a.ttc, all.spd += a.spd, all.cmf += a.cmf, all.n += a.n;
   }
   s.scenarios = static_cast<int>(results.size());
   if (types > 0) s.type_mean_score /= types;
-  if (all.n > 0) {
-    const double k = 100.0 / all.n;
-    s.score = k * all.score;
-    s.no_at_fault_collisions = k * all.col;
-    s.drivable_area_compliance = k * all.drv;
-    s.driving_direction_compliance = k * all.dir;
-    s.making_progress = k * all.mk;
-    s.progress = k * all.prog;
-    s.ttc = k * all.ttc;
-    s.speed_limit = k * all.spd;
-    s.comfort = k * all.cmf;
-  }
+  if (all.n > 0) static_cast<MetricMeans&>(s) = means(all);
   return s;
 }
 

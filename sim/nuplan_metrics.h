@@ -108,13 +108,11 @@ struct MetricMeans {
          making_progress = 0.0, progress = 0.0, ttc = 0.0, speed_limit = 0.0, comfort = 0.0;
 };
 
-struct SplitSummary {
-  double score = 0.0;
-  double no_at_fault_collisions = 0.0, drivable_area_compliance = 0.0, driving_direction_compliance = 0.0,
-         making_progress = 0.0, progress = 0.0, ttc = 0.0, speed_limit = 0.0, comfort = 0.0;
+/// The split's own means (the MetricMeans fields: over all its scenarios)
+/// and the same per type.
+struct SplitSummary : MetricMeans {
   double type_mean_score = 0.0;
   int scenarios = 0;
-  std::array<double, kNumScenarioTypes> type_score = {};
   std::array<MetricMeans, kNumScenarioTypes> type_metrics = {};  ///< per type: where its points go
   std::array<int, kNumScenarioTypes> type_count = {};
 };

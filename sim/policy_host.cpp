@@ -5,7 +5,12 @@
 namespace awm {
 
 PolicyHost::PolicyHost(const Scene& world, TokenPolicy& policy, const TokenVocabulary& vocab, uint64_t seed, int start)
-    : policy_(policy), vocab_(vocab), seed_(seed), start_(start), batch_(RolloutBatch::make({&world}, 1)) {
+    : policy_(policy),
+      vocab_(vocab),
+      seed_(seed),
+      start_(start),
+      batch_(RolloutBatch::make({&world}, 1)),
+      last_token_(world.agents.size(), -1) {
   if (start % kStepsPerToken != 0)
     throw std::invalid_argument("policy-host mode needs history_steps to be a multiple of 5");
 }
@@ -25,7 +30,6 @@ void PolicyHost::step(int t, Scene* world_scene) {
     rs.type.resize(n);
     // The tokens the agents moved by last: what the hosted agents were given,
     // and for the planner-driven ego the token nearest to its last 0.5 s.
-    if (last_token_.size() != n) last_token_.assign(n, -1);
     const Agent& ego = world.agents[0];
     const int ego_type = token_type_index(ego.type);
     if (t > start_ && ego_type >= 0 && ego.valid[t] && ego.valid[t - kStepsPerToken])
