@@ -27,12 +27,14 @@ TORCH_MODULE(Net);
 
 TEST(Optimizer, OnlyLinearWeightsDecay) {
   Net net;
-  const auto adamw = make_adamw(*net, 1e-3, 1e-4);
+  // lr 0.1 and weight decay 0.5, so that the decay (a factor 0.95) stands
+  // far outside allclose's tolerance.
+  const auto adamw = make_adamw(*net, 0.1, 0.5);
   const auto& groups = adamw->param_groups();
   ASSERT_EQ(groups.size(), 2u);
   ASSERT_EQ(groups[0].params().size(), 1u);
   EXPECT_TRUE(groups[0].params()[0].is_same(net->fc->weight));
-  EXPECT_DOUBLE_EQ(static_cast<const torch::optim::AdamWOptions&>(groups[0].options()).weight_decay(), 1e-4);
+  EXPECT_DOUBLE_EQ(static_cast<const torch::optim::AdamWOptions&>(groups[0].options()).weight_decay(), 0.5);
   // fc bias, norm weight and bias, the embedding, the free parameter.
   EXPECT_EQ(groups[1].params().size(), 5u);
   EXPECT_DOUBLE_EQ(static_cast<const torch::optim::AdamWOptions&>(groups[1].options()).weight_decay(), 0.0);
@@ -41,7 +43,8 @@ TEST(Optimizer, OnlyLinearWeightsDecay) {
   const torch::Tensor w = net->fc->weight.detach().clone(), b = net->fc->bias.detach().clone();
   const torch::Tensor e = net->emb->weight.detach().clone();
   adamw->step();
-  EXPECT_TRUE(torch::allclose(net->fc->weight, w * (1.0 - 1e-3 * 1e-4)));
+  EXPECT_TRUE(torch::allclose(net->fc->weight, w * (1.0 - 0.1 * 0.5)));
+  EXPECT_FALSE(torch::allclose(net->fc->weight, w));
   EXPECT_TRUE(torch::equal(net->fc->bias, b));
   EXPECT_TRUE(torch::equal(net->emb->weight, e));
   set_learning_rate(*adamw, 0.5);
