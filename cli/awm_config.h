@@ -33,6 +33,7 @@ struct EvalConfig {
   int replan_interval = 1;
   bool perfect_tracking = false;
   int threads = 0;
+  int batch_scenes = 8;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -52,6 +53,8 @@ struct EvalConfig {
     v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");
     v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
+    v("batch_scenes", batch_scenes,
+      "learned planners: scenes a worker runs in lock-step, their plans in one batched rollout (1: one scene at a time)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

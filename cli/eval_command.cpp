@@ -36,6 +36,9 @@ int run_eval(const AwmConfig& cfg) {
     resources.world_model = ec.world_model;
     resources.max_agents = cfg.model.max_agents;
     resources.max_polygons = cfg.model.max_polygons;
+    if (ec.batch_scenes < 1)
+      throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
+    resources.batch_scenes = ec.batch_scenes;
     configure_torch_threads(1);  // the scenarios run in parallel instead
   }
   try {

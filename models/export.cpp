@@ -159,7 +159,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     back = torch.arange(W).to(pose.dtype) * -{time_scale}
     trel = torch.cat([self.relpose(pose.unsqueeze(2), key_pose), back.view([1, 1, W, 1]).expand([B * N, T, W, 1])], -1)
     tmask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2)
-    mi, mr, mm = self.nearest(agent_pose.reshape([B, N * T, 3]), agent_valid.reshape([B, N * T]), map_pose, map_valid, {km}, {rm}, False)
+{ego_mask}    mi, mr, mm = self.nearest(agent_pose.reshape([B, N * T, 3]), agent_valid.reshape([B, N * T]), map_pose, map_valid, {km}, {rm}, False)
     sp = agent_pose.permute([0, 2, 1, 3]).reshape([B * T, N, 3])
     sv = agent_valid.permute([0, 2, 1]).reshape([B * T, N])
     ai, ar, am = self.nearest(sp, sv, sp, sv, {ka}, {ra}, True)
@@ -179,6 +179,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("map_route", emb("map_encoder.route", "map_route")),
                      fmt::arg("speed_mlp", mlp2("(map_speed / 10.0).unsqueeze(-1)", "map_encoder.speed_mlp")),
                      fmt::arg("window", o.temporal_window), fmt::arg("km", o.map_neighbours),
+                     fmt::arg("ego_mask", o.ego_history ? "" : "    tmask = tmask & ~((role == 0).reshape([B * N, 1, 1]) & (torch.arange(W) > 0).view([1, 1, W]))\n"),
                      fmt::arg("time_scale", real(kTimeOffsetScale)),
                      fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),
                      fmt::arg("ra", real(o.agent_radius)), fmt::arg("v1", o.vocab_size + 1),

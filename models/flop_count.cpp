@@ -16,6 +16,12 @@ double forward_flops(const TokenModelOptions& o, double B, double N, double T, d
   // Keys each agent step's scores and values run over densely: the agent's
   // T steps, the scene's P polygons, the N agents of its step.
   const double dense_keys = T + P + N;
+  // The per-pair products are GEMMs only where the attention runs them
+  // through bmm (pair_terms_broadcast); small calls multiply elementwise.
+  double pair_gemm_flops = 0.0;
+  for (double k : {W, std::min<double>(o.map_neighbours, P), std::min<double>(o.agent_neighbours, N)})
+    if (!pair_terms_broadcast(static_cast<int64_t>(steps), static_cast<int64_t>(k), o.hidden))
+      pair_gemm_flops += steps * k * 4.0 * o.heads * H;
   double f = polygons * kPolygonPoints * (2.0 * 2 * H + lin) + polygons * (2.0 * H + lin);  // map encoder
   f += steps * (2.0 * 3 * H + lin);                                                        // motion MLP
   // Shared pair embeddings (6 -> H -> H for the temporal pairs with their
@@ -25,7 +31,7 @@ double forward_flops(const TokenModelOptions& o, double B, double N, double T, d
                    + steps * 2 * 2 * lin                // k, v of the agent steps (temporal, agents)
                    + polygons * 2 * lin                 // k, v of the polygons
                    + steps * dense_keys * 4.0 * H       // q.W_k h_j and a.W_v h_j over every key
-                   + steps * pairs * 4.0 * o.heads * H  // (U_k^T q).e_ij and sum_j a_ij e_ij per pair and head
+                   + pair_gemm_flops                    // (U_k^T q).e_ij and sum_j a_ij e_ij per pair and head
                    + steps * 2 * (2.0 * H * 4 * H));    // block MLP
   f += steps * (lin + kNumTokenTypes * 2.0 * H * V);    // decoder
   return f;

@@ -8,13 +8,15 @@ namespace awm {
 
 namespace {
 
-// Token steps [t, t + 1) of the agent fields.
-ModelInputs agent_step(const ModelInputs& in, int64_t t) {
-  ModelInputs out = in;
-  out.agent_pose = in.agent_pose.narrow(2, t, 1);
-  out.agent_speed = in.agent_speed.narrow(2, t, 1);
-  out.agent_token = in.agent_token.narrow(2, t, 1);
-  out.agent_valid = in.agent_valid.narrow(2, t, 1);
+// The agent fields of `agents` over the map fields of `map`.
+ModelInputs with_map(const ModelInputs& agents, const ModelInputs& map) {
+  ModelInputs out = agents;
+  out.map_points = map.map_points;
+  out.map_pose = map.map_pose;
+  out.map_type = map.map_type;
+  out.map_speed = map.map_speed;
+  out.map_route = map.map_route;
+  out.map_valid = map.map_valid;
   return out;
 }
 
@@ -62,8 +64,7 @@ LearnedTokenPolicy::LearnedTokenPolicy(TokenModel model, const TokenVocabulary& 
 }
 
 void LearnedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& history) {
-  cache_ = model_->begin_steps(map, history.agent_pose.size(1));
-  for (int64_t t = 0; t < history.agent_pose.size(2); ++t) model_->step(agent_step(history, t), &cache_);
+  cache_ = model_->prefill(with_map(history, map));
 }
 
 torch::Tensor LearnedTokenPolicy::step(const ModelInputs& now) { return model_->step(now, &cache_); }
@@ -77,13 +78,7 @@ ScriptedTokenPolicy::ScriptedTokenPolicy(torch::jit::Module module, const TokenV
 }
 
 void ScriptedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& history) {
-  seen_ = history;
-  seen_.map_points = map.map_points;
-  seen_.map_pose = map.map_pose;
-  seen_.map_type = map.map_type;
-  seen_.map_speed = map.map_speed;
-  seen_.map_route = map.map_route;
-  seen_.map_valid = map.map_valid;
+  seen_ = with_map(history, map);
 }
 
 torch::Tensor ScriptedTokenPolicy::step(const ModelInputs& now) {

@@ -15,6 +15,7 @@ TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   o.temporal_window = m.temporal_window;
   o.map_radius = m.map_radius;
   o.agent_radius = m.agent_radius;
+  o.ego_history = m.ego_history;
   return o;
 }
 

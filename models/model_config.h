@@ -16,6 +16,7 @@ struct ModelConfig {
   int temporal_window = 8;
   double map_radius = 30.0;
   double agent_radius = 60.0;
+  bool ego_history = true;
 
   template <class V>
   void visit(V& v) {
@@ -29,6 +30,8 @@ struct ModelConfig {
     v("temporal_window", temporal_window, "own past token steps each step attends to (itself included)");
     v("map_radius", map_radius, "map attention radius, m");
     v("agent_radius", agent_radius, "agent attention radius, m");
+    v("ego_history", ego_history,
+      "false: the ego (role 0) attends to its current step only, not its past token steps (PlanTF's remedy for a planner that copies its own history)");
   }
 };
 

@@ -87,12 +87,17 @@ torch::Tensor RelativeAttentionImpl::attend(const torch::Tensor& query, const to
   // Scores [G, Q, h, Kn]: q.W_k h_j over all keys, picked at the index, plus (U_k^T q).e_ij.
   const torch::Tensor key_scores = torch::matmul(q.view({G, Q, h, d}).transpose(1, 2), k.transpose(-1, -2)).gather(-1, idx);
   const torch::Tensor q_rel = torch::bmm(q.view({G * Q, h, d}).transpose(0, 1), rel_k_->weight.view({h, d, H}));  // [h, GQ, H]
-  torch::Tensor scores = key_scores.transpose(1, 2) + torch::bmm(q_rel.transpose(0, 1), e.transpose(1, 2)).view({G, Q, h, Kn});
+  const bool broadcast = pair_terms_broadcast(G * Q, Kn, H);
+  const torch::Tensor q_rel_t = q_rel.transpose(0, 1);  // [GQ, h, H]
+  const torch::Tensor rel_scores = broadcast ? (q_rel_t.unsqueeze(2) * e.unsqueeze(1)).sum(-1)
+                                             : torch::bmm(q_rel_t, e.transpose(1, 2));  // [GQ, h, Kn]
+  torch::Tensor scores = key_scores.transpose(1, 2) + rel_scores.view({G, Q, h, Kn});
   const torch::Tensor m = mask.unsqueeze(2);
   const torch::Tensor a = torch::softmax(scores.masked_fill(~m, -1e30), -1) * m.to(scores.dtype());
   // sum_j a_ij W_v h_j through the weights scattered over all keys, plus U_v sum_j a_ij e_ij.
   const torch::Tensor dense = torch::zeros({G, h, Q, K}, a.options()).scatter_add(-1, idx, a.transpose(1, 2));
-  const torch::Tensor e_sum = torch::bmm(a.view({G * Q, h, Kn}), e);                                   // [GQ, h, H]
+  const torch::Tensor a_gq = a.view({G * Q, h, Kn});
+  const torch::Tensor e_sum = broadcast ? (a_gq.unsqueeze(-1) * e.unsqueeze(1)).sum(2) : torch::bmm(a_gq, e);  // [GQ, h, H]
   const torch::Tensor v_rel = torch::bmm(e_sum.transpose(0, 1), rel_v_->weight.view({h, d, H}).transpose(1, 2));  // [h, GQ, d]
   const torch::Tensor o = torch::matmul(dense, v).transpose(1, 2) + v_rel.view({h, G, Q, d}).permute({1, 2, 0, 3});
   return out_(o.reshape({G, Q, H}));
@@ -126,11 +131,19 @@ InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
 }
 
 torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
-                                            const PairEmbeddings& e) {
+                                            const PairEmbeddings& e, BlockCache* fill) {
   const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
-  x = x + temporal_(y, y, nb.temporal_index, e.temporal, nb.temporal_mask);
+  const auto [k, v] = temporal_->project_keys(y);  // [B*N, heads, T, d]
+  if (fill) {
+    // The last W steps' keys and values, zeros before the first step (as
+    // begin_steps leaves them), oldest first.
+    const int64_t W = fill->temporal_k.size(2), kept = std::min(W, T);
+    fill->temporal_k = torch::cat({fill->temporal_k.narrow(2, kept, W - kept), k.narrow(2, T - kept, kept)}, 2);
+    fill->temporal_v = torch::cat({fill->temporal_v.narrow(2, kept, W - kept), v.narrow(2, T - kept, kept)}, 2);
+  }
+  x = x + temporal_->attend(y, k, v, nb.temporal_index, e.temporal, nb.temporal_mask);
   x = x.reshape({B, N * T, H});
   y = n2_(x);
   x = x + map_(y, nm_(map_h), nb.map_index, e.map, nb.map_mask);
@@ -181,6 +194,9 @@ Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOption
   const torch::Tensor key_valid = valid.gather(1, nb.temporal_index.reshape({B * N, T * W})).reshape({B * N, T, W});
   nb.temporal_rel = with_time_offset(relative_pose_features(pose.unsqueeze(2), key_pose), torch::arange(W, torch::kInt64));
   nb.temporal_mask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2);
+  if (!o.ego_history)  // the ego's keys w > 0 steps back
+    nb.temporal_mask &= ~((in.role == static_cast<int64_t>(Role::kEgo)).reshape({B * N, 1, 1}) &
+                          (torch::arange(W, torch::kInt64) > 0).view({1, 1, W}));
   nearest(in.agent_pose.reshape({B, N * T, 3}), in.agent_valid.reshape({B, N * T}), in.map_pose, in.map_valid,
           o.map_neighbours, o.map_radius, false, &nb.map_index, &nb.map_rel, &nb.map_mask);
   const torch::Tensor step_pose = in.agent_pose.permute({0, 2, 1, 3}).reshape({B * T, N, 3});
@@ -274,14 +290,33 @@ torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
 }
 
 StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots) {
+  return begin_steps(in, num_slots, map_encoder_(in));
+}
+
+StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots, const torch::Tensor& map_h) {
   StepCache c;
-  const torch::Tensor map_h = map_encoder_(in);
   c.map_pose = in.map_pose;
   c.map_valid = in.map_valid;
   const int64_t BN = in.map_pose.size(0) * num_slots, W = options_.temporal_window;
   for (int64_t i = 0; i < backbone_->size(); ++i) c.blocks.push_back(backbone_->block(i)->begin_steps(map_h, BN, W));
   c.pose = torch::zeros({BN, W, 3});
   c.valid = torch::zeros({BN, W}, torch::kBool);
+  return c;
+}
+
+StepCache TokenModelImpl::prefill(const ModelInputs& in) {
+  const auto B = in.agent_pose.size(0), N = in.agent_pose.size(1), T = in.agent_pose.size(2);
+  const torch::Tensor map_h = map_encoder_(in);
+  StepCache c = begin_steps(in, N, map_h);
+  if (T == 0) return c;
+  const int64_t W = c.pose.size(1), kept = std::min(W, T);
+  const Neighbourhoods nb = find_neighbourhoods(in, options_);
+  const PairEmbeddings e = backbone_->embed_pairs(nb);
+  torch::Tensor h = embed_steps(in);
+  for (int64_t i = 0; i < backbone_->size(); ++i) h = backbone_->block(i)->forward(h, map_h, nb, e, &c.blocks[i]);
+  c.pose = torch::cat({c.pose.narrow(1, kept, W - kept), in.agent_pose.reshape({B * N, T, 3}).narrow(1, T - kept, kept)}, 1);
+  c.valid = torch::cat({c.valid.narrow(1, kept, W - kept), in.agent_valid.reshape({B * N, T}).narrow(1, T - kept, kept)}, 1);
+  c.steps = T;
   return c;
 }
 
@@ -298,6 +333,9 @@ torch::Tensor TokenModelImpl::step(const ModelInputs& in, StepCache* c) {
   nb.temporal_rel = with_time_offset(relative_pose_features(pose.unsqueeze(2), c->pose.unsqueeze(1)),  // [BN, 1, W, 6]
                                      torch::arange(W - 1, -1, -1, torch::kInt64));
   nb.temporal_mask = (c->valid & valid).unsqueeze(1);
+  if (!options_.ego_history)  // the ego keeps the newest slot only
+    nb.temporal_mask &= ~((in.role == static_cast<int64_t>(Role::kEgo)).reshape({B * N, 1, 1}) &
+                          (torch::arange(W, torch::kInt64) < W - 1).view({1, 1, W}));
   const torch::Tensor now = in.agent_pose.reshape({B, N, 3});
   const torch::Tensor alive = in.agent_valid.reshape({B, N});
   nearest(now, alive, c->map_pose, c->map_valid, options_.map_neighbours, options_.map_radius, false, &nb.map_index,

@@ -34,6 +34,9 @@ struct TokenModelOptions {
   double map_radius = 30.0;
   double agent_radius = 60.0;
   bool role_embeddings = true;
+  /// false: the ego's temporal attention sees its current step only, not its
+  /// past (PlanTF: an imitation planner that sees its own history copies it).
+  bool ego_history = true;
 };
 
 /// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps
@@ -70,6 +73,16 @@ constexpr int kPoseFeatures = 5;
 torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& steps_back);
 constexpr double kTimeOffsetScale = 0.125;  ///< per token step: the interval in s / 4
 constexpr int kTemporalFeatures = kPoseFeatures + 1;
+
+/// Whether RelativeAttention multiplies the per-pair terms ((U_k^T q).e_ij
+/// and sum_j a_ij e_ij) of `rows` queries with `pairs` pairs each as one
+/// broadcast multiply-sum (small calls, such as incremental steps, where a
+/// batched matmul would pay one GEMM call per query) or with bmm (large
+/// calls such as training passes, whose broadcast temporary would not fit
+/// the caches).
+inline bool pair_terms_broadcast(int64_t rows, int64_t pairs, int64_t hidden) {
+  return rows * pairs * hidden <= (int64_t(1) << 20);
+}
 
 /// Multi-head attention of Q queries over K keys per group, where query i
 /// attends to the keys index[g, i, :] and each pair carries its relative
@@ -149,8 +162,10 @@ class InteractionBlockImpl : public torch::nn::Module {
  public:
   explicit InteractionBlockImpl(const TokenModelOptions& o);
   /// h [B, N, T, H], map_h [B, P, H] -> [B, N, T, H].
+  /// With `fill` (a cache from begin_steps), also stores the temporal keys
+  /// and values of the last W steps there, as forward_step would have.
   torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
-                        const PairEmbeddings& e);
+                        const PairEmbeddings& e, BlockCache* fill = nullptr);
   /// The incremental-inference state of this block (see StepCache) for
   /// num_slots = B * N slots and a window of W steps over the encoded map.
   BlockCache begin_steps(const torch::Tensor& map_h, int64_t num_slots, int64_t W);
@@ -230,9 +245,14 @@ class TokenModelImpl : public torch::nn::Module {
   /// (map fields unused); returns logits [B, N, V], equal to forward() on
   /// the whole history at that step.
   torch::Tensor step(const ModelInputs& in, StepCache* cache);
+  /// begin_steps on the map half of `in`, then its T agent steps in one
+  /// causal pass (the prefill of a rollout): the cache step() would hold
+  /// after stepping through them, up to float rounding.
+  StepCache prefill(const ModelInputs& in);
 
  private:
   torch::Tensor embed_steps(const ModelInputs& in);
+  StepCache begin_steps(const ModelInputs& in, int64_t num_slots, const torch::Tensor& map_h);
   TokenModelOptions options_;
   MapEncoder map_encoder_{nullptr};
   torch::nn::Embedding token_embedding_{nullptr}, type_embedding_{nullptr};

@@ -54,7 +54,8 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
     const std::string& w = res.world_model;
     world = load_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
   }
-  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents);
+  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents,
+                                        res.batch_scenes);
 }
 
 PlannerFactory planner_factory(const std::string& spec, const PlannerResources& resources) {

@@ -18,6 +18,7 @@ struct PlannerResources {
   const TokenVocabulary* vocab = nullptr;  ///< required for "ckpt:" planners
   std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
   int max_agents = 32, max_polygons = 256;
+  int batch_scenes = 1;                    ///< scenes per batched rollout (TokenPlanner::batch_size)
 };
 
 /// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".

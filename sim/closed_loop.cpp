@@ -2,7 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
-#include <optional>
+#include <memory>
 #include <stdexcept>
 
 #include "sim/policy_host.h"
@@ -67,98 +67,141 @@ AgentMode agent_mode_from_name(const std::string& name) {
   throw std::invalid_argument("unknown agent mode '" + name + "' (valid: nr, r, host)");
 }
 
-ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const ClosedLoopOptions& o) {
-  const int start = scene.history_steps, H = o.horizon_steps;
-  if (scene.agents.empty() || !scene.ego().valid[start])
+ClosedLoopEpisode::ClosedLoopEpisode(const Scene& scene, const ClosedLoopOptions& o)
+    : scene_(scene), o_(o), start_(scene.history_steps), t_(scene.history_steps) {
+  const int H = o.horizon_steps;
+  if (scene.agents.empty() || !scene.ego().valid[start_])
     throw std::invalid_argument("scene " + std::to_string(scene.seed) + ": ego not valid at the closed-loop start");
-  if (start + H >= scene.num_steps)
+  if (start_ + H >= scene.num_steps)
     throw std::invalid_argument("scene " + std::to_string(scene.seed) + ": log of " + std::to_string(scene.num_steps) +
                                 " steps is too short for a horizon of " + std::to_string(H) + " after " +
-                                std::to_string(start) + " history steps");
-  const MapIndex map(scene.map);
+                                std::to_string(start_) + " history steps");
+  map_ = std::make_unique<MapIndex>(scene.map);
   // The world the planner sees: the log up to now, nothing after.
-  Scene world = scene;
-  for (Agent& a : world.agents)
-    for (int t = start + 1; t < world.num_steps; ++t) a.valid[t] = 0;
-  planner.reset(scene);
-
-  std::optional<ReactiveAgents> reactive;
-  if (o.mode == AgentMode::kReactive) reactive.emplace(scene, map, start);
-  std::optional<PolicyHost> host;
+  world_ = scene;
+  for (Agent& a : world_.agents)
+    for (int t = start_ + 1; t < world_.num_steps; ++t) a.valid[t] = 0;
+  if (o.mode == AgentMode::kReactive) reactive_ = std::make_unique<ReactiveAgents>(scene, *map_, start_);
   if (o.mode == AgentMode::kPolicyHost) {
     if (!o.world_policy || !o.world_vocab)
       throw std::invalid_argument("policy-host mode needs a world policy and its token vocabulary");
-    host.emplace(world, *o.world_policy, *o.world_vocab, o.world_seed, start);
+    host_ = std::make_unique<PolicyHost>(world_, *o.world_policy, *o.world_vocab, o.world_seed, start_);
   }
-
   const BicycleModel& bm = o.bicycle;
-  const AgentState& e0 = scene.ego().states[start];
-  double x = e0.x, y = e0.y, h = e0.heading, v = e0.speed();
+  const AgentState& e0 = scene.ego().states[start_];
+  x_ = e0.x, y_ = e0.y, h_ = e0.heading, v_ = e0.speed();
   // The wheel angle the expert was holding (from its last logged yaw rate),
   // as nuPlan starts the ego from the logged dynamic state.
-  double steer = 0.0;
-  if (start > 0 && scene.ego().valid[start - 1] && v > 0.5) {
-    const double yaw_rate = wrap_angle(e0.heading - scene.ego().states[start - 1].heading) / scene.dt;
-    steer = std::clamp(std::atan(bm.wheelbase * yaw_rate / v), -bm.max_steer, bm.max_steer);
+  if (start_ > 0 && scene.ego().valid[start_ - 1] && v_ > 0.5) {
+    const double yaw_rate = wrap_angle(e0.heading - scene.ego().states[start_ - 1].heading) / scene.dt;
+    steer_ = std::clamp(std::atan(bm.wheelbase * yaw_rate / v_), -bm.max_steer, bm.max_steer);
   }
-  PlannedTrajectory traj;
-  int planned_at = start;
-  const double dt = scene.dt;
   // The recorded dynamics: sample 0 is the log's, then what the model applied.
-  EgoDynamics dynamics = dynamics_from_states({e0}, dt, start > 0 && scene.ego().valid[start - 1]
-                                                            ? &scene.ego().states[start - 1]
-                                                            : nullptr);
-  for (int t = start; t < start + H; ++t) {
-    if ((t - start) % std::max(1, o.replan_interval) == 0) {
-      traj = planner.plan({world, map, t});
-      planned_at = t;
-      if (traj.states.empty()) throw std::runtime_error(planner.name() + " returned an empty trajectory");
-    }
-    // Ego.
-    const int k = t - planned_at;  // traj.states[k] is the state at t + 1
-    AgentState next;
-    double accel = 0.0, yaw_rate = 0.0;
-    if (o.perfect_tracking) {
-      next = traj.states[std::min<int>(k, static_cast<int>(traj.states.size()) - 1)];
-      accel = (next.speed() - v) / dt;
-      yaw_rate = wrap_angle(next.heading - h) / dt;
-      x = next.x;
-      y = next.y;
-      h = next.heading;
-      v = next.speed();
-    } else {
-      track(traj, k, bm, dt, &x, &y, &h, &v, &steer, &accel, &yaw_rate);
-      next = make_state(x, y, h, v);
-    }
-    dynamics.accel.push_back(accel);
-    dynamics.yaw_rate.push_back(yaw_rate);
-    world.agents[0].states[t + 1] = next;
-    world.agents[0].valid[t + 1] = 1;
-    // Others: the log, IDM along their logged paths, or the hosted policy.
-    if (host) {
-      host->step(t, &world);
-    } else {
-      for (size_t i = 1; i < scene.agents.size(); ++i) {
-        world.agents[i].states[t + 1] = scene.agents[i].states[t + 1];
-        world.agents[i].valid[t + 1] = scene.agents[i].valid[t + 1];
-      }
-    }
-    if (reactive) reactive->step(t, dt, &world);
-  }
+  dynamics_ = dynamics_from_states({e0}, scene.dt,
+                                   start_ > 0 && scene.ego().valid[start_ - 1] ? &scene.ego().states[start_ - 1] : nullptr);
+}
 
+ClosedLoopEpisode::~ClosedLoopEpisode() = default;
+
+bool ClosedLoopEpisode::done() const { return t_ >= start_ + o_.horizon_steps; }
+
+bool ClosedLoopEpisode::plan_due() const { return !done() && (t_ - start_) % std::max(1, o_.replan_interval) == 0; }
+
+void ClosedLoopEpisode::set_plan(PlannedTrajectory traj, const std::string& planner) {
+  if (traj.states.empty()) throw std::runtime_error(planner + " returned an empty trajectory");
+  traj_ = std::move(traj);
+  planned_at_ = t_;
+}
+
+void ClosedLoopEpisode::step() {
+  if (traj_.states.empty()) throw std::logic_error("closed loop: step before the first plan");
+  const int t = t_;
+  const double dt = scene_.dt;
+  // Ego.
+  const int k = t - planned_at_;  // traj.states[k] is the state at t + 1
+  AgentState next;
+  double accel = 0.0, yaw_rate = 0.0;
+  if (o_.perfect_tracking) {
+    next = traj_.states[std::min<int>(k, static_cast<int>(traj_.states.size()) - 1)];
+    accel = (next.speed() - v_) / dt;
+    yaw_rate = wrap_angle(next.heading - h_) / dt;
+    x_ = next.x;
+    y_ = next.y;
+    h_ = next.heading;
+    v_ = next.speed();
+  } else {
+    track(traj_, k, o_.bicycle, dt, &x_, &y_, &h_, &v_, &steer_, &accel, &yaw_rate);
+    next = make_state(x_, y_, h_, v_);
+  }
+  dynamics_.accel.push_back(accel);
+  dynamics_.yaw_rate.push_back(yaw_rate);
+  world_.agents[0].states[t + 1] = next;
+  world_.agents[0].valid[t + 1] = 1;
+  // Others: the log, IDM along their logged paths, or the hosted policy.
+  if (host_) {
+    host_->step(t, &world_);
+  } else {
+    for (size_t i = 1; i < scene_.agents.size(); ++i) {
+      world_.agents[i].states[t + 1] = scene_.agents[i].states[t + 1];
+      world_.agents[i].valid[t + 1] = scene_.agents[i].valid[t + 1];
+    }
+  }
+  if (reactive_) reactive_->step(t, dt, &world_);
+  ++t_;
+}
+
+ClosedLoopRun ClosedLoopEpisode::finish() {
+  if (!done()) throw std::logic_error("closed loop: finish before the horizon");
+  const int start = start_, H = o_.horizon_steps;
   ClosedLoopRun run;
-  run.ego.assign(world.agents[0].states.begin() + start, world.agents[0].states.begin() + start + H + 1);
-  for (size_t i = 1; i < world.agents.size(); ++i) {
-    Agent a = world.agents[i];
-    a.states.assign(world.agents[i].states.begin() + start, world.agents[i].states.begin() + start + H + 1);
-    a.valid.assign(world.agents[i].valid.begin() + start, world.agents[i].valid.begin() + start + H + 1);
+  run.ego.assign(world_.agents[0].states.begin() + start, world_.agents[0].states.begin() + start + H + 1);
+  for (size_t i = 1; i < world_.agents.size(); ++i) {
+    Agent a = world_.agents[i];
+    a.states.assign(world_.agents[i].states.begin() + start, world_.agents[i].states.begin() + start + H + 1);
+    a.valid.assign(world_.agents[i].valid.begin() + start, world_.agents[i].valid.begin() + start + H + 1);
     run.others.push_back(std::move(a));
   }
-  MetricOptions mo = o.metrics;
-  mo.dt = dt;
-  run.metrics = evaluate_scenario(scene, map, start, run.ego, dynamics, run.others, mo);
-  run.ego_dynamics = std::move(dynamics);
+  MetricOptions mo = o_.metrics;
+  mo.dt = scene_.dt;
+  run.metrics = evaluate_scenario(scene_, *map_, start, run.ego, dynamics_, run.others, mo);
+  run.ego_dynamics = std::move(dynamics_);
   return run;
+}
+
+ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const ClosedLoopOptions& o) {
+  ClosedLoopEpisode episode(scene, o);
+  planner.reset(scene);
+  while (!episode.done()) {
+    if (episode.plan_due()) episode.set_plan(planner.plan(episode.planner_input()), planner.name());
+    episode.step();
+  }
+  return episode.finish();
+}
+
+std::vector<ClosedLoopRun> run_closed_loop_batch(const std::vector<const Scene*>& scenes, Planner& planner,
+                                                 const ClosedLoopOptions& o) {
+  std::vector<std::unique_ptr<ClosedLoopEpisode>> episodes;
+  for (const Scene* s : scenes) episodes.push_back(std::make_unique<ClosedLoopEpisode>(*s, o));
+  planner.reset_batch(scenes);
+  auto running = [&] { return std::any_of(episodes.begin(), episodes.end(), [](auto& e) { return !e->done(); }); };
+  while (running()) {
+    std::vector<PlannerInput> inputs;
+    std::vector<int> slots;
+    for (size_t i = 0; i < episodes.size(); ++i)
+      if (episodes[i]->plan_due()) {
+        inputs.push_back(episodes[i]->planner_input());
+        slots.push_back(static_cast<int>(i));
+      }
+    if (!inputs.empty()) {
+      std::vector<PlannedTrajectory> plans = planner.plan_batch(inputs, slots);
+      for (size_t i = 0; i < slots.size(); ++i) episodes[slots[i]]->set_plan(std::move(plans[i]), planner.name());
+    }
+    for (auto& e : episodes)
+      if (!e->done()) e->step();
+  }
+  std::vector<ClosedLoopRun> runs;
+  for (auto& e : episodes) runs.push_back(e->finish());
+  return runs;
 }
 
 }  // namespace awm

@@ -60,8 +60,54 @@ struct ClosedLoopRun {
   ScenarioMetrics metrics;
 };
 
-/// Runs `planner` on `scene`. Throws std::invalid_argument when the scene is
-/// too short for the horizon or the ego is not valid at the start.
+class PolicyHost;
+class ReactiveAgents;
+
+/// One scene's closed loop, stepped from outside (waymax-style: the caller
+/// owns the loop), so that several scenes can run in lock-step and share
+/// batched planner calls. Not movable: the hosted policy refers to its world.
+class ClosedLoopEpisode {
+ public:
+  /// Throws std::invalid_argument when the scene is too short for the
+  /// horizon or the ego is not valid at the start.
+  ClosedLoopEpisode(const Scene& scene, const ClosedLoopOptions& options);
+  ~ClosedLoopEpisode();
+  ClosedLoopEpisode(const ClosedLoopEpisode&) = delete;
+  ClosedLoopEpisode& operator=(const ClosedLoopEpisode&) = delete;
+
+  bool done() const;      ///< the horizon is simulated
+  bool plan_due() const;  ///< the planner is called at the current step
+  /// The world up to the current step, as the planner sees it.
+  PlannerInput planner_input() const { return {world_, *map_, t_}; }
+  /// The plan made at the current step; `planner` names it in errors.
+  void set_plan(PlannedTrajectory trajectory, const std::string& planner);
+  /// One 0.1 s step: the ego tracks the plan, the other agents move.
+  void step();
+  /// The run and its metrics, once done().
+  ClosedLoopRun finish();
+
+ private:
+  const Scene& scene_;
+  ClosedLoopOptions o_;
+  int start_, t_;
+  std::unique_ptr<MapIndex> map_;
+  Scene world_;
+  std::unique_ptr<ReactiveAgents> reactive_;
+  std::unique_ptr<PolicyHost> host_;
+  double x_ = 0, y_ = 0, h_ = 0, v_ = 0, steer_ = 0;
+  PlannedTrajectory traj_;
+  int planned_at_ = 0;
+  EgoDynamics dynamics_;
+};
+
+/// Runs `planner` on `scene` (one ClosedLoopEpisode).
 ClosedLoopRun run_closed_loop(const Scene& scene, Planner& planner, const ClosedLoopOptions& options);
+
+/// Runs `planner` on all `scenes` in lock-step: every step the due plans of
+/// all scenes go to one Planner::plan_batch call (scene i is slot i).
+/// Results in scene order; equal to run_closed_loop per scene for planners
+/// whose batched plans equal their single ones.
+std::vector<ClosedLoopRun> run_closed_loop_batch(const std::vector<const Scene*>& scenes, Planner& planner,
+                                                 const ClosedLoopOptions& options);
 
 }  // namespace awm

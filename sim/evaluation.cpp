@@ -33,38 +33,63 @@ std::vector<ScenarioResult> evaluate_scenes(const std::function<Scene(size_t)>& 
     planners.push_back(make());
     if (options.mode == AgentMode::kPolicyHost && !options.world_policy && make_world) hosts[w] = make_world();
   }
+  // Scene i as evaluated: the log up to the history end, the simulation after it.
+  auto keep_run = [&](size_t i, const Scene& scene, const ClosedLoopRun& run) {
+    results[i] = {scene.seed, scene.type, run.metrics};
+    if (!runs) return;
+    Scene out = scene;
+    const int start = scene.history_steps;
+    const int steps = static_cast<int>(run.ego.size());
+    for (int k = 0; k < steps; ++k) {
+      out.agents[0].states[start + k] = run.ego[k];
+      out.agents[0].valid[start + k] = 1;
+      for (size_t a = 0; a < run.others.size(); ++a) {
+        out.agents[a + 1].states[start + k] = run.others[a].states[k];
+        out.agents[a + 1].valid[start + k] = run.others[a].valid[k];
+      }
+    }
+    for (Agent& a : out.agents)
+      for (int t = start + steps; t < out.num_steps; ++t) a.valid[t] = 0;
+    (*runs)[i] = std::move(out);
+  };
+  // Each worker takes the next `chunk` scenes: one at a time, or in
+  // lock-step for planners that batch (a failed batch is re-run scene by
+  // scene, so the error names its scene and the others still count).
+  const size_t chunk = static_cast<size_t>(std::max(1, planners[0]->batch_size()));
   auto work = [&](int worker) {
     Planner* p = planners[worker].get();
     const bool report = worker == 0;
     ClosedLoopOptions local = options;
     if (hosts[worker]) local.world_policy = hosts[worker].get();
-    for (size_t i; (i = next.fetch_add(1)) < count;) {
+    auto run_one = [&](size_t i) {
       try {
         const Scene scene = scene_at(i);
-        const ClosedLoopRun run = run_closed_loop(scene, *p, local);
-        results[i] = {scene.seed, scene.type, run.metrics};
-        if (runs) {
-          // The log up to the history end, the simulation after it.
-          Scene out = scene;
-          const int start = scene.history_steps;
-          const int steps = static_cast<int>(run.ego.size());
-          for (int k = 0; k < steps; ++k) {
-            out.agents[0].states[start + k] = run.ego[k];
-            out.agents[0].valid[start + k] = 1;
-            for (size_t a = 0; a < run.others.size(); ++a) {
-              out.agents[a + 1].states[start + k] = run.others[a].states[k];
-              out.agents[a + 1].valid[start + k] = run.others[a].valid[k];
-            }
-          }
-          for (Agent& a : out.agents)
-            for (int t = start + steps; t < out.num_steps; ++t) a.valid[t] = 0;
-          (*runs)[i] = std::move(out);
-        }
+        keep_run(i, scene, run_closed_loop(scene, *p, local));
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mutex);
         errors.push_back(source + " scene #" + std::to_string(i) + ": " + e.what());
       }
-      const size_t finished = done.fetch_add(1) + 1;
+    };
+    for (size_t first; (first = next.fetch_add(chunk)) < count;) {
+      const size_t end = std::min(count, first + chunk);
+      if (end - first == 1) {
+        run_one(first);
+      } else {
+        bool batched = false;
+        try {
+          std::vector<Scene> scenes;
+          for (size_t i = first; i < end; ++i) scenes.push_back(scene_at(i));
+          std::vector<const Scene*> ptrs;
+          for (const Scene& s : scenes) ptrs.push_back(&s);
+          const std::vector<ClosedLoopRun> out = run_closed_loop_batch(ptrs, *p, local);
+          for (size_t i = first; i < end; ++i) keep_run(i, scenes[i - first], out[i - first]);
+          batched = true;
+        } catch (const std::exception&) {
+        }
+        if (!batched)
+          for (size_t i = first; i < end; ++i) run_one(i);
+      }
+      const size_t finished = done.fetch_add(end - first) + (end - first);
       if (report && progress) progress(static_cast<long>(finished));
     }
   };

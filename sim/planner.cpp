@@ -1,6 +1,22 @@
 #include "sim/planner.h"
 
+#include <stdexcept>
+
 namespace awm {
+
+void Planner::reset_batch(const std::vector<const Scene*>& logs) {
+  if (logs.size() != 1) throw std::logic_error(name() + " plans one scene at a time (batch_size 1)");
+  reset(*logs[0]);
+}
+
+std::vector<PlannedTrajectory> Planner::plan_batch(const std::vector<PlannerInput>& inputs,
+                                                   const std::vector<int>& slots) {
+  for (int s : slots)
+    if (s != 0) throw std::logic_error(name() + " plans one scene at a time (batch_size 1)");
+  std::vector<PlannedTrajectory> out;
+  for (const PlannerInput& in : inputs) out.push_back(plan(in));
+  return out;
+}
 
 PlannedTrajectory LogReplayPlanner::plan(const PlannerInput& input) {
   PlannedTrajectory out;

@@ -33,6 +33,17 @@ class Planner {
   /// Called once per scenario before the first plan.
   virtual void reset(const Scene& /*log*/) {}
   virtual PlannedTrajectory plan(const PlannerInput& input) = 0;
+
+  /// Lock-step closed loops over several scenes (run_closed_loop_batch):
+  /// how many scenes one plan_batch call serves with a gain (1: batching
+  /// brings nothing, the harness runs scenes one at a time).
+  virtual int batch_size() const { return 1; }
+  /// Called once before the first plan_batch, scene slot i playing logs[i].
+  virtual void reset_batch(const std::vector<const Scene*>& logs);
+  /// Plans for inputs[i] of scene slot slots[i]. The default plans one scene
+  /// at a time and supports a single slot only (plan() keeps per-scene state).
+  virtual std::vector<PlannedTrajectory> plan_batch(const std::vector<PlannerInput>& inputs,
+                                                    const std::vector<int>& slots);
 };
 
 /// Replays the expert log (the "Log-Replay" row of the paper's tables).

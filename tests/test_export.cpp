@@ -18,23 +18,24 @@ const testing::TokenFixture& fixture() {
   return f;
 }
 
-TokenModelOptions small(bool roles) {
+TokenModelOptions small(bool roles, bool ego_history = true) {
   TokenModelOptions o = testing::small_options(32, 4, 2, 48);
   o.role_embeddings = roles;
+  o.ego_history = ego_history;
   return o;
 }
 
 TEST(Export, TorchScriptGivesTheNativeLogits) {
-  for (bool roles : {true, false}) {
+  for (auto [roles, ego_history] : {std::pair{true, true}, {false, true}, {true, false}}) {
     torch::manual_seed(1);
-    TokenModel model(small(roles));
+    TokenModel model(small(roles, ego_history));
     model->eval();
     torch::NoGradGuard no_grad;
     testing::randomize_role_embeddings(model);  // so that the role path is exercised too
     const ModelInputs& in = fixture().batch.inputs;
     const torch::Tensor native = model->forward(in);
     torch::jit::Module scripted = export_torchscript(model);
-    EXPECT_LT((run_torchscript(scripted, in) - native).abs().max().item<float>(), 1e-5) << "roles " << roles;
+    EXPECT_LT((run_torchscript(scripted, in) - native).abs().max().item<float>(), 1e-5) << "roles " << roles << " ego history " << ego_history;
     // Saved and loaded again.
     const std::string path = (std::filesystem::temp_directory_path() / "awm_test_export.pt").string();
     save_torchscript(model, path);

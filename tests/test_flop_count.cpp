@@ -103,12 +103,14 @@ TEST(FlopCount, ScalesWithBlocksAsOneBlockCountedByHand) {
   // One block of hidden H on one scene with one agent, one step, one
   // polygon, window 1: every attention has one key and one pair, so a
   // block costs 3 attentions x (4 H x H projections of the query side) +
-  // 2 x 2 key/value projections of the step + 2 of the polygon + 3 x (2 x 2 H
-  // for q.k and a.v over the key + 2 x 2 x heads x H for the relative-pose
-  // terms of the pair) + the MLP (2 x 2 H x 4H), in FLOPs (2 per MAC).
+  // 2 x 2 key/value projections of the step + 2 of the polygon + 3 x 2 x 2 H
+  // for q.k and a.v over the key + the MLP (2 x 2 H x 4H), in FLOPs (2 per
+  // MAC). The relative-pose terms of so small a call are elementwise
+  // (pair_terms_broadcast), not matrix products.
   TokenModelOptions o = testing::small_options(8, 2, 1, 5);
   const double H = 8, lin = 2 * H * H;
-  const double block = 3 * 4 * lin + 2 * 2 * lin + 2 * lin + 3 * (4 * H + 4 * 2 * H) + 2 * (2 * H * 4 * H);
+  ASSERT_TRUE(pair_terms_broadcast(1, 1, 8));
+  const double block = 3 * 4 * lin + 2 * 2 * lin + 2 * lin + 3 * (4 * H) + 2 * (2 * H * 4 * H);
   o.blocks = 1;
   const double one = forward_flops(o, 1, 1, 1, 1);
   o.blocks = 3;

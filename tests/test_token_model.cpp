@@ -199,9 +199,14 @@ namespace awm {
 namespace {
 
 TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
+  for (bool ego_history : {true, false}) {
   const TokenBatch& b = fixture().batch;
   torch::NoGradGuard no_grad;
-  TokenModel model = eval_model();
+  torch::manual_seed(0);
+  TokenModelOptions o = tiny_options();
+  o.ego_history = ego_history;
+  TokenModel model(o);
+  model->eval();
   const torch::Tensor full = model->forward(b.inputs);  // [B, N, T, V]
   const int64_t N = b.inputs.agent_pose.size(1), T = full.size(2);
   StepCache cache = model->begin_steps(b.inputs, N);
@@ -216,7 +221,90 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
     const torch::Tensor valid = in.agent_valid.squeeze(2).unsqueeze(-1).expand_as(logits);
     worst = std::max(worst, (logits - full.select(2, t)).abs().masked_select(valid).max().item<double>());
   }
-  EXPECT_LT(worst, 1e-4);
+  EXPECT_LT(worst, 1e-4) << "ego history " << ego_history;
+  }
+}
+
+TEST(TokenModel, WithoutEgoHistoryTheEgosPastDoesNotReachItsLogits) {
+  // One block: the ego's logits at step t come from its step t, the map and
+  // the other agents at t. Without ego history, moving the ego's earlier
+  // steps changes nothing there; with it, they do.
+  const TokenBatch& b = fixture().batch;
+  torch::NoGradGuard no_grad;
+  const int64_t t = 6;
+  ModelInputs moved = clone(b.inputs);
+  moved.agent_pose.select(1, 0).narrow(1, 0, t).add_(1.5);
+  moved.agent_speed.select(1, 0).narrow(1, 0, t).add_(3.0);
+  moved.agent_token.select(1, 0).narrow(1, 0, t).fill_(5);
+  ASSERT_TRUE(b.inputs.agent_valid.select(1, 0).narrow(1, 0, t + 1).all().item<bool>());
+  for (bool ego_history : {false, true}) {
+    torch::manual_seed(0);
+    TokenModelOptions o = tiny_options();
+    o.blocks = 1;
+    o.ego_history = ego_history;
+    TokenModel model(o);
+    model->eval();
+    const torch::Tensor a = model->forward(b.inputs).select(1, 0).select(1, t);  // [B, V]: slot 0 at step t
+    const torch::Tensor c = model->forward(moved).select(1, 0).select(1, t);
+    const double change = (a - c).abs().max().item<double>();
+    if (ego_history)
+      EXPECT_GT(change, 1e-3);
+    else
+      EXPECT_LT(change, 1e-6);
+  }
+}
+
+TEST(TokenModel, PrefillHoldsTheCacheOfSteppingThroughTheHistory) {
+  // One causal pass over the first H steps leaves the cache that stepping
+  // through them leaves: the steps after it give the same logits. H below
+  // and above the temporal window.
+  const TokenBatch& b = fixture().batch;
+  torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
+  const int64_t N = b.inputs.agent_pose.size(1);
+  auto steps = [&](int64_t first, int64_t count) {
+    ModelInputs in = b.inputs;
+    in.agent_pose = b.inputs.agent_pose.narrow(2, first, count);
+    in.agent_speed = b.inputs.agent_speed.narrow(2, first, count);
+    in.agent_token = b.inputs.agent_token.narrow(2, first, count);
+    in.agent_valid = b.inputs.agent_valid.narrow(2, first, count);
+    return in;
+  };
+  for (int64_t H : {3, 12}) {
+    StepCache stepped = model->begin_steps(b.inputs, N);
+    for (int64_t t = 0; t < H; ++t) model->step(steps(t, 1), &stepped);
+    StepCache filled = model->prefill(steps(0, H));
+    EXPECT_EQ(filled.steps, stepped.steps);
+    EXPECT_TRUE(torch::equal(filled.valid, stepped.valid)) << H;
+    EXPECT_TRUE(torch::allclose(filled.pose, stepped.pose)) << H;
+    for (size_t i = 0; i < filled.blocks.size(); ++i)
+      EXPECT_TRUE(torch::allclose(filled.blocks[i].temporal_k, stepped.blocks[i].temporal_k, 1e-5, 1e-5)) << H << " " << i;
+    for (int64_t t = H; t < H + 3; ++t) {
+      const torch::Tensor a = model->step(steps(t, 1), &stepped), c = model->step(steps(t, 1), &filled);
+      EXPECT_LT((a - c).abs().max().item<double>(), 1e-4) << H << " " << t;
+    }
+  }
+}
+
+TEST(RelativeAttention, BroadcastAndBatchedPairProductsAgree) {
+  // Large calls multiply the per-pair terms with bmm, small ones broadcast:
+  // one group at a time (broadcast) equals all groups at once (bmm).
+  torch::manual_seed(5);
+  const int64_t G = 40, Q = 70, K = 9, Kn = 8, H = 48;
+  ASSERT_GT(G * Q * Kn * H, int64_t(1) << 20);
+  ASSERT_LE(Q * Kn * H, int64_t(1) << 20);
+  RelativeAttention attention(H, 4);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor query = torch::randn({G, Q, H}), key = torch::randn({G, K, H});
+  const torch::Tensor index = torch::randint(K, {G, Q, Kn}, torch::kInt64);
+  const torch::Tensor embedding = torch::randn({G, Q, Kn, H});
+  const torch::Tensor mask = torch::rand({G, Q, Kn}) > 0.2;
+  const torch::Tensor all = attention(query, key, index, embedding, mask);
+  for (int64_t g = 0; g < G; g += 13) {
+    const torch::Tensor one = attention(query.narrow(0, g, 1), key.narrow(0, g, 1), index.narrow(0, g, 1),
+                                        embedding.narrow(0, g, 1), mask.narrow(0, g, 1));
+    EXPECT_TRUE(torch::allclose(one, all.narrow(0, g, 1), 1e-5, 1e-5)) << g;
+  }
 }
 
 TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {

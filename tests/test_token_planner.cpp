@@ -1,0 +1,139 @@
+#include <gtest/gtest.h>
+
+#include <memory>
+
+#include "planner/token_planner.h"
+#include "sim/closed_loop.h"
+#include "sim/evaluation.h"
+#include "tests/model_test_support.h"
+
+namespace awm {
+namespace {
+
+struct Models {
+  std::vector<Scene> scenes = testing::generated_scenes(3, 21);
+  TokenVocabulary vocab = testing::fitted_vocabulary(scenes, 64);
+  TokenModel planner{nullptr}, world{nullptr};
+  InputOptions io;
+  Models() {
+    torch::manual_seed(4);
+    planner = TokenModel(testing::small_options(32, 4, 2, 64));
+    world = TokenModel(testing::small_options(32, 4, 2, 64));
+    io.max_agents = 12;
+    io.max_polygons = 64;
+  }
+};
+
+const Models& models() {
+  static const Models m;
+  return m;
+}
+
+/// Counts the rollouts a policy takes part in (calls at token step 0).
+class CountingPolicy : public TokenPolicy {
+ public:
+  explicit CountingPolicy(std::shared_ptr<TokenPolicy> inner) : inner_(std::move(inner)) {}
+  void act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed, std::vector<int32_t>* tokens,
+           std::vector<float>* log_probs) override {
+    if (s.token_step == 0) ++rollouts;
+    inner_->act(s, control, seed, tokens, log_probs);
+  }
+  int rollouts = 0;
+
+ private:
+  std::shared_ptr<TokenPolicy> inner_;
+};
+
+std::shared_ptr<TokenPolicy> greedy_policy(const TokenModel& model) {
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  return std::make_shared<LearnedTokenPolicy>(model, models().vocab, models().io, greedy);
+}
+
+std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr<TokenPolicy> planner = nullptr) {
+  const Models& m = models();
+  return std::make_unique<TokenPlanner>(planner ? planner : greedy_policy(m.planner), greedy_policy(m.world), m.vocab,
+                                        "learned", m.io.max_agents, batch_size);
+}
+
+TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) {
+  torch::NoGradGuard no_grad;
+  const Models& m = models();
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 60;
+  std::vector<const Scene*> all;
+  for (const Scene& s : m.scenes) all.push_back(&s);
+  auto batched = make_token_planner(3);
+  const std::vector<ClosedLoopRun> together = run_closed_loop_batch(all, *batched, o);
+  ASSERT_EQ(together.size(), m.scenes.size());
+  for (size_t i = 0; i < m.scenes.size(); ++i) {
+    auto alone = make_token_planner(1);
+    const ClosedLoopRun r = run_closed_loop(m.scenes[i], *alone, o);
+    ASSERT_EQ(r.ego.size(), together[i].ego.size());
+    for (size_t k = 0; k < r.ego.size(); ++k) {
+      EXPECT_NEAR(r.ego[k].x, together[i].ego[k].x, 1e-3) << "scene " << i << " step " << k;
+      EXPECT_NEAR(r.ego[k].y, together[i].ego[k].y, 1e-3) << "scene " << i << " step " << k;
+    }
+    EXPECT_DOUBLE_EQ(r.metrics.score, together[i].metrics.score);
+  }
+}
+
+TEST(TokenPlanner, PlansBetweenTokenBoundariesAreWindowsOfOneRollout) {
+  // At nuPlan's 0.1 s replanning, a plan sees the world up to the last token
+  // boundary only: one rollout per 0.5 s serves the five plans after it, and
+  // each equals what a fresh planner makes at that step.
+  torch::NoGradGuard no_grad;
+  const Models& m = models();
+  ClosedLoopOptions o;
+  o.replan_interval = 1;
+  o.horizon_steps = 30;
+  auto counting = std::make_shared<CountingPolicy>(greedy_policy(m.planner));
+  auto planner = make_token_planner(1, counting);
+  const Scene& scene = m.scenes[0];
+  ClosedLoopEpisode episode(scene, o);
+  planner->reset(scene);
+  int checked = 0;
+  while (!episode.done()) {
+    const PlannerInput in = episode.planner_input();
+    const PlannedTrajectory plan = planner->plan(in);
+    if (in.now % kStepsPerToken != 0) {
+      auto fresh = make_token_planner(1);
+      fresh->reset(scene);
+      const PlannedTrajectory expected = fresh->plan(in);
+      ASSERT_EQ(plan.states.size(), expected.states.size());
+      for (size_t k = 0; k < plan.states.size(); ++k) {
+        EXPECT_EQ(plan.states[k].x, expected.states[k].x) << in.now << " " << k;
+        EXPECT_EQ(plan.states[k].y, expected.states[k].y) << in.now << " " << k;
+      }
+      ++checked;
+    }
+    ASSERT_EQ(plan.states.size(), 80u);
+    episode.set_plan(plan, planner->name());
+    episode.step();
+  }
+  EXPECT_EQ(checked, 24);
+  EXPECT_EQ(counting->rollouts, 6);  // 3 s of 0.5 s boundaries
+}
+
+TEST(TokenPlanner, AFailingSceneOfABatchIsNamed) {
+  const Models& m = models();
+  std::vector<Scene> scenes(m.scenes.begin(), m.scenes.end());
+  scenes[1].agents[0].valid[scenes[1].history_steps] = 0;  // no ego at the start
+  std::vector<const Scene*> ptrs;
+  for (const Scene& s : scenes) ptrs.push_back(&s);
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 20;
+  std::string error;
+  try {
+    evaluate_planner(ptrs, [] { return make_token_planner(3); }, o, 1);
+  } catch (const std::runtime_error& e) {
+    error = e.what();
+  }
+  EXPECT_NE(error.find("scene #1"), std::string::npos) << error;
+  EXPECT_NE(error.find("ego not valid"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace awm
