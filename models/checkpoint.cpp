@@ -61,6 +61,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   archive.write("meta/agent_radius", torch::tensor(o.agent_radius, torch::kFloat64));
   archive.write("meta/role_embeddings", torch::tensor(int64_t(o.role_embeddings)));
   archive.write("meta/ego_history", torch::tensor(int64_t(o.ego_history)));
+  archive.write("meta/ego_tokens", torch::tensor(int64_t(o.ego_tokens)));
   archive.write("meta/step", torch::tensor(step));
   archive.write("meta/layout", torch::tensor(kParameterLayout));
   for (const auto& p : model->named_parameters()) archive.write("param/" + p.key(), p.value().detach());
@@ -91,6 +92,7 @@ TokenModelOptions read_checkpoint_options(const std::string& path) {
   if (archive.try_read("meta/agent_radius", t)) o.agent_radius = t.item<double>();
   if (archive.try_read("meta/role_embeddings", t)) o.role_embeddings = t.item<int64_t>() != 0;
   if (archive.try_read("meta/ego_history", t)) o.ego_history = t.item<int64_t>() != 0;
+  if (archive.try_read("meta/ego_tokens", t)) o.ego_tokens = t.item<int64_t>() != 0;
   return o;
 }
 

@@ -166,7 +166,8 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     te = {te}
     me = {me}
     ae = {ae}
-    ids = agent_type.unsqueeze(2) * {v1} + agent_token.clamp_min(-1) + 1
+    token = agent_token.clamp_min(-1)
+{ego_tokens}    ids = agent_type.unsqueeze(2) * {v1} + token + 1
     motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed)], -1)
     h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2)
 {role_in}{blocks}{role_out}    l = torch.relu({d1})
@@ -179,6 +180,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("map_route", emb("map_encoder.route", "map_route")),
                      fmt::arg("speed_mlp", mlp2("(map_speed / 10.0).unsqueeze(-1)", "map_encoder.speed_mlp")),
                      fmt::arg("window", o.temporal_window), fmt::arg("km", o.map_neighbours),
+                     fmt::arg("ego_tokens", o.ego_tokens ? "" : "    token = token.masked_fill((role == 0).unsqueeze(2).expand_as(token), -1)\n"),
                      fmt::arg("ego_mask", o.ego_history ? "" : "    tmask = tmask & ~((role == 0).reshape([B * N, 1, 1]) & (torch.arange(W) > 0).view([1, 1, W]))\n"),
                      fmt::arg("time_scale", real(kTimeOffsetScale)),
                      fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),

@@ -16,6 +16,7 @@ TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   o.map_radius = m.map_radius;
   o.agent_radius = m.agent_radius;
   o.ego_history = m.ego_history;
+  o.ego_tokens = m.ego_tokens;
   return o;
 }
 

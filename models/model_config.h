@@ -17,6 +17,7 @@ struct ModelConfig {
   double map_radius = 30.0;
   double agent_radius = 60.0;
   bool ego_history = true;
+  bool ego_tokens = true;
 
   template <class V>
   void visit(V& v) {
@@ -32,6 +33,8 @@ struct ModelConfig {
     v("agent_radius", agent_radius, "agent attention radius, m");
     v("ego_history", ego_history,
       "false: the ego (role 0) attends to its current step only, not its past token steps (PlanTF's remedy for a planner that copies its own history)");
+    v("ego_tokens", ego_tokens,
+      "false: the ego (role 0) is fed no motion token at any step (the token that brought it here is the strongest copy cue)");
   }
 };
 

@@ -272,7 +272,10 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
 torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
   // Token ids per type: type * (V + 1) + token + 1, where 0 is "no token yet".
   const torch::Tensor type = in.agent_type.unsqueeze(2);
-  const torch::Tensor ids = type * (options_.vocab_size + 1) + in.agent_token.clamp_min(-1) + 1;
+  torch::Tensor token = in.agent_token.clamp_min(-1);
+  if (!options_.ego_tokens)
+    token = token.masked_fill((in.role == static_cast<int64_t>(Role::kEgo)).unsqueeze(2).expand_as(token), -1);
+  const torch::Tensor ids = type * (options_.vocab_size + 1) + token + 1;
   const torch::Tensor motion = torch::stack(
       {in.agent_speed / 10.0, (in.agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(in.agent_speed),
        (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed)},

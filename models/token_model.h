@@ -37,6 +37,10 @@ struct TokenModelOptions {
   /// false: the ego's temporal attention sees its current step only, not its
   /// past (PlanTF: an imitation planner that sees its own history copies it).
   bool ego_history = true;
+  /// false: the ego is fed no motion token ("none" at every step), so its
+  /// last 0.5 s motion is no cue; with ego_history false it sees its pose,
+  /// speed and box now, and must read what to do next from the scene.
+  bool ego_tokens = true;
 };
 
 /// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps

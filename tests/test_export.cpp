@@ -22,6 +22,7 @@ TokenModelOptions small(bool roles, bool ego_history = true) {
   TokenModelOptions o = testing::small_options(32, 4, 2, 48);
   o.role_embeddings = roles;
   o.ego_history = ego_history;
+  o.ego_tokens = ego_history;
   return o;
 }
 
@@ -35,7 +36,7 @@ TEST(Export, TorchScriptGivesTheNativeLogits) {
     const ModelInputs& in = fixture().batch.inputs;
     const torch::Tensor native = model->forward(in);
     torch::jit::Module scripted = export_torchscript(model);
-    EXPECT_LT((run_torchscript(scripted, in) - native).abs().max().item<float>(), 1e-5) << "roles " << roles << " ego history " << ego_history;
+    EXPECT_LT((run_torchscript(scripted, in) - native).abs().max().item<float>(), 1e-5) << "roles " << roles << " ego history and tokens " << ego_history;
     // Saved and loaded again.
     const std::string path = (std::filesystem::temp_directory_path() / "awm_test_export.pt").string();
     save_torchscript(model, path);

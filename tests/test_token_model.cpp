@@ -205,6 +205,7 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
   torch::manual_seed(0);
   TokenModelOptions o = tiny_options();
   o.ego_history = ego_history;
+  o.ego_tokens = ego_history;
   TokenModel model(o);
   model->eval();
   const torch::Tensor full = model->forward(b.inputs);  // [B, N, T, V]
@@ -222,6 +223,26 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
     worst = std::max(worst, (logits - full.select(2, t)).abs().masked_select(valid).max().item<double>());
   }
   EXPECT_LT(worst, 1e-4) << "ego history " << ego_history;
+  }
+}
+
+TEST(TokenModel, WithoutEgoTokensTheEgosTokensAreNoInput) {
+  // Other tokens for the ego at every step: nothing changes without ego
+  // tokens, the logits change with them; the other agents' tokens still count.
+  const TokenBatch& b = fixture().batch;
+  torch::NoGradGuard no_grad;
+  ModelInputs ego_moved = clone(b.inputs), other_moved = clone(b.inputs);
+  ego_moved.agent_token.select(1, 0).fill_(7);
+  other_moved.agent_token.select(1, 1).fill_(7);
+  for (bool ego_tokens : {false, true}) {
+    torch::manual_seed(0);
+    TokenModelOptions o = tiny_options();
+    o.ego_tokens = ego_tokens;
+    TokenModel model(o);
+    model->eval();
+    const torch::Tensor a = model->forward(b.inputs);
+    EXPECT_EQ(torch::equal(a, model->forward(ego_moved)), !ego_tokens);
+    EXPECT_FALSE(torch::equal(a, model->forward(other_moved)));
   }
 }
 

@@ -117,7 +117,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
         [&] {
           return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(snapshot, vocab, io, greedy),
                                                 std::make_shared<LearnedTokenPolicy>(world, vocab, io, greedy), vocab,
-                                                "finetuned", io.max_agents);
+                                                "finetuned", io.max_agents, 8);
         },
         vo, threads);
     configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
