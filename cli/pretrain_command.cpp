@@ -42,6 +42,17 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
                 f->collision_with[2], f->collision_with[3], f->offroad_rate, f->offroad_at[1], f->offroad_at[2],
                 f->offroad_at[3]);
     Log::info("({} vehicles moving at the history end)", r.open_loop.vehicles);
+    // WOSAC-style distribution match against the log on the same scenes.
+    Log::info("");
+    Log::info("{:<28} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "realism: JSD to the log", "speed", "accel", "yaw_rate",
+              "nearest", "ttc", "lane_off");
+    const std::pair<const char*, std::array<double, kNumRealismFeatures>> divergences[] = {
+        {"world model, 6 samples", realism_divergence(r.open_loop, r.logged)},
+        {"constant velocity", realism_divergence(r.constant_velocity, r.logged)},
+        {"log, even vs odd scenes", realism_divergence(r.logged_even, r.logged_odd)}};
+    for (const auto& [name, d] : divergences)
+      Log::info("{:<28} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f}", name, d[0], d[1], d[2], d[3], d[4], d[5]);
+    Log::info("(Jensen-Shannon divergence of per-step feature histograms, 0 = same distribution, ln 2 = disjoint)");
   }
   Log::info("checkpoint: {}", r.checkpoint);
   return 0;

@@ -10,6 +10,7 @@ awm_add_library(awm_sim
     lane_route.cpp
     nuplan_metrics.cpp
     open_loop.cpp
+    realism.cpp
     planner.cpp
     policy_host.cpp
     reactive_agents.cpp

@@ -116,9 +116,10 @@ OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& v
           sum += std::hypot(double(s.x) - a.states[h + k].x, double(s.y) - a.states[h + k].y);
           ++n;
         }
-        const TrajectoryEvents e = trajectory_events(
-            *scene, map, i, [&](int j, int k) { return r.state(b, j, k); },
-            [&](int j, int) { return j < r.N && r.alive[size_t(b) * r.N + j]; });
+        auto state = [&](int j, int k) { return r.state(b, j, k); };
+        auto present = [&](int j, int) { return j < r.N && r.alive[size_t(b) * r.N + j] != 0; };
+        const TrajectoryEvents e = trajectory_events(*scene, map, i, state, present);
+        add_realism_features(*scene, map, i, kSteps, state, present, 1.0 / r.B, &f.realism);
         const AgentState& last = r.state(b, i, kSteps);
         best_ade = std::min(best_ade, sum / std::max(1, n));
         best_fde = std::min(best_fde, std::hypot(double(last.x) - a.states[h + kSteps].x, double(last.y) - a.states[h + kSteps].y));
@@ -133,6 +134,12 @@ OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& v
   return f;
 }
 
+std::array<double, kNumRealismFeatures> realism_divergence(const OpenLoopFigures& a, const OpenLoopFigures& b) {
+  std::array<double, kNumRealismFeatures> d{};
+  for (int f = 0; f < kNumRealismFeatures; ++f) d[f] = js_divergence(a.realism.features[f], b.realism.features[f]);
+  return d;
+}
+
 OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scenes) {
   OpenLoopFigures f;
   f.samples = 1;
@@ -141,9 +148,10 @@ OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scene
     const int h = scene->history_steps;
     for (int i = 0; i < static_cast<int>(scene->agents.size()); ++i) {
       if (!scored_vehicle(*scene, scene->agents[i])) continue;
-      const TrajectoryEvents e = trajectory_events(
-          *scene, map, i, [&](int j, int k) { return scene->agents[j].states[h + k]; },
-          [&](int j, int k) { return scene->agents[j].valid[h + k] != 0; });
+      auto state = [&](int j, int k) { return scene->agents[j].states[h + k]; };
+      auto present = [&](int j, int k) { return scene->agents[j].valid[h + k] != 0; };
+      const TrajectoryEvents e = trajectory_events(*scene, map, i, state, present);
+      add_realism_features(*scene, map, i, kSteps, state, present, 1.0, &f.realism);
       add_events(e, 1.0, &f);
       ++f.vehicles;
     }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "rollout/token_rollout.h"
+#include "sim/realism.h"
 
 namespace awm {
 
@@ -25,6 +26,9 @@ struct OpenLoopFigures {
   std::array<double, kNumAgentTypes> collision_with = {};
   /// offroad_rate split by where the vehicle first left (OffroadPlace; [0] unused).
   std::array<double, 4> offroad_at = {};
+  /// WOSAC-style feature histograms of the scored vehicles over 8 s (every
+  /// sample weighs 1 / samples), to compare with the log's by js_divergence.
+  RealismHistograms realism;
   int vehicles = 0;             ///< scored vehicles: moving (> 1 m/s) at the history end, valid for 8 s
   int samples = 0;
 };
@@ -33,6 +37,9 @@ struct OpenLoopFigures {
 /// (common random numbers by sample index, seed `seed`).
 OpenLoopFigures evaluate_open_loop(TokenPolicy& policy, const TokenVocabulary& vocab,
                                    const std::vector<const Scene*>& scenes, int samples, uint64_t seed);
+
+/// js_divergence of each realism feature between two sets of figures.
+std::array<double, kNumRealismFeatures> realism_divergence(const OpenLoopFigures& a, const OpenLoopFigures& b);
 
 /// The same rates of the logged vehicles themselves (minADE / minFDE 0):
 /// what a realistic world model should reproduce.

@@ -395,3 +395,55 @@ TEST(OpenLoop, LoggedRatesSplitByPartnerAndPlace) {
 
 }  // namespace
 }  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(Realism, JensenShannonDivergenceHandCases) {
+  FeatureHistogram p = RealismHistograms().features[0], q = p;
+  p.add(1.5);
+  q.add(1.5);
+  EXPECT_DOUBLE_EQ(js_divergence(p, q), 0.0);
+  FeatureHistogram r = RealismHistograms().features[0];
+  r.add(20.5);
+  EXPECT_NEAR(js_divergence(p, r), std::log(2.0), 1e-12);
+  // P = (1, 0), Q = (1/2, 1/2): M = (3/4, 1/4).
+  r.add(1.5);
+  r.counts[20] = 1.0, r.counts[1] = 1.0;
+  EXPECT_NEAR(js_divergence(p, r), 0.5 * std::log(4.0 / 3.0) + 0.25 * (std::log(2.0 / 3.0) + std::log(2.0)), 1e-12);
+  EXPECT_DOUBLE_EQ(js_divergence(p, RealismHistograms().features[0]), 0.0);  // empty
+}
+
+TEST(Realism, FeaturesOfAVehicleClosingOnAStoppedLead) {
+  // The ego at 10 m/s behind a stopped vehicle in its lane: speed 10,
+  // acceleration and yaw rate 0, and the gap and gap / 10 m/s as nearest
+  // distance and time to collision (capped at 5 s) at every step.
+  StraightRoad road;
+  road.num_steps = 121;
+  Scene s = straight_road_scene(road);
+  s.agents.push_back(straight_agent(10.0, 0.0, 10.0, road.num_steps));
+  s.agents.push_back(straight_agent(130.0, 0.0, 0.0, road.num_steps));
+  const MapIndex map(s.map);
+  const int h = s.history_steps, steps = 80;
+  RealismHistograms got, expected;
+  add_realism_features(s, map, 0, steps, [&](int j, int k) { return s.agents[j].states[h + k]; },
+                       [&](int j, int k) { return s.agents[j].valid[h + k] != 0; }, 1.0, &got);
+  const double half_lengths = 0.5 * (s.agents[0].length + s.agents[1].length);
+  for (int k = 1; k <= steps; ++k) {
+    const double gap = s.agents[1].states[h + k].x - s.agents[0].states[h + k].x - half_lengths;
+    expected.features[int(RealismFeature::kSpeed)].add(10.0);
+    if (k >= 5) {
+      expected.features[int(RealismFeature::kAcceleration)].add(0.0);
+      expected.features[int(RealismFeature::kYawRate)].add(0.0);
+    }
+    expected.features[int(RealismFeature::kNearestDistance)].add(std::min(gap, 30.0));
+    expected.features[int(RealismFeature::kTimeToCollision)].add(std::min(gap / 10.0, 5.0));
+  }
+  for (int f = 0; f < int(RealismFeature::kLaneOffset); ++f)
+    EXPECT_EQ(got.features[f].counts, expected.features[f].counts) << realism_feature_name(RealismFeature(f));
+  EXPECT_DOUBLE_EQ(got.features[int(RealismFeature::kLaneOffset)].total(), steps);
+  EXPECT_LT(got.features[int(RealismFeature::kTimeToCollision)].counts.back(), steps - 30);  // under 5 s from 4.5 s on
+}
+
+}  // namespace
+}  // namespace awm

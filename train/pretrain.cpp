@@ -182,6 +182,10 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     ConstantVelocityTokenPolicy cv(vocab);
     result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
     result.logged = evaluate_logged_open_loop(scenes);
+    std::vector<const Scene*> halves[2];
+    for (size_t i = 0; i < scenes.size(); ++i) halves[i % 2].push_back(scenes[i]);
+    result.logged_even = evaluate_logged_open_loop(halves[0]);
+    result.logged_odd = evaluate_logged_open_loop(halves[1]);
     model->train();
     for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
                                   {"constant_velocity", result.constant_velocity}, {"logged", result.logged}})
@@ -191,6 +195,16 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
                              {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]},
                              {"offroad_junction", f.offroad_at[2]}, {"offroad_away", f.offroad_at[3]},
                              {"vehicles", double(f.vehicles)}});
+    const std::pair<const char*, std::array<double, kNumRealismFeatures>> divergences[] = {
+        {"realism_world_model", realism_divergence(result.open_loop, result.logged)},
+        {"realism_constant_velocity", realism_divergence(result.constant_velocity, result.logged)},
+        {"realism_log_halves", realism_divergence(result.logged_even, result.logged_odd)}};
+    for (const auto& [name, d] : divergences) {
+      std::vector<std::pair<std::string, double>> fields;
+      for (int f = 0; f < kNumRealismFeatures; ++f)
+        fields.emplace_back(std::string("jsd_") + realism_feature_name(static_cast<RealismFeature>(f)), d[f]);
+      run.log_metrics(name, fields);
+    }
   }
   result.steps_done = step;
   result.seconds = watch.seconds();

@@ -86,7 +86,10 @@ struct PretrainResult {
   PretrainValidation validation;
   /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
   /// constant velocity on the same scenes.
-  OpenLoopFigures open_loop, constant_velocity, logged;  ///< logged: the same rates of the logs themselves
+  OpenLoopFigures open_loop, constant_velocity, logged;
+  /// The log on the even and on the odd open-loop scenes: their realism
+  /// divergence is the floor that sampling alone gives.
+  OpenLoopFigures logged_even, logged_odd;  ///< logged: the same rates of the logs themselves
   double seconds = 0.0;
   std::string checkpoint;
 };
