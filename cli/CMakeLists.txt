@@ -1,6 +1,6 @@
 # The `awm` executable: argument parsing and one file per command; the work
 # happens in the libraries.
-foreach(cfg quickstart smoke paper)
+foreach(cfg quickstart smoke standard paper)
   string(TOUPPER ${cfg} CFG)
   file(READ ${PROJECT_SOURCE_DIR}/configs/${cfg}.yaml AWM_${CFG}_YAML)
   set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/${cfg}.yaml)

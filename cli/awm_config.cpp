@@ -8,6 +8,7 @@ namespace awm {
 const char* embedded_config(const std::string& name) {
   if (name == "quickstart") return embedded::kQuickstart;
   if (name == "smoke") return embedded::kSmoke;
+  if (name == "standard") return embedded::kStandard;
   if (name == "paper") return embedded::kPaper;
   return nullptr;
 }
@@ -23,7 +24,7 @@ AwmConfig load_config(const std::string& file, const std::vector<std::string>& o
     const char* text = embedded_config(name);
     if (!text)
       throw config::ConfigError("unknown embedded config '" + file +
-                                "' (valid: @quickstart, @smoke, @paper)");
+                                "' (valid: @quickstart, @smoke, @standard, @paper)");
     config::overlay_yaml_string(cfg, text, "embedded config '" + name + "'");
   } else {
     config::overlay_yaml_file(cfg, file);

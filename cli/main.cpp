@@ -20,7 +20,7 @@ struct ConfigArgs {
 
 void add_config_options(CLI::App* cmd, ConfigArgs* args) {
   cmd->add_option("--config", args->file,
-                  "YAML config file, or @quickstart / @smoke / @paper for an embedded one "
+                  "YAML config file, or @quickstart / @smoke / @standard / @paper for an embedded one "
                   "(default: @quickstart)");
   cmd->add_option("--set", args->overrides, "override a key: --set generate.num_train=100")
       ->take_all()

@@ -189,6 +189,12 @@ TEST_F(Cli, ConfigPrecedenceAndResolvedOutput) {
   const Result embedded = run("config --config @smoke");
   EXPECT_EQ(embedded.code, 0);
   EXPECT_NE(embedded.output.find("output_dir: data/smoke"), std::string::npos);
+  // Every embedded config loads (their keys are checked against the schema).
+  for (const char* name : {"quickstart", "standard", "paper"}) {
+    const Result e = run(std::string("config --config @") + name);
+    EXPECT_EQ(e.code, 0) << name << "\n" << e.output;
+    EXPECT_NE(e.output.find(std::string("output_dir: data/") + name), std::string::npos) << name;
+  }
 }
 
 TEST_F(Cli, ConfigErrorsNameTheProblem) {

@@ -1,0 +1,45 @@
+# Standard: the configuration reported numbers come from (issue 13). World
+# model, planner and GRPO reference train in about 40 minutes on 2 cores,
+# on twice quickstart's training suite (validation does not overfit: every
+# training scene is seen about once). scripts/standard.sh SEED runs the whole
+# chain for one seed and resumes an interrupted stage.
+run:
+  name: standard
+generate:
+  output_dir: data/standard
+  seed: 20261213
+  num_train: 6000
+  val14_per_type: 20
+  test14_random_per_type: 20
+  test14_hard_pool_per_type: 200
+  interplan_per_template: 10
+  max_attempts: 40   # a few of 6,000 training seeds need more than 12 draws
+tokens:
+  vocab_size: 256
+model:
+  hidden: 64
+  heads: 4
+  blocks: 2
+  max_agents: 24
+  max_polygons: 128
+pretrain:
+  steps: 1000
+  batch_scenes: 4
+  lr: 2.0e-3
+  warmup_steps: 50
+  val_every: 250
+  val_scenes: 64
+  open_loop_scenes: 16
+  checkpoint_every: 100
+finetune:
+  # scripts/standard.sh sets finetune.planner and finetune.world_model to
+  # the seed's pretraining runs.
+  iterations: 40
+  scenes_per_iteration: 4
+  group_size: 4
+  lr: 1.0e-4
+  val_every: 20
+  val_scenes: 28
+  checkpoint_every: 10
+eval:
+  replan_interval: 5
