@@ -25,6 +25,7 @@ struct RunConfig {
 struct EvalConfig {
   std::string planner = "pdm-closed";
   std::string world_model;
+  std::string host_model;       ///< mode host: empty = IDM token policy, else a world-model checkpoint
   std::string split = "val14";
   std::string mode = "nr";
   std::string file;             ///< empty: <generate.output_dir>/<split>.h5
@@ -46,7 +47,9 @@ struct EvalConfig {
       "learned planners: world model that drives the other agents inside each plan, a checkpoint (or ts:PATH); empty: constant velocity");
     v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");
     v.choice("mode", mode, {"nr", "r", "host"},
-             "non-ego agents: nr = log replay, r = reactive IDM, host = IDM token policy on the motion tokens");
+             "non-ego agents: nr = log replay, r = reactive IDM, host = a token policy (eval.host_model) on the motion tokens");
+    v("host_model", host_model,
+      "mode host: the policy driving the non-ego agents; empty = IDM token policy, else a world-model checkpoint (pi_pred, greedy; or ts:PATH)");
     v("file", file, "scene file to evaluate; empty: <generate.output_dir>/<split>.h5");
     v("max_scenes", max_scenes, "evaluate only the first N scenes; 0 = all");
     v("per_type", per_type, "evaluate only the first N scenes of each scenario type (of those max_scenes allows); 0 = all");

@@ -65,8 +65,23 @@ int run_eval(const AwmConfig& cfg) {
     const std::string tokens = data_file(cfg, "tokens", cfg.tokens.output);
     if (!learned) vocab = load_vocabulary(tokens);
     options.world_vocab = &vocab;
-    host = [&vocab] { return std::make_unique<IdmTokenPolicy>(vocab); };
-    Log::info("hosting an IDM token policy on {}", tokens);
+    if (ec.host_model.empty()) {
+      host = [&vocab] { return std::make_unique<IdmTokenPolicy>(vocab); };
+      Log::info("hosting an IDM token policy on {}", tokens);
+    } else {
+      InputOptions io;
+      io.max_agents = cfg.model.max_agents;
+      io.max_polygons = cfg.model.max_polygons;
+      const std::string spec = is_model_spec(ec.host_model) ? ec.host_model : "ckpt:" + ec.host_model;
+      try {
+        load_token_policy(spec, vocab, io);  // fails early on a bad checkpoint
+      } catch (const std::exception& e) {
+        throw config::ConfigError(std::string("eval.host_model: ") + e.what());
+      }
+      host = [spec, &vocab, io] { return load_token_policy(spec, vocab, io); };
+      configure_torch_threads(1);  // the scenarios run in parallel instead
+      Log::info("hosting the world model {} (greedy) on {}", spec, tokens);
+    }
   }
 
   ProgressBar bar("eval " + ec.planner, static_cast<long>(n));

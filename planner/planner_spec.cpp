@@ -17,25 +17,24 @@ SamplingOptions greedy() {
   return s;
 }
 
-// A checkpoint, or a TorchScript file when the name says "ts:" or the
-// file is not a checkpoint.
-std::shared_ptr<TokenPolicy> load_policy(const std::string& spec, const TokenVocabulary& vocab, const InputOptions& io) {
+}  // namespace
+
+std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const TokenVocabulary& vocab,
+                                               const InputOptions& io) {
   const bool scripted = spec.rfind("ts:", 0) == 0;
   const std::string path = spec.substr(spec.find(':') + 1);
   if (!std::filesystem::exists(path)) throw CheckpointError("'" + path + "' does not exist");
   if (scripted) {
     try {
-      return std::make_shared<ScriptedTokenPolicy>(torch::jit::load(path), vocab, io, greedy());
+      return std::make_unique<ScriptedTokenPolicy>(torch::jit::load(path), vocab, io, greedy());
     } catch (const c10::Error& e) {
       throw CheckpointError("'" + path + "' is not a TorchScript module: " + std::string(e.what_without_backtrace()).substr(0, 200));
     }
   }
   TokenModel model(read_checkpoint_options(path));
   load_checkpoint(path, model);
-  return std::make_shared<LearnedTokenPolicy>(model, vocab, io, greedy());
+  return std::make_unique<LearnedTokenPolicy>(model, vocab, io, greedy());
 }
-
-}  // namespace
 
 bool is_model_spec(const std::string& spec) { return spec.rfind("ckpt:", 0) == 0 || spec.rfind("ts:", 0) == 0; }
 
@@ -52,9 +51,9 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   std::shared_ptr<TokenPolicy> world;
   if (!res.world_model.empty()) {
     const std::string& w = res.world_model;
-    world = load_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
+    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
   }
-  return std::make_unique<TokenPlanner>(load_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents,
+  return std::make_unique<TokenPlanner>(load_token_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents,
                                         res.batch_scenes);
 }
 

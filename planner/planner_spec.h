@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "models/model_inputs.h"
 #include "sim/evaluation.h"
 
 namespace awm {
@@ -20,6 +21,11 @@ struct PlannerResources {
   int max_agents = 32, max_polygons = 256;
   int batch_scenes = 1;                    ///< scenes per batched rollout (TokenPlanner::batch_size)
 };
+
+/// The greedy token policy of "ckpt:PATH" (a native checkpoint, KV cache)
+/// or "ts:PATH" (its TorchScript export). Throws CheckpointError.
+std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const TokenVocabulary& vocab,
+                                               const InputOptions& inputs);
 
 /// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".
 bool is_model_spec(const std::string& spec);

@@ -130,6 +130,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const auto table = [](const std::string& out) { return out.substr(out.find("scenario type"), out.find(" scenarios in") - out.find("scenario type")); };
   const std::string native_table = table(learned.output), scripted_table = table(scripted.output);
   EXPECT_EQ(native_table.substr(0, native_table.find("\nckpt:")), scripted_table.substr(0, scripted_table.find("\nts:")));
+  // The world model hosting the other agents around a rule planner, and a
+  // missing host checkpoint named.
+  const Result hosted = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
+                            (run_dir / "checkpoint.pt").string() + " --set eval.max_scenes=2 --set eval.split=test14-random");
+  ASSERT_EQ(hosted.code, 0) << hosted.output;
+  EXPECT_NE(hosted.output.find("hosting the world model"), std::string::npos) << hosted.output;
+  EXPECT_NE(hosted.output.find("2 scenarios in"), std::string::npos) << hosted.output;
+  const Result bad_host = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
+                              (dir_ / "none.pt").string());
+  EXPECT_NE(bad_host.code, 0);
+  EXPECT_NE(bad_host.output.find("eval.host_model"), std::string::npos) << bad_host.output;
   // GRPO fine-tuning of a planner (started from the world checkpoint)
   // against the world model: one iteration, then resumed to two.
   const std::string ckpt = (run_dir / "checkpoint.pt").string();
