@@ -127,11 +127,15 @@ PolylineProjection Polyline::project(const Vec2& p) const {
   for (int c = 0; c < chunks; ++c)
     if (box_d2[c] <= bound)
       scan(p, c * kChunk, std::min(segments, (c + 1) * kChunk) - 1, &best_d2, &best_segment, &best_t);
+  return projection_on(p, best_segment, best_t, best_d2);
+}
+
+PolylineProjection Polyline::projection_on(const Vec2& p, int segment, double t, double d2) const {
   PolylineProjection best;
-  best.segment = best_segment;
-  best.s = s_[best_segment] + best_t * (s_[best_segment + 1] - s_[best_segment]);
-  const double side = (points_[best_segment + 1] - points_[best_segment]).cross(p - points_[best_segment]);
-  best.distance = std::sqrt(best_d2);
+  best.segment = segment;
+  best.s = s_[segment] + t * (s_[segment + 1] - s_[segment]);
+  const double side = (points_[segment + 1] - points_[segment]).cross(p - points_[segment]);
+  best.distance = std::sqrt(d2);
   best.lateral = side >= 0.0 ? best.distance : -best.distance;
   return best;
 }
@@ -141,12 +145,7 @@ PolylineProjection Polyline::project(const Vec2& p, const std::vector<int>& segm
   double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
   for (int i : segments) scan(p, i, i, &best_d2, &best.segment, &best_t);
   if (segments.empty() || points_.size() < 2) return best;
-  const int i = best.segment;
-  best.s = s_[i] + best_t * (s_[i + 1] - s_[i]);
-  const double side = (points_[i + 1] - points_[i]).cross(p - points_[i]);
-  best.distance = std::sqrt(best_d2);
-  best.lateral = side >= 0.0 ? best.distance : -best.distance;
-  return best;
+  return projection_on(p, best.segment, best_t, best_d2);
 }
 
 void Polyline::scan(const Vec2& p, int first, int last, double* best_d2, int* best_segment, double* best_t) const {
@@ -178,12 +177,7 @@ PolylineProjection Polyline::project(const Vec2& p, int first, int last) const {
   last = std::clamp(last, first, n - 2);
   double best_d2 = std::numeric_limits<double>::infinity(), best_t = 0.0;
   scan(p, first, last, &best_d2, &best.segment, &best_t);
-  const int i = best.segment;
-  best.s = s_[i] + best_t * (s_[i + 1] - s_[i]);
-  const double side = (points_[i + 1] - points_[i]).cross(p - points_[i]);
-  best.distance = std::sqrt(best_d2);
-  best.lateral = side >= 0.0 ? best.distance : -best.distance;
-  return best;
+  return projection_on(p, best.segment, best_t, best_d2);
 }
 
 Box2 Polyline::section_box(int first, int last) const {

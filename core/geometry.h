@@ -151,6 +151,8 @@ class Polyline {
   static constexpr int kChunk = 16;
   std::vector<Box2> chunk_boxes_;
   void scan(const Vec2& p, int first, int last, double* best_d2, int* best_segment, double* best_t) const;
+  /// The projection of p at fraction t of `segment`, squared distance d2 (what scan found).
+  PolylineProjection projection_on(const Vec2& p, int segment, double t, double d2) const;
 };
 
 /// A rectangle of `length` x `width` centred at `center`, rotated by `heading`.
