@@ -29,7 +29,8 @@ const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
 // Layout of the parameters: 1 = per-block relative-pose MLPs (before the
 // shared pair embeddings), 2 = shared pair embeddings with U_k, U_v per attention.
 // 3 = the temporal pair embedding takes the time offset as a sixth input.
-constexpr int64_t kParameterLayout = 3;
+// 4 = each step embeds the signal ahead (signal_embedding, a fourth motion input).
+constexpr int64_t kParameterLayout = 4;
 
 torch::serialize::InputArchive open(const std::string& path) {
   if (!std::filesystem::exists(path)) throw CheckpointError("checkpoint '" + path + "' does not exist");

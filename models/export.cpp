@@ -140,7 +140,7 @@ def block{i}(self, h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am):
   for (int i = 0; i < o.blocks; ++i)
     blocks += fmt::format("    h = self.block{}(h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am)\n", i);
   src += fmt::format(R"(
-def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
+def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, agent_signal, agent_signal_distance, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
     pts = {point_mlp}
     poly = torch.max(pts, 2)[0]
     poly = poly + {map_type} + {map_route} + {speed_mlp}
@@ -168,8 +168,8 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     ae = {ae}
     token = agent_token.clamp_min(-1)
 {ego_tokens}    ids = agent_type.unsqueeze(2) * {v1} + token + 1
-    motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed)], -1)
-    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2)
+    motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed), agent_signal_distance / 10.0], -1)
+    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2) + {signal_emb}
 {role_in}{blocks}{role_out}    l = torch.relu({d1})
     heads = torch.stack([{h0}, {h1}, {h2}], 0)
     idx = agent_type.view([1, B, N, 1, 1]).expand([1, B, N, T, heads.size(-1)])
@@ -191,6 +191,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("token_emb", emb("token_embedding", "ids")),
                      fmt::arg("motion_mlp", mlp2("motion", "motion_mlp")),
                      fmt::arg("type_emb", emb("type_embedding", "agent_type")),
+                     fmt::arg("signal_emb", emb("signal_embedding", "agent_signal")),
                      fmt::arg("role_in", o.role_embeddings ? "    h = h + " + emb("decoder.e_agent", "role") + ".unsqueeze(2)\n" : ""),
                      fmt::arg("blocks", blocks),
                      fmt::arg("role_out", o.role_embeddings ? "    h = h + " + emb("decoder.e_dec", "role") + ".unsqueeze(2)\n" : ""),
@@ -217,7 +218,8 @@ void save_torchscript(TokenModel& model, const std::string& path) {
 
 torch::Tensor run_torchscript(torch::jit::Module& module, const ModelInputs& in) {
   return module
-      .forward({in.agent_pose, in.agent_speed, in.agent_size, in.agent_type, in.agent_token, in.agent_valid, in.role,
+      .forward({in.agent_pose, in.agent_speed, in.agent_size, in.agent_type, in.agent_token, in.agent_valid,
+                in.agent_signal, in.agent_signal_distance, in.role,
                 in.map_points, in.map_pose, in.map_type, in.map_speed, in.map_route, in.map_valid})
       .toTensor();
 }

@@ -82,10 +82,7 @@ void ScriptedTokenPolicy::begin(const ModelInputs& map, const ModelInputs& histo
 }
 
 torch::Tensor ScriptedTokenPolicy::step(const ModelInputs& now) {
-  seen_.agent_pose = torch::cat({seen_.agent_pose, now.agent_pose}, 2);
-  seen_.agent_speed = torch::cat({seen_.agent_speed, now.agent_speed}, 2);
-  seen_.agent_token = torch::cat({seen_.agent_token, now.agent_token}, 2);
-  seen_.agent_valid = torch::cat({seen_.agent_valid, now.agent_valid}, 2);
+  seen_ = seen_.append_steps(now);
   seen_.agent_size = now.agent_size;
   seen_.agent_type = now.agent_type;
   seen_.role = now.role;

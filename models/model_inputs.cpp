@@ -43,6 +43,8 @@ ModelInputs allocate_inputs(int B, int N, int T, int P) {
   in.agent_type = torch::zeros({B, N}, l);
   in.agent_token = torch::full({B, N, T}, -1, l);
   in.agent_valid = torch::zeros({B, N, T}, b);
+  in.agent_signal = torch::zeros({B, N, T}, l);
+  in.agent_signal_distance = torch::zeros({B, N, T}, f);
   in.role = torch::full({B, N}, static_cast<int64_t>(Role::kBackground), l);
   in.map_points = torch::zeros({B, P, kPolygonPoints, 2}, f);
   in.map_pose = torch::zeros({B, P, 3}, f);
@@ -60,6 +62,8 @@ AgentFieldWriter::AgentFieldWriter(ModelInputs* in)
       type_(in->agent_type.accessor<int64_t, 2>()),
       role_(in->role.accessor<int64_t, 2>()),
       token_(in->agent_token.accessor<int64_t, 3>()),
+      signal_(in->agent_signal.accessor<int64_t, 3>()),
+      signal_distance_(in->agent_signal_distance.accessor<float, 3>()),
       valid_(in->agent_valid.accessor<bool, 3>()) {}
 
 void AgentFieldWriter::slot(int b, int n, const Agent& agent, Role role) {
@@ -71,19 +75,25 @@ void AgentFieldWriter::slot(int b, int n, const Agent& agent, Role role) {
 
 void AgentFieldWriter::role(int b, int n, Role role) { role_[b][n] = static_cast<int64_t>(role); }
 
-void AgentFieldWriter::step(int b, int n, int t, const Pose2& pose, double speed, int64_t token) {
+void AgentFieldWriter::step(int b, int n, int t, const Pose2& pose, double speed, int64_t token,
+                            const SignalAhead& signal) {
   pose_[b][n][t][0] = float(pose.x);
   pose_[b][n][t][1] = float(pose.y);
   pose_[b][n][t][2] = float(pose.heading);
   speed_[b][n][t] = float(speed);
   token_[b][n][t] = token;
+  signal_[b][n][t] = signal.status;
+  signal_distance_[b][n][t] = float(signal.distance);
   valid_[b][n][t] = true;
 }
 
-void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end) {
+void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end,
+                                    const SignalLocator& signals, bool ego) {
   for (int t = first; t < end; ++t) {
     const int k = t * kStepsPerToken;
-    if (agent.valid[k]) step(b, n, t - first, log.reconstructed[k], agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1);
+    if (!agent.valid[k]) continue;
+    const Pose2& pose = log.reconstructed[k];
+    step(b, n, t - first, pose, agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1, signals.at(pose, k, ego));
   }
 }
 
@@ -171,6 +181,7 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
   auto target = batch.target.accessor<int64_t, 3>();
   for (int b = 0; b < B; ++b) {
     const Scene& s = *scenes[b];
+    const SignalLocator signals(s, kSignalReach);
     batch.is_ego[b][0] = true;
     for (size_t n = 0; n < slots[b].size(); ++n) {
       const Agent& a = s.agents[slots[b][n]];
@@ -178,7 +189,7 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
       if (token_type_index(a.type) < 0) continue;  // a static ego cannot happen in generated scenes; keep it invalid
       const TokenizedAgent tok = tokenize_agent(vocab, a, 0);
       const int steps = s.num_steps / kStepsPerToken;
-      writer.logged_steps(b, n, a, tok, 0, steps);
+      writer.logged_steps(b, n, a, tok, 0, steps, signals, n == 0);
       for (int t = 0; t < std::min<int>(steps, static_cast<int>(tok.tokens.size())); ++t)
         if (a.valid[t * kStepsPerToken]) target[b][n][t] = tok.tokens[t];
     }
@@ -196,6 +207,13 @@ const std::vector<TokenizedAgent>& RolloutInputs::logs(int b) const {
   if (fresh)
     for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab_, a, 0));
   return it->second;
+}
+
+const SignalLocator& RolloutInputs::signals(int b) const {
+  const Scene* scene = batch_.scenes[b];
+  std::unique_ptr<SignalLocator>& s = signals_[scene];
+  if (!s) s = std::make_unique<SignalLocator>(*scene, kSignalReach);
+  return *s;
 }
 
 int32_t RolloutInputs::entry_token(int b, int n) const {
@@ -225,7 +243,8 @@ void RolloutInputs::write_history(int first, int end, AgentFieldWriter* writer) 
   for (int b = 0; b < batch_.B; ++b) {
     const std::vector<Agent>& agents = batch_.scenes[b]->agents;
     for (int n = 0; n < batch_.N && n < static_cast<int>(agents.size()); ++n)
-      if (token_type_index(agents[n].type) >= 0) writer->logged_steps(b, n, agents[n], logs(b)[n], first, end);
+      if (token_type_index(agents[n].type) >= 0)
+        writer->logged_steps(b, n, agents[n], logs(b)[n], first, end, signals(b), n == 0);
   }
 }
 
@@ -266,7 +285,7 @@ ModelInputs RolloutInputs::state(const RolloutState& s) const {
       const size_t slot = size_t(b) * batch_.N + n;
       if (!s.alive[slot] || token_type_index(s.type[slot]) < 0) continue;
       const int32_t token = s.token_step == 0 ? entry_token(b, n) : s.last_token[slot];
-      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token);
+      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token, signals(b).at(s.pose[slot], s.scene_step, n == 0));
     }
   }
   return in;
@@ -290,7 +309,8 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
         if (!alive) break;
         const AgentState& st = rec.states[slot * K + size_t(kStepsPerToken) * t];
         const int32_t token = t == 0 ? entry_token(b, n) : rec.tokens[slot * T + t - 1];
-        writer.step(b, n, H + t, st.pose(), st.speed(), token);
+        const int step = batch_.scenes[0]->history_steps + kStepsPerToken * t;
+        writer.step(b, n, H + t, st.pose(), st.speed(), token, signals(b).at(st.pose(), step, n == 0));
       }
     }
   }

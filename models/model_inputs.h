@@ -4,11 +4,13 @@
 #pragma once
 
 #include <map>
+#include <memory>
 #include <vector>
 
 #include "models/token_model.h"
 #include "rollout/motion_tokens.h"
 #include "scenario/scene.h"
+#include "scenario/signal_ahead.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {
@@ -49,17 +51,21 @@ class AgentFieldWriter {
   /// Slot (b, n) holds `agent` (its box and token type; static: type 0) with `role`.
   void slot(int b, int n, const Agent& agent, Role role);
   void role(int b, int n, Role role);
-  /// Step t of slot (b, n) is valid, at `pose` with `speed`, reached by `token` (-1: none).
-  void step(int b, int n, int t, const Pose2& pose, double speed, int64_t token);
+  /// Step t of slot (b, n) is valid, at `pose` with `speed`, reached by
+  /// `token` (-1: none), facing `signal`.
+  void step(int b, int n, int t, const Pose2& pose, double speed, int64_t token, const SignalAhead& signal);
   /// Token steps [first, end) of `agent`'s tokenized log at indices 0, 1, ...
-  /// (steps where the log is invalid stay invalid).
-  void logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end);
+  /// (steps where the log is invalid stay invalid), the signals from
+  /// `signals` (the route's when `ego`).
+  void logged_steps(int b, int n, const Agent& agent, const TokenizedAgent& log, int first, int end,
+                    const SignalLocator& signals, bool ego);
 
  private:
   at::TensorAccessor<float, 4> pose_;
   at::TensorAccessor<float, 3> speed_, size_;
   at::TensorAccessor<int64_t, 2> type_, role_;
-  at::TensorAccessor<int64_t, 3> token_;
+  at::TensorAccessor<int64_t, 3> token_, signal_;
+  at::TensorAccessor<float, 3> signal_distance_;
   at::TensorAccessor<bool, 3> valid_;
 };
 
@@ -86,6 +92,7 @@ class RolloutInputs {
 
  private:
   const std::vector<TokenizedAgent>& logs(int b) const;
+  const SignalLocator& signals(int b) const;
   /// The logged token that ended at the rollout start (-1: none).
   int32_t entry_token(int b, int n) const;
   /// Box, type and role of every slot.
@@ -98,6 +105,7 @@ class RolloutInputs {
   const TokenVocabulary& vocab_;
   InputOptions options_;
   mutable std::map<const Scene*, std::vector<TokenizedAgent>> logs_;
+  mutable std::map<const Scene*, std::unique_ptr<SignalLocator>> signals_;
 };
 
 }  // namespace awm

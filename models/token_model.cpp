@@ -39,6 +39,19 @@ void nearest(const torch::Tensor& query_pose, const torch::Tensor& query_valid, 
 
 }  // namespace
 
+ModelInputs ModelInputs::narrow_steps(int64_t first, int64_t count) const {
+  ModelInputs out = *this;
+  for (torch::Tensor* t : out.step_fields()) *t = t->narrow(2, first, count);
+  return out;
+}
+
+ModelInputs ModelInputs::append_steps(const ModelInputs& later) const {
+  ModelInputs out = *this, next = later;
+  const std::vector<torch::Tensor*> mine = out.step_fields(), theirs = next.step_fields();
+  for (size_t i = 0; i < mine.size(); ++i) *mine[i] = torch::cat({*mine[i], *theirs[i]}, 2);
+  return out;
+}
+
 torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& steps_back) {
   std::vector<int64_t> shape = rel.sizes().vec();
   shape.back() = 1;
@@ -264,7 +277,8 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
   map_encoder_ = register_module("map_encoder", MapEncoder(o.hidden));
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(kNumTokenTypes * (o.vocab_size + 1), o.hidden));
   type_embedding_ = register_module("type_embedding", torch::nn::Embedding(kNumTokenTypes, o.hidden));
-  motion_mlp_ = register_module("motion_mlp", mlp(3, o.hidden, o.hidden));
+  signal_embedding_ = register_module("signal_embedding", torch::nn::Embedding(kNumSignalInputs, o.hidden));
+  motion_mlp_ = register_module("motion_mlp", mlp(4, o.hidden, o.hidden));
   backbone_ = register_module("backbone", InteractionBackbone(o));
   decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));
 }
@@ -278,10 +292,10 @@ torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
   const torch::Tensor ids = type * (options_.vocab_size + 1) + token + 1;
   const torch::Tensor motion = torch::stack(
       {in.agent_speed / 10.0, (in.agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(in.agent_speed),
-       (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed)},
+       (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed), in.agent_signal_distance / 10.0},
       -1);
-  const torch::Tensor h =
-      token_embedding_(ids) + motion_mlp_->forward(motion) + type_embedding_(in.agent_type).unsqueeze(2);
+  const torch::Tensor h = token_embedding_(ids) + motion_mlp_->forward(motion) +
+                          type_embedding_(in.agent_type).unsqueeze(2) + signal_embedding_(in.agent_signal);
   return decoder_->embed_agent(h, in.role);
 }
 

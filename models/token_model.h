@@ -52,6 +52,8 @@ struct ModelInputs {
   torch::Tensor agent_type;   ///< [B, N] int64: 0 vehicle, 1 pedestrian, 2 cyclist (padding: 0)
   torch::Tensor agent_token;  ///< [B, N, T] int64: the token that ended at this step, -1 if none
   torch::Tensor agent_valid;  ///< [B, N, T] bool
+  torch::Tensor agent_signal;           ///< [B, N, T] int64: SignalAhead::status (0 none, 1 + TrafficLightStatus)
+  torch::Tensor agent_signal_distance;  ///< [B, N, T] float: to that signal's stop line, m (0 if none)
   torch::Tensor role;         ///< [B, N] int64: 0 ego, 1 bg, 2 atk
   torch::Tensor map_points;   ///< [B, P, K, 2] float: points in the polygon's own frame
   torch::Tensor map_pose;     ///< [B, P, 3] float: polygon frame (first point, direction)
@@ -59,9 +61,21 @@ struct ModelInputs {
   torch::Tensor map_speed;    ///< [B, P] float: speed limit, m/s (0 if none)
   torch::Tensor map_route;    ///< [B, P] int64: 1 on the ego route
   torch::Tensor map_valid;    ///< [B, P] bool
+
+  /// Every per-step agent field ([B, N, T, ...]), for code that slices or
+  /// appends steps.
+  std::vector<torch::Tensor*> step_fields() {
+    return {&agent_pose, &agent_speed, &agent_token, &agent_valid, &agent_signal, &agent_signal_distance};
+  }
+  /// Token steps [first, first + count) of the per-step fields; the others shared.
+  ModelInputs narrow_steps(int64_t first, int64_t count) const;
+  /// The per-step fields of `later` appended after this one's steps.
+  ModelInputs append_steps(const ModelInputs& later) const;
 };
 
 constexpr int kNumMapTypes = 5;
+constexpr int kNumSignalInputs = 5;  ///< agent_signal values (scenario/signal_ahead.h kNumSignalStates)
+constexpr double kSignalReach = 60.0; ///< m: signals further ahead are not an input
 constexpr int kNumRoles = 3;
 
 /// Relative pose of element j in element i's frame: [..., 5] = (dx, dy,
@@ -259,7 +273,7 @@ class TokenModelImpl : public torch::nn::Module {
   StepCache begin_steps(const ModelInputs& in, int64_t num_slots, const torch::Tensor& map_h);
   TokenModelOptions options_;
   MapEncoder map_encoder_{nullptr};
-  torch::nn::Embedding token_embedding_{nullptr}, type_embedding_{nullptr};
+  torch::nn::Embedding token_embedding_{nullptr}, type_embedding_{nullptr}, signal_embedding_{nullptr};
   torch::nn::Sequential motion_mlp_{nullptr};
   InteractionBackbone backbone_{nullptr};
   RoleEmbeddedDecoder decoder_{nullptr};

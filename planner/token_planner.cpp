@@ -30,6 +30,10 @@ Scene TokenPlanner::view(const PlannerInput& in, int t0, int tokens) const {
   Scene view = in.world;
   view.history_steps = t0;
   view = with_nearest_agents(std::move(view), max_agents_);
+  // The planner knows the signals now, not their schedule: they hold their
+  // state at t0 through the plan.
+  for (TrafficLight& l : view.traffic_lights)
+    if (t0 < static_cast<int>(l.status.size())) std::fill(l.status.begin() + t0 + 1, l.status.end(), l.status[t0]);
   // Near the end of the log the plan reaches past it: extend the arrays
   // (nothing valid there, lights holding their last state).
   const int needed = t0 + tokens * kStepsPerToken + 1;

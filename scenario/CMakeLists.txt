@@ -14,6 +14,7 @@ awm_add_library(awm_scenario
     scenario_checks.cpp
     scenario_generator.cpp
     scene.cpp
+    signal_ahead.cpp
     synthetic_scenes.cpp
     traffic_sim.cpp
   DEPS

@@ -34,7 +34,7 @@ const testing::TokenFixture& fixture() {
 ModelInputs clone(const ModelInputs& in) {
   ModelInputs o = in;
   for (torch::Tensor* t : {&o.agent_pose, &o.agent_speed, &o.agent_size, &o.agent_type, &o.agent_token, &o.agent_valid,
-                           &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
+                           &o.agent_signal, &o.agent_signal_distance, &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
     *t = t->clone();
   return o;
 }
@@ -87,6 +87,45 @@ TEST(RelativeAttention, EqualsTheNaivePairwiseFormula) {
     }
 }
 
+TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
+  // A start at a traffic light: every valid step of every slot carries what
+  // SignalLocator says at its logged pose (the ego along its route), and the
+  // logits change with it.
+  GeneratorConfig cfg;
+  const Scene scene =
+      generate_scene(cfg, Split::kTrain, ScenarioType::kStartingStraightTrafficLightIntersectionTraversal, 11);
+  ASSERT_FALSE(scene.traffic_lights.empty());
+  const TokenVocabulary& vocab = fixture().vocab;
+  InputOptions io;
+  io.max_agents = 8;
+  io.max_polygons = 64;
+  const TokenBatch b = make_token_batch({&scene}, vocab, io);
+  const SignalLocator signals(scene, kSignalReach);
+  const std::vector<int> slots = agents_nearest_ego(scene, io.max_agents);
+  int signalled = 0;
+  for (size_t n = 0; n < slots.size(); ++n) {
+    const Agent& a = scene.agents[slots[n]];
+    if (token_type_index(a.type) < 0) continue;
+    const TokenizedAgent log = tokenize_agent(vocab, a, 0);
+    for (int t = 0; t < b.inputs.agent_pose.size(2); ++t) {
+      const int k = t * kStepsPerToken;
+      if (!a.valid[k]) continue;
+      const SignalAhead expected = signals.at(log.reconstructed[k], k, n == 0);
+      EXPECT_EQ(b.inputs.agent_signal[0][n][t].item<int64_t>(), expected.status) << n << " " << t;
+      EXPECT_FLOAT_EQ(b.inputs.agent_signal_distance[0][n][t].item<float>(), float(expected.distance));
+      signalled += expected.status > 0;
+    }
+  }
+  EXPECT_GT(signalled, 0);
+  EXPECT_GT(b.inputs.agent_signal[0][0].gt(0).sum().item<int64_t>(), 0) << "the ego faces the light";
+  torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
+  ModelInputs dark = b.inputs;
+  dark.agent_signal = torch::zeros_like(b.inputs.agent_signal);
+  dark.agent_signal_distance = torch::zeros_like(b.inputs.agent_signal_distance);
+  EXPECT_GT((model->forward(b.inputs) - model->forward(dark)).abs().max().item<float>(), 1e-4);
+}
+
 TEST(TokenModel, ShapesAndInputLayout) {
   const TokenBatch& b = fixture().batch;
   const int64_t B = 2, N = b.inputs.agent_pose.size(1), T = 40;
@@ -122,6 +161,8 @@ TEST(TokenModel, PaddedAgentsAndPolygonsChangeNothing) {
   in.agent_type = pad(in.agent_type, 1, 1);
   in.agent_token = pad(in.agent_token, 1, 5);
   in.agent_valid = pad(in.agent_valid, 1, 0);
+  in.agent_signal = pad(in.agent_signal, 1, 3);
+  in.agent_signal_distance = pad(in.agent_signal_distance, 1, 12.0);
   in.role = pad(in.role, 1, 2);
   in.map_points = pad(in.map_points, 1, 1.0);
   in.map_pose = pad(in.map_pose, 1, 0.5);
@@ -213,11 +254,7 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
   StepCache cache = model->begin_steps(b.inputs, N);
   double worst = 0.0;
   for (int64_t t = 0; t < T; ++t) {
-    ModelInputs in = b.inputs;
-    in.agent_pose = b.inputs.agent_pose.narrow(2, t, 1);
-    in.agent_speed = b.inputs.agent_speed.narrow(2, t, 1);
-    in.agent_token = b.inputs.agent_token.narrow(2, t, 1);
-    in.agent_valid = b.inputs.agent_valid.narrow(2, t, 1);
+    const ModelInputs in = b.inputs.narrow_steps(t, 1);
     const torch::Tensor logits = model->step(in, &cache);  // [B, N, V]
     const torch::Tensor valid = in.agent_valid.squeeze(2).unsqueeze(-1).expand_as(logits);
     worst = std::max(worst, (logits - full.select(2, t)).abs().masked_select(valid).max().item<double>());
@@ -283,14 +320,7 @@ TEST(TokenModel, PrefillHoldsTheCacheOfSteppingThroughTheHistory) {
   torch::NoGradGuard no_grad;
   TokenModel model = eval_model();
   const int64_t N = b.inputs.agent_pose.size(1);
-  auto steps = [&](int64_t first, int64_t count) {
-    ModelInputs in = b.inputs;
-    in.agent_pose = b.inputs.agent_pose.narrow(2, first, count);
-    in.agent_speed = b.inputs.agent_speed.narrow(2, first, count);
-    in.agent_token = b.inputs.agent_token.narrow(2, first, count);
-    in.agent_valid = b.inputs.agent_valid.narrow(2, first, count);
-    return in;
-  };
+  auto steps = [&](int64_t first, int64_t count) { return b.inputs.narrow_steps(first, count); };
   for (int64_t H : {3, 12}) {
     StepCache stepped = model->begin_steps(b.inputs, N);
     for (int64_t t = 0; t < H; ++t) model->step(steps(t, 1), &stepped);
