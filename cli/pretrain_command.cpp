@@ -34,10 +34,13 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
     Log::info("");
     Log::info("{:<28} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}", "open loop, 8 s (val14)",
               "minADE", "minFDE", "collide", "vehicle", "ped", "cyclist", "object", "offroad", "edge", "junct", "away");
-    const std::pair<const char*, const OpenLoopFigures*> rows[] = {
-        {"world model, 6 samples", &r.open_loop}, {"constant velocity", &r.constant_velocity}, {"log", &r.logged}};
+    const std::string top_k = fmt::format("world model, top-{} x 6", r.top_k);
+    const std::pair<std::string, const OpenLoopFigures*> rows[] = {{"world model, 6 samples", &r.open_loop},
+                                                                   {top_k, &r.open_loop_top_k},
+                                                                   {"constant velocity", &r.constant_velocity},
+                                                                   {"log", &r.logged}};
     for (const auto& [name, f] : rows)
-      Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
+      if (f->vehicles > 0) Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
                 name, f->min_ade, f->min_fde, f->collision_rate, f->collision_with[0], f->collision_with[1],
                 f->collision_with[2], f->collision_with[3], f->offroad_rate, f->offroad_at[1], f->offroad_at[2],
                 f->offroad_at[3]);
@@ -46,10 +49,11 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
     Log::info("");
     Log::info("{:<28} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "realism: JSD to the log", "speed", "accel", "yaw_rate",
               "nearest", "ttc", "lane_off");
-    const std::pair<const char*, std::array<double, kNumRealismFeatures>> divergences[] = {
-        {"world model, 6 samples", realism_divergence(r.open_loop, r.logged)},
-        {"constant velocity", realism_divergence(r.constant_velocity, r.logged)},
-        {"log, even vs odd scenes", realism_divergence(r.logged_even, r.logged_odd)}};
+    std::vector<std::pair<std::string, std::array<double, kNumRealismFeatures>>> divergences = {
+        {"world model, 6 samples", realism_divergence(r.open_loop, r.logged)}};
+    if (r.open_loop_top_k.vehicles > 0) divergences.push_back({top_k, realism_divergence(r.open_loop_top_k, r.logged)});
+    divergences.push_back({"constant velocity", realism_divergence(r.constant_velocity, r.logged)});
+    divergences.push_back({"log, even vs odd scenes", realism_divergence(r.logged_even, r.logged_odd)});
     for (const auto& [name, d] : divergences)
       Log::info("{:<28} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f}", name, d[0], d[1], d[2], d[3], d[4], d[5]);
     Log::info("(Jensen-Shannon divergence of per-step feature histograms, 0 = same distribution, ln 2 = disjoint)");

@@ -95,6 +95,8 @@ void drop_ego_state(ModelInputs* in, double p, uint64_t seed, int step) {
 void validate(const PretrainConfig& c, const ModelConfig& m) {
   if (c.steps < 1) throw std::invalid_argument("pretrain.steps must be >= 1, got " + std::to_string(c.steps));
   if (c.batch_scenes < 1) throw std::invalid_argument("pretrain.batch_scenes must be >= 1");
+  if (c.open_loop_top_k < 0)
+    throw std::invalid_argument("pretrain.open_loop_top_k must be >= 0, got " + std::to_string(c.open_loop_top_k));
   if (c.ego_state_dropout < 0.0 || c.ego_state_dropout > 1.0)
     throw std::invalid_argument("pretrain.ego_state_dropout must be in [0, 1], got " + std::to_string(c.ego_state_dropout));
   if (c.val_every < 1 || c.checkpoint_every < 1)
@@ -179,6 +181,13 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     for (size_t i = 0; i < std::min<size_t>(val.size(), c.open_loop_scenes); ++i) scenes.push_back(&val[i]);
     LearnedTokenPolicy world(model, vocab, io);
     result.open_loop = evaluate_open_loop(world, vocab, scenes, 6, c.seed);
+    if (c.open_loop_top_k > 0) {
+      SamplingOptions top_k;
+      top_k.top_k = c.open_loop_top_k;
+      LearnedTokenPolicy world_k(model, vocab, io, top_k);
+      result.open_loop_top_k = evaluate_open_loop(world_k, vocab, scenes, 6, c.seed);
+      result.top_k = c.open_loop_top_k;
+    }
     ConstantVelocityTokenPolicy cv(vocab);
     result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
     result.logged = evaluate_logged_open_loop(scenes);
@@ -188,8 +197,9 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     result.logged_odd = evaluate_logged_open_loop(halves[1]);
     model->train();
     for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
+                                  {"open_loop_top_k", result.open_loop_top_k},
                                   {"constant_velocity", result.constant_velocity}, {"logged", result.logged}})
-      run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
+      if (f.vehicles > 0) run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
                              {"collision_vehicle", f.collision_with[0]}, {"collision_pedestrian", f.collision_with[1]},
                              {"collision_cyclist", f.collision_with[2]}, {"collision_object", f.collision_with[3]},
                              {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]},
@@ -197,9 +207,11 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
                              {"vehicles", double(f.vehicles)}});
     const std::pair<const char*, std::array<double, kNumRealismFeatures>> divergences[] = {
         {"realism_world_model", realism_divergence(result.open_loop, result.logged)},
+        {"realism_world_model_top_k", realism_divergence(result.open_loop_top_k, result.logged)},
         {"realism_constant_velocity", realism_divergence(result.constant_velocity, result.logged)},
         {"realism_log_halves", realism_divergence(result.logged_even, result.logged_odd)}};
     for (const auto& [name, d] : divergences) {
+      if (name == std::string("realism_world_model_top_k") && result.top_k == 0) continue;
       std::vector<std::pair<std::string, double>> fields;
       for (int f = 0; f < kNumRealismFeatures; ++f)
         fields.emplace_back(std::string("jsd_") + realism_feature_name(static_cast<RealismFeature>(f)), d[f]);

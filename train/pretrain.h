@@ -33,6 +33,7 @@ struct PretrainConfig {
   int val_every = 200;
   int val_scenes = 32;
   int open_loop_scenes = 16;
+  int open_loop_top_k = 5;
   int checkpoint_every = 200;
   int threads = 0;
   uint64_t seed = 1;
@@ -53,6 +54,8 @@ struct PretrainConfig {
     v("val_every", val_every, "steps between validations (and at the end)");
     v("val_scenes", val_scenes, "val14 scenes used for validation");
     v("open_loop_scenes", open_loop_scenes, "world model: val14 scenes of the final open-loop rollouts (6 samples each)");
+    v("open_loop_top_k", open_loop_top_k,
+      "world model: the open-loop rollouts again, sampling the k most likely tokens (0: only the whole vocabulary)");
     v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
     v("threads", threads, "torch intra-op threads; 0 = one per core");
     v("seed", seed, "seed of the initialisation and of the batch order");
@@ -87,6 +90,8 @@ struct PretrainResult {
   /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
   /// constant velocity on the same scenes.
   OpenLoopFigures open_loop, constant_velocity, logged;
+  OpenLoopFigures open_loop_top_k;  ///< the world model sampled from its top-k tokens (vehicles 0 when not run)
+  int top_k = 0;
   /// The log on the even and on the odd open-loop scenes: their realism
   /// divergence is the floor that sampling alone gives.
   OpenLoopFigures logged_even, logged_odd;  ///< logged: the same rates of the logs themselves
