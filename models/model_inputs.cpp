@@ -97,7 +97,7 @@ void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const Toke
   }
 }
 
-void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* in) {
+void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* in, int path_end) {
   std::vector<Polygon> polys;
   const std::set<int32_t> route(scene.route.begin(), scene.route.end());
   for (size_t l = 0; l < scene.map.lanes.size(); ++l) {
@@ -123,12 +123,15 @@ void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, 
       p.points.assign(c, c + 4);
       polys.push_back(std::move(p));
     }
-  // Nearest polygons (by their nearest point) to the ego.
-  const AgentState& e = scene.ego().states[step];
-  const Vec2 ego(e.x, e.y);
+  // Nearest polygons (by their nearest point) to the ego, or to its path.
+  const Agent& ego = scene.ego();
+  std::vector<Vec2> anchors{Vec2(ego.states[step].x, ego.states[step].y)};
+  for (int k = step + kStepsPerToken; k <= std::min(path_end, scene.num_steps - 1); k += kStepsPerToken)
+    if (ego.valid[k]) anchors.emplace_back(ego.states[k].x, ego.states[k].y);
   std::vector<double> dist(polys.size(), 1e18);
   for (size_t i = 0; i < polys.size(); ++i)
-    for (const Vec2& p : polys[i].points) dist[i] = std::min(dist[i], (p - ego).squared_norm());
+    for (const Vec2& p : polys[i].points)
+      for (const Vec2& a : anchors) dist[i] = std::min(dist[i], (p - a).squared_norm());
   std::vector<size_t> order(polys.size());
   std::iota(order.begin(), order.end(), 0);
   const size_t P = std::min<size_t>(polys.size(), static_cast<size_t>(options.max_polygons));
@@ -193,7 +196,7 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
       for (int t = 0; t < std::min<int>(steps, static_cast<int>(tok.tokens.size())); ++t)
         if (a.valid[t * kStepsPerToken]) target[b][n][t] = tok.tokens[t];
     }
-    fill_map_inputs(s, s.history_steps, options, b, &in);
+    fill_map_inputs(s, s.history_steps, options, b, &in, options.map_along_ego_path ? s.num_steps - 1 : -1);
   }
   return batch;
 }

@@ -20,6 +20,10 @@ constexpr int kPolygonPoints = 10;  ///< K: points per map polygon (18 m of lane
 struct InputOptions {
   int max_agents = 32;   ///< N: the ego and the agents nearest to it at the history end
   int max_polygons = 256; ///< P: polygons nearest to the ego at the history end
+  /// Training batches: the polygons nearest to the ego's whole logged path
+  /// (every token step from the history end on) instead of to its position
+  /// at the history end, so that its later steps still see the road.
+  bool map_along_ego_path = false;
 };
 
 /// Teacher-forcing batch: inputs over every token step of the scenes
@@ -37,8 +41,11 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
 
 /// The map half of the inputs for one scene (static objects at `step`):
 /// [P, K, 2] points, [P, 3] poses, [P] type / speed / route / valid, P =
-/// options.max_polygons.
-void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* inputs);
+/// options.max_polygons, the polygons nearest to the ego at `step` or, with
+/// `path_end` > step, to the nearest of its logged positions at token steps
+/// from `step` to `path_end`.
+void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* inputs,
+                     int path_end = -1);
 
 /// Empty inputs of the given sizes (zeros, nothing valid, every role bg).
 ModelInputs allocate_inputs(int B, int N, int T, int P);

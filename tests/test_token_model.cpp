@@ -126,6 +126,32 @@ TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
   EXPECT_GT((model->forward(b.inputs) - model->forward(dark)).abs().max().item<float>(), 1e-4);
 }
 
+TEST(TokenModel, TrainingMapsAlongTheEgoPathLeaveNoEgoStepWithoutRoad) {
+  // With few polygons, those nearest to the ego at the history end are out
+  // of map-attention reach once it has driven on; those nearest to its
+  // logged path are not.
+  const testing::TokenFixture& f = fixture();
+  InputOptions io;
+  io.max_agents = 4;
+  io.max_polygons = 12;
+  const TokenModelOptions o = tiny_options();
+  auto blind_ego_steps = [&](const TokenBatch& b) {
+    const Neighbourhoods nb = find_neighbourhoods(b.inputs, o);
+    const int64_t B = b.inputs.agent_pose.size(0), N = b.inputs.agent_pose.size(1), T = b.inputs.agent_pose.size(2);
+    const torch::Tensor seen = nb.map_mask.any(-1).reshape({B, N, T}).select(1, 0);
+    return (b.inputs.agent_valid.select(1, 0) & ~seen).sum().item<int64_t>();
+  };
+  int64_t before = 0, after = 0;
+  for (const Scene& scene : f.scenes) {
+    before += blind_ego_steps(make_token_batch({&scene}, f.vocab, io));
+    io.map_along_ego_path = true;
+    after += blind_ego_steps(make_token_batch({&scene}, f.vocab, io));
+    io.map_along_ego_path = false;
+  }
+  EXPECT_GT(before, 0);
+  EXPECT_EQ(after, 0);
+}
+
 TEST(TokenModel, ShapesAndInputLayout) {
   const TokenBatch& b = fixture().batch;
   const int64_t B = 2, N = b.inputs.agent_pose.size(1), T = 40;

@@ -133,6 +133,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   InputOptions io;
   io.max_agents = m.max_agents;
   io.max_polygons = m.max_polygons;
+  io.map_along_ego_path = c.map_along_ego_path;
   std::vector<TokenBatch> val_batches;
   for (size_t i = 0; i < std::min<size_t>(val.size(), c.val_scenes); i += c.batch_scenes) {
     std::vector<const Scene*> chunk;

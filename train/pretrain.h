@@ -37,6 +37,7 @@ struct PretrainConfig {
   int checkpoint_every = 200;
   int threads = 0;
   uint64_t seed = 1;
+  bool map_along_ego_path = false;
   double ego_state_dropout = 0.0;  ///< planner: share of training scenes whose ego inputs lose tokens and speed
 
   template <class V>
@@ -59,6 +60,8 @@ struct PretrainConfig {
     v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
     v("threads", threads, "torch intra-op threads; 0 = one per core");
     v("seed", seed, "seed of the initialisation and of the batch order");
+    v("map_along_ego_path", map_along_ego_path,
+      "training batches hold the polygons nearest to the ego's whole logged path, not to its position at the history end");
     v("ego_state_dropout", ego_state_dropout,
       "planner: share of training scenes whose ego is fed no motion tokens and zero speed (PlanTF-style state dropout against copying its own past); 0 = off");
   }
