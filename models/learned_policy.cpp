@@ -22,6 +22,16 @@ ModelInputs with_map(const ModelInputs& agents, const ModelInputs& map) {
 
 }  // namespace
 
+TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const SamplingOptions& s) {
+  TokenDistribution d;
+  for (int t = 0; t < kNumTokenTypes; ++t) d.vocab[t] = static_cast<int64_t>(vocab.tokens[t].size());
+  if (!s.greedy) {
+    d.temperature = s.temperature;
+    d.top_k = s.top_k;
+  }
+  return d;
+}
+
 void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed,
                            std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   torch::NoGradGuard no_grad;

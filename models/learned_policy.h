@@ -11,6 +11,7 @@
 
 #include "models/model_inputs.h"
 #include "models/token_model.h"
+#include "models/token_log_probs.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {
@@ -20,6 +21,10 @@ struct SamplingOptions {
   int top_k = 0;        ///< <= 0: the whole vocabulary
   bool greedy = false;  ///< argmax instead of sampling
 };
+
+/// The distribution sample_token draws from under `s` (greedy: the full
+/// softmax at temperature 1, the one its log-probabilities are taken under).
+TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const SamplingOptions& s);
 
 /// What both policies share: at the first token step of a batch the map is
 /// encoded and each agent's logged history (its tokenized log up to the

@@ -231,7 +231,8 @@ void RolloutInputs::write_slots(AgentFieldWriter* writer) const {
   for (int b = 0; b < batch_.B; ++b) {
     const std::vector<Agent>& agents = batch_.scenes[b]->agents;
     for (int n = 0; n < batch_.N; ++n) {
-      const Role role = batch_.roles[size_t(b) * batch_.N + n];
+      Role role = batch_.roles[size_t(b) * batch_.N + n];
+      if (role == Role::kAttacker && !options_.sees_attackers) role = Role::kBackground;
       if (n < static_cast<int>(agents.size()))
         writer->slot(b, n, agents[n], role);
       else

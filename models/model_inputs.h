@@ -24,7 +24,16 @@ struct InputOptions {
   /// (every token step from the history end on) instead of to its position
   /// at the history end, so that its later steps still see the road.
   bool map_along_ego_path = false;
+  /// The role table as this policy sees it: false (the planner's view) maps
+  /// every attacker to bg, so only the world model knows who attacks.
+  bool sees_attackers = true;
 };
+
+/// The planner's view of the inputs `io`: attackers look like bg.
+inline InputOptions planner_view(InputOptions io) {
+  io.sees_attackers = false;
+  return io;
+}
 
 /// Teacher-forcing batch: inputs over every token step of the scenes
 /// (T = num_steps / 5) and the next-token targets.

@@ -1,6 +1,7 @@
 #include "models/token_model.h"
 
 #include <cmath>
+#include <stdexcept>
 #include <tuple>
 
 #include <torch/nn/functional/activation.h>
@@ -257,6 +258,13 @@ RoleEmbeddedDecoderImpl::RoleEmbeddedDecoderImpl(const TokenModelOptions& o) : u
   for (int t = 0; t < kNumTokenTypes; ++t) heads_->push_back(torch::nn::Linear(o.hidden, o.vocab_size));
 }
 
+void RoleEmbeddedDecoderImpl::copy_background_to_attacker() {
+  torch::NoGradGuard no_grad;
+  const int bg = static_cast<int>(Role::kBackground), atk = static_cast<int>(Role::kAttacker);
+  e_agent_->weight[atk].copy_(e_agent_->weight[bg]);
+  e_dec_->weight[atk].copy_(e_dec_->weight[bg]);
+}
+
 torch::Tensor RoleEmbeddedDecoderImpl::embed_agent(const torch::Tensor& h, const torch::Tensor& role) {
   return use_roles_ ? h + e_agent_(role).unsqueeze(2) : h;
 }
@@ -299,11 +307,18 @@ torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
   return decoder_->embed_agent(h, in.role);
 }
 
-torch::Tensor TokenModelImpl::forward(const ModelInputs& in) {
+torch::Tensor TokenModelImpl::forward(const ModelInputs& in) { return forward_with_features(in).first; }
+
+std::pair<torch::Tensor, torch::Tensor> TokenModelImpl::forward_with_features(const ModelInputs& in) {
   const torch::Tensor map_h = map_encoder_(in);
   const Neighbourhoods nb = find_neighbourhoods(in, options_);
   const torch::Tensor h = backbone_(embed_steps(in), map_h, nb);
-  return decoder_->decode(h, in.role, in.agent_type);
+  return {decoder_->decode(h, in.role, in.agent_type), h};
+}
+
+void TokenModelImpl::init_attacker_from_background() {
+  if (!options_.role_embeddings) throw std::logic_error("init_attacker_from_background: the model has no role embeddings");
+  decoder_->copy_background_to_attacker();
 }
 
 StepCache TokenModelImpl::begin_steps(const ModelInputs& in, int64_t num_slots) {

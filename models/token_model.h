@@ -229,6 +229,9 @@ class RoleEmbeddedDecoderImpl : public torch::nn::Module {
   /// k [B, N, T, H], role [B, N], type [B, N] -> logits [B, N, T, V] over
   /// each slot's own type vocabulary.
   torch::Tensor decode(const torch::Tensor& k, const torch::Tensor& role, const torch::Tensor& type);
+  /// The atk rows of E_agent and E_dec become copies of the bg rows (Stage
+  /// A's start: an all-atk AWM then equals pi_pred).
+  void copy_background_to_attacker();
 
  private:
   bool use_roles_;
@@ -255,6 +258,13 @@ class TokenModelImpl : public torch::nn::Module {
  public:
   explicit TokenModelImpl(const TokenModelOptions& o);
   torch::Tensor forward(const ModelInputs& in);
+  /// forward() and the final-layer agent features [B, N, T, H] the logits
+  /// are decoded from (before E_dec): what the AWM's selector and pair
+  /// ranker read.
+  std::pair<torch::Tensor, torch::Tensor> forward_with_features(const ModelInputs& in);
+  /// Stage A's initialisation (paper Sec. 3.2): atk = bg in both role
+  /// embeddings. Throws without role embeddings.
+  void init_attacker_from_background();
   const TokenModelOptions& options() const { return options_; }
 
   /// Starts incremental inference on the map half of `in` for B x N slots.

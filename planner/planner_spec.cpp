@@ -53,7 +53,7 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
     const std::string& w = res.world_model;
     world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
   }
-  return std::make_unique<TokenPlanner>(load_token_policy(name, *res.vocab, io), world, *res.vocab, name, res.max_agents,
+  return std::make_unique<TokenPlanner>(load_token_policy(name, *res.vocab, planner_view(io)), world, *res.vocab, name, res.max_agents,
                                         res.batch_scenes);
 }
 

@@ -91,34 +91,45 @@ TEST(RolloutInputs, FirstStepCarriesTheLoggedTokenThatEndedThere) {
 }
 
 TEST(GrpoTrainer, UpdateRecomputesTheLogProbsTheRolloutSampled) {
+  // Every slot's recorded log-probability, the ego's (top-k 7 at
+  // temperature 0.7) and the world's (top-k 3, or greedy: the full softmax),
+  // equals token_log_probs on the teacher-forced record.
   const Data& d = data();
   TokenModel planner = random_model(1), world = random_model(2);
-  SamplingOptions ps;
-  ps.temperature = 0.7;  // full softmax (no top-k), so the two must agree
-  const RolloutBatch batch = RolloutBatch::make({&d.trimmed[0], &d.trimmed[1]}, 2);
-  LearnedTokenPolicy planner_policy(planner, d.vocab, inputs(), ps), world_policy(world, d.vocab, inputs());
-  const int T = 6;
-  const RolloutRecord rec = rollout(batch, d.vocab, planner_policy, world_policy, T, 5);
-  const RolloutInputs feed(batch, d.vocab, inputs());
-  int H = -1;
-  const ModelInputs in = feed.record(rec, temporal_reach(planner->options()), &H);
-  EXPECT_EQ(H, 4);  // the 4 logged token steps of the 2 s history, all within reach
-  std::vector<int64_t> tokens;
-  std::vector<float> sampled;
-  for (int b = 0; b < batch.B; ++b)
-    for (int t = 0; t < T; ++t) {
-      tokens.push_back(rec.tokens[size_t(b) * batch.N * T + t]);
-      sampled.push_back(rec.log_probs[size_t(b) * batch.N * T + t]);
-    }
-  torch::NoGradGuard no_grad;
-  const torch::Tensor logp = ego_token_log_probs(planner->forward(in), H, torch::tensor(tokens).reshape({batch.B, T}),
-                                                 static_cast<int64_t>(d.vocab.tokens[0].size()), ps.temperature);
-  for (int i = 0; i < batch.B * T; ++i) {
-    ASSERT_GE(tokens[i], 0);
-    EXPECT_NEAR(logp.reshape({-1})[i].item<float>(), sampled[i], 1e-4) << i;
+  for (const bool world_greedy : {false, true}) {
+    SamplingOptions ps, ws;
+    ps.temperature = 0.7;
+    ps.top_k = 7;
+    ws.top_k = 3;
+    ws.greedy = world_greedy;
+    const RolloutBatch batch = RolloutBatch::make({&d.trimmed[0], &d.trimmed[1]}, 2);
+    LearnedTokenPolicy planner_policy(planner, d.vocab, inputs(), ps), world_policy(world, d.vocab, inputs(), ws);
+    const int T = 6;
+    const RolloutRecord rec = rollout(batch, d.vocab, planner_policy, world_policy, T, 5);
+    const RolloutInputs feed(batch, d.vocab, inputs());
+    int H = -1;
+    const ModelInputs in = feed.record(rec, temporal_reach(planner->options()), &H);
+    EXPECT_EQ(H, 4);  // the 4 logged token steps of the 2 s history, all within reach
+    const torch::Tensor tokens = torch::tensor(std::vector<int64_t>(rec.tokens.begin(), rec.tokens.end()))
+                                     .reshape({batch.B, batch.N, T});
+    torch::NoGradGuard no_grad;
+    const torch::Tensor ego = ego_token_log_probs(planner->forward(in), H, tokens.select(1, 0),
+                                                  sampled_distribution(d.vocab, ps));
+    const torch::Tensor all = token_log_probs(world->forward(in), H, tokens, in.agent_type, sampled_distribution(d.vocab, ws));
+    int checked = 0;
+    for (int b = 0; b < batch.B; ++b)
+      for (int n = 0; n < batch.N; ++n)
+        for (int t = 0; t < T; ++t) {
+          const size_t i = (size_t(b) * batch.N + n) * T + t;
+          if (rec.tokens[i] < 0) continue;
+          const float got = n == 0 ? ego[b][t].item<float>() : all[b][n][t].item<float>();
+          EXPECT_NEAR(got, rec.log_probs[i], 1e-4) << b << " " << n << " " << t;
+          ++checked;
+        }
+    EXPECT_GT(checked, batch.B * T * 2);
+    // With a shorter reach the record keeps only the history within it.
+    EXPECT_EQ((feed.record(rec, 2, &H), H), 2);
   }
-  // With a shorter reach the record keeps only the history within it.
-  EXPECT_EQ((feed.record(rec, 2, &H), H), 2);
 }
 
 TEST(GrpoTrainer, IterationsAreDeterministicAndMoveThePlanner) {

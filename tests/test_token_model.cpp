@@ -384,6 +384,64 @@ TEST(RelativeAttention, BroadcastAndBatchedPairProductsAgree) {
   }
 }
 
+TEST(TokenModel, AttackersStartAsBackground) {
+  // With trained-looking role rows an all-atk scene differs from an all-bg
+  // one; after Stage A's initialisation the two are bitwise equal.
+  const TokenBatch& b = fixture().batch;
+  torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
+  testing::randomize_role_embeddings(model);
+  ModelInputs bg = b.inputs, atk = b.inputs;
+  bg.role = b.inputs.role.clone();
+  atk.role = b.inputs.role.clone();
+  atk.role.narrow(1, 1, atk.role.size(1) - 1).fill_(static_cast<int64_t>(Role::kAttacker));
+  EXPECT_FALSE(torch::equal(model->forward(bg), model->forward(atk)));
+  model->init_attacker_from_background();
+  EXPECT_TRUE(torch::equal(model->forward(bg), model->forward(atk)));
+  TokenModelOptions no_roles = tiny_options();
+  no_roles.role_embeddings = false;
+  EXPECT_THROW(TokenModel(no_roles)->init_attacker_from_background(), std::logic_error);
+}
+
+TEST(TokenModel, ForwardWithFeaturesGivesTheLogitsAndTheAgentFeatures) {
+  const TokenBatch& b = fixture().batch;
+  torch::NoGradGuard no_grad;
+  TokenModel model = eval_model();
+  const auto [logits, features] = model->forward_with_features(b.inputs);
+  EXPECT_TRUE(torch::equal(logits, model->forward(b.inputs)));
+  const auto s = b.inputs.agent_pose.sizes();
+  EXPECT_EQ(features.sizes(), (std::vector<int64_t>{s[0], s[1], s[2], tiny_options().hidden}));
+}
+
+TEST(TokenModel, ThePlannersViewHidesTheAttackers) {
+  // One agent attacks. The world model's inputs say so, the planner's view
+  // says bg, and the planner drives as if nobody attacked while the world
+  // model's agents change what they do.
+  const testing::TokenFixture& f = fixture();
+  torch::manual_seed(0);
+  TokenModel planner(tiny_options()), world(tiny_options());
+  testing::randomize_role_embeddings(planner);
+  testing::randomize_role_embeddings(world);
+  InputOptions io;
+  io.max_polygons = 64;
+  std::vector<Role> attack(f.scenes[0].agents.size(), Role::kBackground);
+  attack[0] = Role::kEgo;
+  attack[1] = Role::kAttacker;
+  const RolloutBatch plain = RolloutBatch::make({&f.scenes[0]}, 1);
+  const RolloutBatch attacked = RolloutBatch::make({&f.scenes[0]}, 1, {attack});
+  EXPECT_EQ(RolloutInputs(attacked, f.vocab, io).history(0, 4).role[0][1].item<int64_t>(), int64_t(Role::kAttacker));
+  EXPECT_EQ(RolloutInputs(attacked, f.vocab, planner_view(io)).history(0, 4).role[0][1].item<int64_t>(),
+            int64_t(Role::kBackground));
+  ConstantVelocityTokenPolicy cv(f.vocab);
+  auto ego_tokens = [&](const RolloutBatch& batch, const InputOptions& view) {
+    LearnedTokenPolicy p(planner, f.vocab, view);
+    const RolloutRecord r = rollout(batch, f.vocab, p, cv, 6, 3);
+    return std::vector<float>(r.log_probs.begin(), r.log_probs.begin() + 6);
+  };
+  EXPECT_EQ(ego_tokens(plain, planner_view(io)), ego_tokens(attacked, planner_view(io)));
+  EXPECT_NE(ego_tokens(plain, io), ego_tokens(attacked, io)) << "the role input reaches the ego's logits";
+}
+
 TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
   const testing::TokenFixture& f = fixture();
   torch::manual_seed(0);

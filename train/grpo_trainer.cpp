@@ -36,7 +36,6 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   const int ego_type = token_type_index(scenes.at(0)->ego().type);
   for (const Scene* s : scenes)
     if (token_type_index(s->ego().type) != ego_type) throw std::invalid_argument("finetune: the egos of one batch must share a type");
-  const int64_t K = static_cast<int64_t>(vocab_.tokens[ego_type].size());
 
   // Rollouts: G planner samples per scene against pi_pred, in token space.
   Stopwatch watch;
@@ -46,9 +45,11 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   ps.top_k = c.top_k;
   SamplingOptions ws;
   ws.greedy = c.world_greedy;
+  // The loss scores tokens under the distribution they were sampled from.
+  const TokenDistribution dist = sampled_distribution(vocab_, ps);
   RolloutRecord rec;
   {
-    LearnedTokenPolicy planner(planner_, vocab_, inputs_, ps), world(world_, vocab_, inputs_, ws);
+    LearnedTokenPolicy planner(planner_, vocab_, planner_view(inputs_), ps), world(world_, vocab_, inputs_, ws);
     rec = rollout(batch, vocab_, planner, world, T, seed);
   }
   st.rollout_s = watch.seconds();
@@ -95,20 +96,20 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
 
   // Update: teacher-forced passes over the rolled-out sequences.
   watch.restart();
-  const RolloutInputs feed(batch, vocab_, inputs_);
+  const RolloutInputs feed(batch, vocab_, planner_view(inputs_));
   int H = 0;
   const ModelInputs in = feed.record(rec, temporal_reach(planner_->options()), &H);
   const torch::Tensor token_t = torch::tensor(tokens).reshape({batch.B, T});
   torch::Tensor ref_logp;
   {
     torch::NoGradGuard no_grad;
-    ref_logp = ego_token_log_probs(reference_->forward(in), H, token_t, K, c.temperature);
+    ref_logp = ego_token_log_probs(reference_->forward(in), H, token_t, dist, ego_type);
   }
   planner_->train();
   torch::Tensor old_logp;
   for (int epoch = 0; epoch < c.epochs; ++epoch) {
     torch::Tensor entropy;
-    const torch::Tensor logp = ego_token_log_probs(planner_->forward(in), H, token_t, K, c.temperature, &entropy);
+    const torch::Tensor logp = ego_token_log_probs(planner_->forward(in), H, token_t, dist, ego_type, &entropy);
     if (epoch == 0) old_logp = logp.detach();
     const SurrogateResult sur = clipped_surrogate(logp, old_logp, advantage, mask_t, c.clip);
     const torch::Tensor kl = masked_mean(kl_estimate(logp, ref_logp), mask_t);
