@@ -62,7 +62,8 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       const int K = static_cast<int>(std::min<int64_t>(V, static_cast<int64_t>(vocab_.tokens[ty].size())));
       const double u = crn_uniform(seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
       double lp = 0.0;
-      (*tokens)[slot] = sample_token(data + slot * V, K, sampling_.temperature, sampling_.top_k, sampling_.greedy, u, &lp);
+      const SamplingOptions& so = sampling(rb.roles[slot]);
+      (*tokens)[slot] = sample_token(data + slot * V, K, so.temperature, so.top_k, so.greedy, u, &lp);
       (*log_probs)[slot] = static_cast<float>(lp);
     }
 }

@@ -11,6 +11,9 @@
 
 #include "models/model_inputs.h"
 #include "models/token_model.h"
+#include <array>
+#include <optional>
+
 #include "models/token_log_probs.h"
 #include "rollout/token_rollout.h"
 
@@ -36,6 +39,14 @@ class ModelTokenPolicy : public TokenPolicy {
  public:
   void act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t seed,
            std::vector<int32_t>* tokens, std::vector<float>* log_probs) final;
+  /// Slots of `role` sample under `s` instead of the policy's options (the
+  /// AWM: attackers sample while the background stays greedy).
+  void set_role_sampling(Role role, const SamplingOptions& s) { by_role_[static_cast<int>(role)] = s; }
+  /// The options slots of `role` sample under.
+  const SamplingOptions& sampling(Role role) const {
+    const auto& o = by_role_[static_cast<int>(role)];
+    return o ? *o : sampling_;
+  }
 
  protected:
   ModelTokenPolicy(const TokenVocabulary& vocab, InputOptions inputs, SamplingOptions sampling)
@@ -57,6 +68,7 @@ class ModelTokenPolicy : public TokenPolicy {
   const RolloutBatch* batch_ = nullptr;
   std::unique_ptr<RolloutInputs> feed_;
   int token_step_ = -1;
+  std::array<std::optional<SamplingOptions>, 3> by_role_;
   torch::Tensor logits_;  ///< [B * N, V] of the current step
 };
 

@@ -25,20 +25,25 @@ AgentState to_state(const Pose2& p, const Vec2& v) {
 
 RolloutBatch RolloutBatch::make(const std::vector<const Scene*>& scenes, int samples,
                                 const std::vector<std::vector<Role>>& role_tables) {
-  RolloutBatch b;
-  for (const Scene* s : scenes) b.N = std::max(b.N, static_cast<int>(s->agents.size()));
+  std::vector<Branch> branches;
   const size_t tables = std::max<size_t>(1, role_tables.size());
   for (const Scene* s : scenes)
     for (int g = 0; g < samples; ++g)
-      for (size_t r = 0; r < tables; ++r) {
-        b.scenes.push_back(s);
-        b.sample.push_back(g);
-        for (int i = 0; i < b.N; ++i) {
-          Role role = i == 0 ? Role::kEgo : Role::kBackground;
-          if (!role_tables.empty() && i < static_cast<int>(role_tables[r].size())) role = role_tables[r][i];
-          b.roles.push_back(role);
-        }
-      }
+      for (size_t r = 0; r < tables; ++r)
+        branches.push_back({s, g, static_cast<int>(r), role_tables.empty() ? std::vector<Role>{} : role_tables[r]});
+  return from_branches(branches);
+}
+
+RolloutBatch RolloutBatch::from_branches(const std::vector<Branch>& branches) {
+  RolloutBatch b;
+  for (const Branch& br : branches) b.N = std::max(b.N, static_cast<int>(br.scene->agents.size()));
+  for (const Branch& br : branches) {
+    b.scenes.push_back(br.scene);
+    b.sample.push_back(br.sample);
+    b.branch.push_back(br.branch);
+    for (int i = 0; i < b.N; ++i)
+      b.roles.push_back(i < static_cast<int>(br.roles.size()) ? br.roles[i] : i == 0 ? Role::kEgo : Role::kBackground);
+  }
   b.B = static_cast<int>(b.scenes.size());
   return b;
 }
@@ -213,6 +218,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   rec.B = B;
   rec.N = N;
   rec.T = T;
+  rec.branch = batch.branch;
   rec.states.assign(slots * K, AgentState{});
   rec.tokens.assign(slots * T, -1);
   rec.log_probs.assign(slots * T, 0.f);

@@ -27,12 +27,24 @@ struct RolloutBatch {
   int N = 0;
   std::vector<const Scene*> scenes;  ///< [B]
   std::vector<int> sample;           ///< [B] sample index within a GRPO group
+  std::vector<int> branch;           ///< [B] which role table of its (scene, sample) the rollout plays
   std::vector<Role> roles;           ///< [B * N]
 
   /// One rollout per (scene, sample, role table) in that order, N = the most
   /// agents of any scene; roles default to ego for agent 0, background else.
   static RolloutBatch make(const std::vector<const Scene*>& scenes, int samples,
                            const std::vector<std::vector<Role>>& role_tables = {});
+
+  /// One rollout of a scene under one role table: Stage A's factual
+  /// coalition and its counterfactuals, each scene its own.
+  struct Branch {
+    const Scene* scene = nullptr;
+    int sample = 0;
+    int branch = 0;
+    std::vector<Role> roles;  ///< per scene agent; missing entries: ego for agent 0, bg else
+  };
+  /// The rollouts `branches` in their order, N = the most agents of any scene.
+  static RolloutBatch from_branches(const std::vector<Branch>& branches);
 };
 
 /// The state at token step t (scene step start + 5 t), [B * N] each.
@@ -116,6 +128,7 @@ void transition(const TokenVocabulary& vocab, const std::vector<int32_t>& tokens
 /// Time-stacked result of rollout().
 struct RolloutRecord {
   int B = 0, N = 0, T = 0;             ///< T tokens, 5 T + 1 states
+  std::vector<int> branch;             ///< [B] the batch's branch index of each rollout
   std::vector<AgentState> states;      ///< [B, N, 5T + 1]
   std::vector<int32_t> tokens;         ///< [B, N, T]
   std::vector<float> log_probs;        ///< [B, N, T]

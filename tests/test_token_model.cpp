@@ -442,6 +442,47 @@ TEST(TokenModel, ThePlannersViewHidesTheAttackers) {
   EXPECT_NE(ego_tokens(plain, io), ego_tokens(attacked, io)) << "the role input reaches the ego's logits";
 }
 
+TEST(TokenModel, BranchesWithOneRoleTableRollOutAlikeWhereverTheySit) {
+  // The learned world model, attackers sampling at top-5 and the background
+  // greedy: the branch (scene 0, sample 0, agent 1 attacking) gives the same
+  // tokens and states first in a batch of two and third in a batch of four.
+  // The log-probabilities agree to float rounding: BLAS does not promise
+  // bitwise equal rows for matrices of other heights.
+  const testing::TokenFixture& f = fixture();
+  torch::manual_seed(0);
+  TokenModel world(tiny_options());
+  testing::randomize_role_embeddings(world);
+  InputOptions io;
+  io.max_polygons = 64;
+  SamplingOptions greedy, top5;
+  greedy.greedy = true;
+  top5.top_k = 5;
+  LearnedTokenPolicy policy(world, f.vocab, io, greedy);
+  policy.set_role_sampling(Role::kAttacker, top5);
+  const std::vector<Role> attack{Role::kEgo, Role::kAttacker};
+  const std::vector<Role> other{Role::kEgo, Role::kBackground, Role::kAttacker};
+  const Scene *s0 = &f.scenes[0], *s1 = &f.scenes[1];
+  const RolloutBatch a = RolloutBatch::from_branches({{s0, 0, 0, attack}, {s1, 0, 0, {}}});
+  const RolloutBatch b = RolloutBatch::from_branches({{s1, 0, 1, other}, {s1, 0, 0, {}}, {s0, 0, 0, attack}, {s0, 1, 0, attack}});
+  ASSERT_EQ(a.N, b.N);
+  const RolloutRecord ra = rollout(a, f.vocab, policy, policy, 6, 9), rb = rollout(b, f.vocab, policy, policy, 6, 9);
+  EXPECT_EQ(rb.branch, (std::vector<int>{1, 0, 0, 0}));
+  const size_t slots = size_t(a.N), T = 6, K = 5 * T + 1;
+  auto row = [&](const auto& v, int r, size_t per) { return std::vector(v.begin() + r * slots * per, v.begin() + (r + 1) * slots * per); };
+  EXPECT_EQ(row(ra.tokens, 0, T), row(rb.tokens, 2, T));
+  const auto la = row(ra.log_probs, 0, T), lb = row(rb.log_probs, 2, T);
+  for (size_t i = 0; i < la.size(); ++i) EXPECT_NEAR(la[i], lb[i], 1e-5) << i;
+  const auto sa = row(ra.states, 0, K), sb = row(rb.states, 2, K);
+  for (size_t i = 0; i < sa.size(); ++i)
+    ASSERT_TRUE(sa[i].x == sb[i].x && sa[i].y == sb[i].y && sa[i].heading == sb[i].heading) << i;
+  // The attacker samples: its two samples differ; the greedy background of
+  // a branch without attackers is the all-greedy policy's.
+  EXPECT_NE(std::vector(rb.tokens.begin() + (2 * slots + 1) * T, rb.tokens.begin() + (2 * slots + 2) * T),
+            std::vector(rb.tokens.begin() + (3 * slots + 1) * T, rb.tokens.begin() + (3 * slots + 2) * T));
+  LearnedTokenPolicy all_greedy(world, f.vocab, io, greedy);
+  EXPECT_EQ(row(rollout(a, f.vocab, all_greedy, all_greedy, 6, 9).tokens, 1, T), row(ra.tokens, 1, T));
+}
+
 TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
   const testing::TokenFixture& f = fixture();
   torch::manual_seed(0);
