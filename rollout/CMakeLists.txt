@@ -4,6 +4,7 @@
 awm_add_library(awm_rollout
   SOURCES
     benchmarks.cpp
+    agent_signals.cpp
     at_fault.cpp
     motion_tokens.cpp
     token_rollout.cpp
