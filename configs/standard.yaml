@@ -31,6 +31,7 @@ pretrain:
   val_scenes: 64
   open_loop_scenes: 16
   checkpoint_every: 100
+  map_along_ego_path: true  # the road along the ego's whole logged path (its later steps saw none)
 finetune:
   # scripts/standard.sh sets finetune.planner and finetune.world_model to
   # the seed's pretraining runs.
