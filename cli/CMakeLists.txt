@@ -13,6 +13,7 @@ add_executable(awm
   bench_command.cpp
   dataset_command.cpp
   eval_command.cpp
+  experiment.cpp
   export_command.cpp
   finetune_command.cpp
   generate_command.cpp

@@ -16,7 +16,7 @@ struct RunConfig {
 
   template <class V>
   void visit(V& v) {
-    v("name", name, "run name; the run directory is <root>/<name>/");
+    v("name", name, "experiment name: each stage writes <root>/<name>/<stage>/ (world, planner, grpo, eval, ...)");
     v("root", root, "directory holding run directories");
   }
 };

@@ -4,6 +4,7 @@
 #include "cli/commands.h"
 #include "core/config.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 #include "core/stopwatch.h"
 #include "models/threads.h"
@@ -55,7 +56,7 @@ int run_eval(const AwmConfig& cfg) {
   const std::vector<size_t> indices =
       scene_indices(reader, ec.max_scenes > 0 ? size_t(ec.max_scenes) : reader.size(), ec.per_type);
   const size_t n = indices.size();
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, "eval");
   Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
 
   ClosedLoopOptions options = closed_loop_options(ec);

@@ -2,12 +2,17 @@
 #include "core/config.h"
 #include "scenario/dataset.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 
 namespace awm {
 
-int run_finetune(const AwmConfig& cfg, bool resume) {
-  const FinetuneConfig& fc = cfg.finetune;
+int run_finetune(const AwmConfig& given, bool resume) {
+  AwmConfig cfg = given;
+  FinetuneConfig& fc = cfg.finetune;
+  fc.planner = stage_input(cfg.run, "finetune.planner", fc.planner, "planner", "checkpoint.pt",
+                           "awm pretrain --set pretrain.target=planner");
+  fc.world_model = stage_input(cfg.run, "finetune.world_model", fc.world_model, "world", "checkpoint.pt", "awm pretrain");
   check_config([&] { validate(fc); });  // before the data is read
   const std::string train_file = data_file(cfg, "train", "");
   const std::string val_file = data_file(cfg, "val14", "");
@@ -15,7 +20,7 @@ int run_finetune(const AwmConfig& cfg, bool resume) {
   const DatasetReader train_reader(train_file), val_reader(val_file);
   const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());
   const std::vector<Scene> val = val_reader.read_range(0, val_reader.size());
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, "grpo");
   Log::info("awm finetune: {} iterations of {} scenes x {} samples from {}; planner {}, world model {}", fc.iterations,
             fc.scenes_per_iteration, fc.group_size, train_file, fc.planner, fc.world_model);
   const ClosedLoopOptions val_options = closed_loop_options(cfg.eval);

@@ -5,6 +5,7 @@
 #include "core/config.h"
 #include "scenario/dataset.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 #include "core/stopwatch.h"
 
@@ -13,7 +14,7 @@ namespace awm {
 int run_generate(const AwmConfig& cfg) {
   const GeneratorConfig& g = cfg.generate;
   validate(g);
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, "generate");
   Log::info("awm generate: {} splits -> {}/ (run directory {})", g.splits.size(), g.output_dir, run.path());
 
   struct SplitReport {

@@ -60,13 +60,13 @@ int main(int argc, char** argv) {
   bool resume = false;
   CLI::App* pretrain_cmd = app.add_subcommand("pretrain", "next-token pretraining of the world model or the planner");
   add_config_options(pretrain_cmd, &pretrain_args);
-  pretrain_cmd->add_flag("--resume", resume, "continue the run from <run>/checkpoint.pt");
+  pretrain_cmd->add_flag("--resume", resume, "continue the stage from its checkpoint.pt in runs/<name>/<stage>/");
 
   ConfigArgs finetune_args;
   bool finetune_resume = false;
   CLI::App* finetune_cmd = app.add_subcommand("finetune", "GRPO fine-tuning of a pretrained planner against the world model");
   add_config_options(finetune_cmd, &finetune_args);
-  finetune_cmd->add_flag("--resume", finetune_resume, "continue the run from <run>/checkpoint.pt");
+  finetune_cmd->add_flag("--resume", finetune_resume, "continue the stage from its checkpoint.pt in runs/<name>/<stage>/");
 
   std::string export_checkpoint, export_out;
   CLI::App* export_cmd = app.add_subcommand("export", "write a checkpoint as a TorchScript module");

@@ -2,12 +2,17 @@
 #include "core/config.h"
 #include "scenario/dataset.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 
 namespace awm {
 
-int run_pretrain(const AwmConfig& cfg, bool resume) {
-  const PretrainConfig& pc = cfg.pretrain;
+int run_pretrain(const AwmConfig& given, bool resume) {
+  AwmConfig cfg = given;
+  PretrainConfig& pc = cfg.pretrain;
+  // A new planner starts from the experiment's world model unless told otherwise.
+  if (pc.target == "planner" && !resume)
+    pc.init = pc.init == "none" ? "" : stage_input(cfg.run, "pretrain.init", pc.init, "world", "checkpoint.pt", "awm pretrain");
   check_config([&] { validate(pc, cfg.model); });  // before the data is read
   const std::string train_file = data_file(cfg, "train", "");
   const std::string val_file = data_file(cfg, "val14", "");
@@ -16,7 +21,7 @@ int run_pretrain(const AwmConfig& cfg, bool resume) {
   const DatasetReader train_reader(train_file), val_reader(val_file);
   const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());
   const std::vector<Scene> val = val_reader.read_range(0, val_reader.size());
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, pc.target);
   Log::info("awm pretrain: {} model, {} steps of {} scenes from {} ({} scenes); hidden {}, {} heads, {} blocks",
             pc.target, pc.steps, pc.batch_scenes, train_file, train.size(), cfg.model.hidden, cfg.model.heads,
             cfg.model.blocks);

@@ -3,6 +3,7 @@
 #include "cli/commands.h"
 #include "core/config.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 #include "planner/planner_spec.h"
 #include "sim/evaluation.h"
@@ -15,7 +16,7 @@ int run_select_hard(const AwmConfig& cfg) {
   const std::string pool_file = data_file(cfg, "test14-hard-pool");
   const std::string out_file = data_file(cfg, "test14-hard");
   const DatasetReader pool(pool_file);
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, "select-hard");
   Log::info("awm select-hard: {} (mode {}) on {} ({} scenes), keeping the {} worst per type", sc.planner, sc.mode,
             pool_file, pool.size(), sc.per_type);
   ClosedLoopOptions options = closed_loop_options(cfg.eval);

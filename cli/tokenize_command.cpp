@@ -3,6 +3,7 @@
 #include "core/config.h"
 #include "scenario/dataset.h"
 #include "core/progress.h"
+#include "cli/experiment.h"
 #include "core/run_directory.h"
 #include "core/stopwatch.h"
 
@@ -16,7 +17,7 @@ int run_tokenize(const AwmConfig& cfg) {
   const std::string output = data_file(cfg, "tokens", tc.output);
   const DatasetReader train_reader(train);
   const DatasetReader eval_reader(eval);
-  RunDirectory run(cfg.run.root, cfg.run.name, config::to_yaml(cfg));
+  RunDirectory run = open_stage(cfg, "tokenize");
   Log::info("awm tokenize: vocabulary of {} per type from {} ({} scenes), evaluated on {} ({} scenes)",
             tc.vocab_size, train, train_reader.size(), eval, eval_reader.size());
 

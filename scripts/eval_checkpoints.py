@@ -37,7 +37,7 @@ def evaluate(args, planner, index, split, mode):
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
-    metrics = os.path.join(args.runs, run_name, "metrics.jsonl")
+    metrics = os.path.join(args.runs, run_name, "eval", "metrics.jsonl")
     last = None
     with open(metrics) as f:
         for line in f:

@@ -4,8 +4,9 @@
 # the planner from it, GRPO-fine-tune the planner against it. A stage that
 # finished is skipped; one that was interrupted resumes from its checkpoint,
 # so `scripts/standard.sh 1; scripts/standard.sh 2; ...` can be killed and
-# re-run at any point. Each stage's wall time and peak memory go to
-# runs/standard-s<SEED>-<stage>/stage.txt.
+# re-run at any point. The seed's experiment is runs/standard-s<SEED>/ with
+# world/, planner/ and grpo/; each stage's wall time and peak memory go to
+# its stage.txt.
 #   scripts/standard.sh SEED [--set key=value ...]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,12 +17,13 @@ AWM="${AWM_BUILD_DIR:-$ROOT/build}/cli/awm"
 CFG=(--config @standard "$@")
 RUNS="$("$AWM" config "${CFG[@]}" | awk '/^run:/{r=1; next} /^[a-z]/{r=0} r&&/^  root:/{print $2}')"
 DATA="$("$AWM" config "${CFG[@]}" | awk '/^generate:/{g=1; next} /^[a-z]/{g=0} g&&/^  output_dir:/{print $2}')"
-W="standard-s$SEED-world" P="standard-s$SEED-planner" G="standard-s$SEED-grpo"
+EXP="standard-s$SEED"
+CFG+=(--set run.name="$EXP")
 
 # Runs a stage unless its run directory says it finished: wall time and
 # peak resident memory (GNU time when installed) into <run>/stage.txt.
 stage() {
-  local name=$1 dir="$RUNS/$1"; shift
+  local name=$1 dir="$RUNS/$EXP/$1"; shift
   if [[ -f "$dir/stage.txt" ]]; then echo "standard: $name finished before, skipped"; return; fi
   mkdir -p "$dir"
   local start=$SECONDS
@@ -33,16 +35,15 @@ stage() {
   { echo "wall_s $((SECONDS - start))"; cat "$dir/time.txt" 2>/dev/null || true; } > "$dir/stage.txt"
   echo "standard: $name done ($(tr '\n' ' ' < "$dir/stage.txt"))"
 }
-resume_flag() { [[ -f "$RUNS/$1/checkpoint.pt" ]] && echo --resume || true; }
+resume_flag() { [[ -f "$RUNS/$EXP/$1/checkpoint.pt" ]] && echo --resume || true; }
 
 if [[ ! -f "$DATA/standard.complete" ]]; then
   "$AWM" generate "${CFG[@]}"
   "$AWM" tokenize "${CFG[@]}"
   touch "$DATA/standard.complete"
 fi
-stage "$W" "$AWM" pretrain "${CFG[@]}" --set run.name="$W" --set pretrain.seed="$SEED" $(resume_flag "$W")
-stage "$P" "$AWM" pretrain "${CFG[@]}" --set run.name="$P" --set pretrain.seed="$SEED" --set pretrain.target=planner \
-  --set pretrain.init="$RUNS/$W/checkpoint.pt" $(resume_flag "$P")
-stage "$G" "$AWM" finetune "${CFG[@]}" --set run.name="$G" --set finetune.seed="$SEED" \
-  --set finetune.planner="$RUNS/$P/checkpoint.pt" --set finetune.world_model="$RUNS/$W/checkpoint.pt" $(resume_flag "$G")
-echo "standard: seed $SEED: world $RUNS/$W/checkpoint.pt, planner $RUNS/$P/checkpoint.pt, GRPO $RUNS/$G/best.pt"
+# Each stage reads its predecessors' outputs in the experiment directory.
+stage world "$AWM" pretrain "${CFG[@]}" --set pretrain.seed="$SEED" $(resume_flag world)
+stage planner "$AWM" pretrain "${CFG[@]}" --set pretrain.seed="$SEED" --set pretrain.target=planner $(resume_flag planner)
+stage grpo "$AWM" finetune "${CFG[@]}" --set finetune.seed="$SEED" $(resume_flag grpo)
+echo "standard: seed $SEED: world $RUNS/$EXP/world/checkpoint.pt, planner $RUNS/$EXP/planner/checkpoint.pt, GRPO $RUNS/$EXP/grpo/best.pt"

@@ -56,12 +56,13 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
     EXPECT_TRUE(fs::exists(fs::path(out) / (std::string(split) + ".h5"))) << split;
   EXPECT_NE(r.output.find("scenes/s"), std::string::npos);
   EXPECT_NE(r.output.find("dual_pedestrian_chain"), std::string::npos);
-  // The run directory: resolved config (with the override), log, metrics.
-  const fs::path run_dir = fs::path(runs) / "smoke";
-  const std::string config = slurp(run_dir / "config.yaml");
+  // One experiment, one directory: runs/smoke/<stage>/ with the resolved
+  // config (with the override), log and metrics.
+  const fs::path experiment = fs::path(runs) / "smoke";
+  const std::string config = slurp(experiment / "generate" / "config.yaml");
   EXPECT_NE(config.find("output_dir: " + out), std::string::npos) << config;
-  EXPECT_NE(slurp(run_dir / "log.txt").find("total:"), std::string::npos);
-  EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"generate_split\""), std::string::npos);
+  EXPECT_NE(slurp(experiment / "generate" / "log.txt").find("total:"), std::string::npos);
+  EXPECT_NE(slurp(experiment / "generate" / "metrics.jsonl").find("\"event\": \"generate_split\""), std::string::npos);
 
   const Result info = run("dataset info " + (fs::path(out) / "val14.h5").string());
   ASSERT_EQ(info.code, 0) << info.output;
@@ -74,16 +75,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   ASSERT_EQ(tok.code, 0) << tok.output;
   EXPECT_TRUE(fs::exists(fs::path(out) / "tokens.h5"));
   EXPECT_NE(tok.output.find("FDE 8s"), std::string::npos) << tok.output;
-  EXPECT_NE(slurp(run_dir / "metrics.jsonl").find("\"event\": \"tokenize\""), std::string::npos);
+  EXPECT_NE(slurp(experiment / "tokenize" / "metrics.jsonl").find("\"event\": \"tokenize\""), std::string::npos);
 
   // Closed-loop evaluation of a rule-based planner, reactive agents.
   const Result ev = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs +
                         " --set eval.planner=idm --set eval.mode=r --set eval.split=test14-random --set eval.save_runs=true");
   ASSERT_EQ(ev.code, 0) << ev.output;
   EXPECT_NE(ev.output.find("real time"), std::string::npos) << ev.output;
-  EXPECT_TRUE(fs::exists(run_dir / "eval_test14-random_r_idm.csv"));
-  EXPECT_NE(slurp(run_dir / "eval_test14-random_r_idm.csv").find("seed,scenario_type,score"), std::string::npos);
-  const Result saved = run("dataset info " + (run_dir / "runs_test14-random_r_idm.h5").string());
+  const fs::path eval_dir = experiment / "eval";
+  EXPECT_TRUE(fs::exists(eval_dir / "eval_test14-random_r_idm.csv"));
+  EXPECT_NE(slurp(eval_dir / "eval_test14-random_r_idm.csv").find("seed,scenario_type,score"), std::string::npos);
+  const Result saved = run("dataset info " + (eval_dir / "runs_test14-random_r_idm.h5").string());
   ASSERT_EQ(saved.code, 0) << saved.output;
   EXPECT_TRUE(std::regex_search(saved.output, std::regex("scenes +14\n"))) << saved.output;
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
@@ -104,6 +106,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   // Next-token pretraining of the world model: stopped after 2 of the 4
   // steps, then resumed.
   const std::string pt = smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs;
+  const fs::path run_dir = experiment / "world";
   const Result pre = run("pretrain " + pt + " --set pretrain.steps=2");
   ASSERT_EQ(pre.code, 0) << pre.output;
   EXPECT_TRUE(fs::exists(run_dir / "checkpoint.pt"));
@@ -141,16 +144,23 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
                               (dir_ / "none.pt").string());
   EXPECT_NE(bad_host.code, 0);
   EXPECT_NE(bad_host.output.find("eval.host_model"), std::string::npos) << bad_host.output;
-  // GRPO fine-tuning of a planner (started from the world checkpoint)
-  // against the world model: one iteration, then resumed to two.
+  // The planner of the experiment starts from its world model, no path
+  // given; GRPO fine-tunes it against that world model: one iteration,
+  // then resumed to two.
   const std::string ckpt = (run_dir / "checkpoint.pt").string();
-  const std::string ft = pt + " --set run.name=ft --set finetune.planner=" + ckpt + " --set finetune.world_model=" + ckpt +
-                         " --set eval.replan_interval=25";
+  const Result planner = run("pretrain " + pt + " --set pretrain.target=planner --set pretrain.steps=1");
+  ASSERT_EQ(planner.code, 0) << planner.output;
+  EXPECT_NE(planner.output.find("initialised from the world model " + ckpt), std::string::npos) << planner.output;
+  const fs::path planner_ckpt = experiment / "planner" / "checkpoint.pt";
+  EXPECT_TRUE(fs::exists(planner_ckpt));
+  const std::string ft = pt + " --set eval.replan_interval=25";
   const Result tune = run("finetune " + ft + " --set finetune.iterations=1");
   ASSERT_EQ(tune.code, 0) << tune.output;
-  const fs::path ft_dir = fs::path(runs) / "ft";
+  const fs::path ft_dir = experiment / "grpo";
   EXPECT_TRUE(fs::exists(ft_dir / "checkpoint.pt"));
   EXPECT_TRUE(fs::exists(ft_dir / "best.pt"));
+  EXPECT_NE(slurp(ft_dir / "config.yaml").find("planner: " + planner_ckpt.string()), std::string::npos)
+      << "the resolved inputs are saved with the run";
   EXPECT_NE(tune.output.find("pretrained planner"), std::string::npos) << tune.output;
   EXPECT_NE(tune.output.find("rollouts (scene x sample) per second"), std::string::npos) << tune.output;
   const Result tune_more = run("finetune " + ft + " --resume");
@@ -166,10 +176,20 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result bad_group = run("finetune " + ft + " --set finetune.group_size=1");
   EXPECT_NE(bad_group.code, 0);
   EXPECT_NE(bad_group.output.find("finetune.group_size must be >= 2, got 1"), std::string::npos) << bad_group.output;
-  const Result no_world = run("finetune " + pt + " --set finetune.planner=" + ckpt);
+  // An experiment without the stage a default input comes from names the
+  // command that makes it; an explicit path still overrides.
+  const Result no_world = run("finetune " + pt + " --set run.name=fresh --set finetune.planner=" + ckpt);
   EXPECT_NE(no_world.code, 0);
-  EXPECT_NE(no_world.output.find("finetune.world_model"), std::string::npos) << no_world.output;
-  const Result clobber = run("finetune " + pt + " --set finetune.planner=" + ckpt + " --set finetune.world_model=" + ckpt);
+  EXPECT_NE(no_world.output.find("finetune.world_model: the experiment 'fresh' has no world stage yet"), std::string::npos)
+      << no_world.output;
+  EXPECT_NE(no_world.output.find("run `awm pretrain --set run.name=fresh` first"), std::string::npos) << no_world.output;
+  const Result no_planner = run("finetune " + pt + " --set run.name=fresh --set finetune.world_model=" + ckpt);
+  EXPECT_NE(no_planner.output.find("awm pretrain --set pretrain.target=planner"), std::string::npos) << no_planner.output;
+  const Result orphan = run("pretrain " + pt + " --set run.name=fresh --set pretrain.target=planner");
+  EXPECT_NE(orphan.code, 0);
+  EXPECT_NE(orphan.output.find("pretrain.init: the experiment 'fresh' has no world stage yet"), std::string::npos)
+      << orphan.output;
+  const Result clobber = run("finetune " + pt + " --set finetune.planner=" + (ft_dir / "best.pt").string());
   EXPECT_NE(clobber.code, 0);
   EXPECT_NE(clobber.output.find("is where this run writes its checkpoints"), std::string::npos) << clobber.output;
   const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());

@@ -52,8 +52,10 @@ struct FinetuneConfig {
 
   template <class V>
   void visit(V& v) {
-    v("planner", planner, "pretrained planner checkpoint (awm pretrain, target planner): start and KL reference");
-    v("world_model", world_model, "world-model checkpoint (pi_pred) driving the other agents in the rollouts");
+    v("planner", planner,
+      "pretrained planner checkpoint, start and KL reference (empty: the experiment's planner/checkpoint.pt)");
+    v("world_model", world_model,
+      "world-model checkpoint (pi_pred) driving the other agents in the rollouts (empty: the experiment's world/checkpoint.pt)");
     v("iterations", iterations, "GRPO iterations (rollout, advantages, update)");
     v("scenes_per_iteration", scenes_per_iteration, "training scenes rolled out per iteration");
     v("group_size", group_size, "G: planner samples per scene (the group of the advantages)");

@@ -21,7 +21,7 @@ struct TokenVocabulary;
 
 struct PretrainConfig {
   std::string target = "world";  ///< "world" (all agents) or "planner" (the ego)
-  std::string init;              ///< planner only: world-model checkpoint to start from; empty = scratch
+  std::string init;              ///< planner only: world-model checkpoint to start from; empty = scratch (the CLI resolves its default)
   int steps = 2000;
   int batch_scenes = 8;
   double lr = 1e-3;
@@ -43,7 +43,8 @@ struct PretrainConfig {
   template <class V>
   void visit(V& v) {
     v.choice("target", target, {"world", "planner"}, "world = pi_pred on all agents, planner = the ego only");
-    v("init", init, "planner: checkpoint of a world model to start from (empty: from scratch)");
+    v("init", init,
+      "planner: checkpoint of a world model to start from (empty: the experiment's world/checkpoint.pt; none: from scratch)");
     v("steps", steps, "optimiser steps");
     v("batch_scenes", batch_scenes, "scenes per batch");
     v("lr", lr, "peak learning rate (AdamW)");
