@@ -1,5 +1,9 @@
 # awm_adversary: the adversarial world model of Stage A (paper Sec. 3.1-3.2,
-# App. B.2). Empty until Stage A lands: an interface library so that the
-# dependency direction (models, rollout, losses <- awm <- train) is fixed now.
-add_library(awm_adversary INTERFACE)
-target_link_libraries(awm_adversary INTERFACE awm_losses awm_models)
+# App. B.2): the background probe's threat scores and proposal pool so far;
+# models, rollout, losses <- awm <- train.
+awm_add_library(awm_adversary
+  SOURCES
+    threat_probe.cpp
+  DEPS
+    awm_losses
+    awm_models)

@@ -64,6 +64,7 @@ AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& rec, 
   out.B = rec.B;
   out.N = rec.N;
   out.T = rec.T;
+  out.cpa_horizon = o.cpa_horizon;
   const size_t n = size_t(rec.B) * rec.N * rec.T;
   out.valid.assign(n, 0);
   for (std::vector<float>* v : {&out.distance, &out.cpa_time, &out.cpa_distance, &out.ttc, &out.ttc_indicator,

@@ -37,6 +37,7 @@ struct AgentSignalOptions {
 /// t (the ego's slot and slots without an agent hold zeros, valid 0).
 struct AgentSignals {
   int B = 0, N = 0, T = 0;
+  double cpa_horizon = 8.0;        ///< the options' horizon cpa_time is clipped to
   std::vector<uint8_t> valid;      ///< a non-ego agent present through step t
   std::vector<float> distance;     ///< box distance to the ego, m (0 when touching)
   std::vector<float> cpa_time;     ///< s to the closest approach at constant velocity, in [0, cpa_horizon]
