@@ -3,6 +3,7 @@
 # Stage B. Depends only on LibTorch.
 awm_add_library(awm_losses
   SOURCES
+    counterfactual_credit.cpp
     grpo.cpp
   DEPS
     "${TORCH_LIBRARIES}")

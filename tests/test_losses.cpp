@@ -7,6 +7,7 @@
 
 #include <torch/torch.h>
 
+#include "losses/counterfactual_credit.h"
 #include "losses/grpo.h"
 
 namespace awm {
@@ -213,6 +214,60 @@ TEST(Grpo, RaisesTheExpectedRewardOfAToyPolicy) {
   }
   EXPECT_NEAR(before, 0.2f, 1e-6);
   EXPECT_GT(expected_reward(), 0.8f);
+}
+
+}  // namespace
+}  // namespace awm
+
+namespace awm {
+namespace {
+
+TEST(CounterfactualCredit, SynergyCaseByHandAndEveryModeAgainstTheNaiveLoop) {
+  // Scene 0: a pair {i, j}, each weak alone (U({i}) = 0.9, U({j}) = 0.95
+  // against U(empty) = 1) and strong together (U({i, j}) = 0.2).
+  // Scene 1: one attacker, U(A) = 0.4, U(empty) = 0.7; its second slot is empty.
+  const torch::Tensor u_fact = torch::tensor({0.2, 0.4}, torch::kDouble);
+  const torch::Tensor u_without = torch::tensor({0.95, 0.9, 0.7, 0.0}, torch::kDouble).reshape({2, 2});
+  const torch::Tensor u_bg = torch::tensor({1.0, 0.7}, torch::kDouble);
+  const torch::Tensor active = torch::tensor({true, true, true, false}).reshape({2, 2});
+  CreditWeights w;
+  const torch::Tensor hyb = counterfactual_credit(u_fact, u_without, u_bg, active, w);
+  EXPECT_NEAR(hyb[0][0].item<double>(), 0.5 * 0.75 + 0.5 * 0.8, 1e-12);
+  EXPECT_NEAR(hyb[0][1].item<double>(), 0.5 * 0.7 + 0.5 * 0.8, 1e-12);
+  EXPECT_NEAR(hyb[1][0].item<double>(), 0.3, 1e-12) << "alone, leave-one-out is the team term";
+  EXPECT_EQ(hyb[1][1].item<double>(), 0.0);
+  for (const CreditMode mode : {CreditMode::kHybrid, CreditMode::kGlobalBroadcast, CreditMode::kAssignmentOnly}) {
+    w.mode = mode;
+    w.loo = 0.3;
+    w.team = 0.9;
+    const torch::Tensor got = counterfactual_credit(u_fact, u_without, u_bg, active, w);
+    for (int s = 0; s < 2; ++s)
+      for (int k = 0; k < 2; ++k) {
+        double want = 0.0;
+        if (active[s][k].item<bool>()) {
+          const double loo = u_without[s][k].item<double>() - u_fact[s].item<double>();
+          const double team = u_bg[s].item<double>() - u_fact[s].item<double>();
+          want = mode == CreditMode::kHybrid ? 0.3 * loo + 0.9 * team : mode == CreditMode::kGlobalBroadcast ? team : loo;
+        }
+        EXPECT_NEAR(got[s][k].item<double>(), want, 1e-12) << int(mode) << " " << s << " " << k;
+      }
+  }
+}
+
+TEST(CounterfactualCredit, SelectorAndPairTargetsAndTheCalibratorLoss) {
+  const torch::Tensor y_pri = selector_target(torch::tensor({1.0}), torch::tensor({0.9, 0.95, 1.2}).reshape({1, 3}));
+  EXPECT_TRUE(torch::allclose(y_pri, torch::tensor({0.1, 0.05, -0.2}).reshape({1, 3})));
+  const torch::Tensor y_pair = pair_target(torch::tensor({0.9}), torch::tensor({0.2, 0.95}).reshape({1, 2}));
+  EXPECT_TRUE(torch::allclose(y_pair, torch::tensor({0.7, -0.05}).reshape({1, 2})));
+  // Labels 1[G > 0] = (1, 0, -): the third scene is masked out.
+  const torch::Tensor logits = torch::tensor({0.0, 2.0, -5.0}).requires_grad_(true);
+  const torch::Tensor loss = calibrator_loss(logits, torch::tensor({0.1, -0.1, 0.3}), torch::tensor({1.0, 1.0, 0.0}));
+  EXPECT_NEAR(loss.item<double>(), 0.5 * (std::log(2.0) + std::log(1.0 + std::exp(2.0))), 1e-6);
+  loss.backward();
+  EXPECT_LT(logits.grad()[0].item<double>(), 0.0) << "a positive gain pushes its logit up";
+  EXPECT_GT(logits.grad()[1].item<double>(), 0.0);
+  EXPECT_EQ(logits.grad()[2].item<double>(), 0.0);
+  EXPECT_EQ(calibrator_loss(torch::zeros({2}), torch::ones({2}), torch::zeros({2})).item<double>(), 0.0);
 }
 
 }  // namespace
