@@ -21,6 +21,7 @@ build_test(test_host_allocator.cpp awm_core)
 build_test(test_losses.cpp awm_losses)
 build_test(test_threat_probe.cpp awm_adversary)
 build_test(test_coalition_search.cpp awm_adversary)
+build_test(test_coalition_pipeline.cpp awm_adversary)
 build_test(test_finetune.cpp awm_train)
 build_test(test_optimizer.cpp awm_train)
 
