@@ -9,23 +9,11 @@
 #include <string>
 #include <vector>
 
+#include "awm/coalition_options.h"
 #include "awm/coalition_search.h"
 #include "models/learned_policy.h"
 
 namespace awm {
-
-struct CoalitionOptions {
-  ThreatConfig threat;
-  ProposalConfig proposal;
-  AgentSignalOptions signals;
-  int horizon_tokens = 16;      ///< probe rollouts of 8 s
-  int pair_budget = 3;          ///< B_pair: runner-ups the pair ranker considers
-  double tau_risk = 1.0;        ///< p_s = sigmoid(alpha_cal / tau_risk)
-  double admission = 0.5;       ///< the pair is admitted when p_s reaches this
-  std::string selector = "learned";   ///< learned | heuristic (i* = argmax qbar)
-  bool pair_ranker = true;            ///< off: the partner is the best runner-up by the selector
-  std::string coalition = "adaptive";  ///< adaptive (calibrator) | k1 (never a pair) | k2 (always one)
-};
 
 /// The coalition the AWM proposes for one scene (slots of the scene's agents).
 struct Coalition {

@@ -18,6 +18,7 @@ add_executable(awm
   finetune_command.cpp
   generate_command.cpp
   pretrain_command.cpp
+  probe_command.cpp
   select_hard_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})

@@ -3,6 +3,7 @@
 
 #include <string>
 
+#include "awm/coalition_options.h"
 #include "train/finetune.h"
 #include "train/pretrain.h"
 #include "rollout/motion_tokens.h"
@@ -80,6 +81,34 @@ struct SelectHardConfig {
   }
 };
 
+/// `awm probe`: the AWM's coalition search on a split against the reference
+/// planner, with the heuristic modes until Stage A trains the learned ones.
+struct ProbeConfig {
+  std::string world_model;  ///< empty: the experiment's world/checkpoint.pt
+  std::string planner;      ///< empty: the experiment's grpo/best.pt (the frozen reference)
+  std::string split = "val14";
+  int max_scenes = 0;
+  int batch_scenes = 8;
+  uint64_t seed = 1;
+  CoalitionOptions coalition;
+
+  ProbeConfig() {
+    coalition.selector = "heuristic";
+    coalition.pair_ranker = false;
+    coalition.coalition = "k2";
+  }
+  template <class V>
+  void visit(V& v) {
+    v("world_model", world_model, "the AWM (a world-model checkpoint); empty: the experiment's world/checkpoint.pt");
+    v("planner", planner, "the frozen reference planner driving the ego; empty: the experiment's grpo/best.pt");
+    v("split", split, "split whose scenes are probed");
+    v("max_scenes", max_scenes, "probe only the first N scenes; 0 = all");
+    v("batch_scenes", batch_scenes, "scenes per batched probe");
+    v("seed", seed, "seed of the probe rollouts");
+    v("coalition", coalition, "the coalition search");
+  }
+};
+
 struct AwmConfig {
   RunConfig run;
   GeneratorConfig generate;
@@ -89,6 +118,7 @@ struct AwmConfig {
   ModelConfig model;
   PretrainConfig pretrain;
   FinetuneConfig finetune;
+  ProbeConfig probe;
 
   template <class V>
   void visit(V& v) {
@@ -100,6 +130,7 @@ struct AwmConfig {
     v("model", model, "token-model sizes shared by the world model and the planner");
     v("pretrain", pretrain, "next-token pretraining (awm pretrain)");
     v("finetune", finetune, "GRPO fine-tuning of the planner against the world model (awm finetune)");
+    v("probe", probe, "the AWM's coalition search on a split (awm probe)");
   }
 };
 

@@ -68,6 +68,10 @@ int main(int argc, char** argv) {
   add_config_options(finetune_cmd, &finetune_args);
   finetune_cmd->add_flag("--resume", finetune_resume, "continue the stage from its checkpoint.pt in runs/<name>/<stage>/");
 
+  ConfigArgs probe_args;
+  CLI::App* probe_cmd = app.add_subcommand("probe", "the AWM's coalition search on a split against the reference planner");
+  add_config_options(probe_cmd, &probe_args);
+
   std::string export_checkpoint, export_out;
   CLI::App* export_cmd = app.add_subcommand("export", "write a checkpoint as a TorchScript module");
   export_cmd->add_option("--checkpoint", export_checkpoint, "token-model checkpoint (awm pretrain)")->required();
@@ -105,6 +109,7 @@ int main(int argc, char** argv) {
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
     if (*finetune_cmd)
       return awm::run_finetune(awm::load_config(finetune_args.file, finetune_args.overrides), finetune_resume);
+    if (*probe_cmd) return awm::run_probe(awm::load_config(probe_args.file, probe_args.overrides));
     if (*export_cmd) return awm::run_export(export_checkpoint, export_out);
     if (*info_cmd) return awm::run_dataset_info(info_path);
     if (*bench_cmd && bench_models) return awm::run_model_bench(awm::load_config(bench_args.file, bench_args.overrides));

@@ -192,6 +192,14 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result clobber = run("finetune " + pt + " --set finetune.planner=" + (ft_dir / "best.pt").string());
   EXPECT_NE(clobber.code, 0);
   EXPECT_NE(clobber.output.find("is where this run writes its checkpoints"), std::string::npos) << clobber.output;
+  // The AWM's coalition search against the experiment's reference planner.
+  const Result probe = run("probe " + pt + " --set probe.max_scenes=3 --set probe.coalition.horizon_tokens=6");
+  ASSERT_EQ(probe.code, 0) << probe.output;
+  EXPECT_NE(probe.output.find("attacked"), std::string::npos) << probe.output;
+  EXPECT_NE(slurp(experiment / "probe" / "coalitions_val14.csv").find("seed,scenario_type,pool,primary"), std::string::npos);
+  const Result untrained = run("probe " + pt + " --set probe.coalition.selector=learned");
+  EXPECT_NE(untrained.code, 0);
+  EXPECT_NE(untrained.output.find("awm stage-a will write"), std::string::npos) << untrained.output;
   const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());
   EXPECT_NE(missing_ckpt.code, 0);
   EXPECT_NE(missing_ckpt.output.find("none.pt' does not exist"), std::string::npos) << missing_ckpt.output;
