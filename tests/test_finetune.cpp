@@ -1,3 +1,4 @@
+#include <cmath>
 // GRPO fine-tuning: the update recomputes exactly the log-probabilities the
 // rollout sampled, iterations are deterministic, masks follow the reward,
 // and resuming reaches the parameters of an uninterrupted run.
@@ -130,6 +131,21 @@ TEST(GrpoTrainer, UpdateRecomputesTheLogProbsTheRolloutSampled) {
     // With a shorter reach the record keeps only the history within it.
     EXPECT_EQ((feed.record(rec, 2, &H), H), 2);
   }
+}
+
+TEST(GrpoTrainer, TopKSamplesKeepAFiniteRatioAndKl) {
+  // A reference unlike the planner and top-2 sampling: the planner's tokens
+  // mostly lie outside the reference's top 2. Scored under top-k their KL
+  // would be infinite; the update uses the full tempered softmax.
+  const Data& d = data();
+  FinetuneConfig c = short_run(1);
+  c.top_k = 2;
+  GrpoTrainer trainer(random_model(1), random_model(3), random_model(2), d.vocab, c, inputs());
+  const GrpoStats st = trainer.iterate({&d.trimmed[0], &d.trimmed[2]}, 9);
+  EXPECT_TRUE(std::isfinite(st.kl));
+  EXPECT_GT(st.kl, 0.0);
+  EXPECT_TRUE(std::isfinite(st.loss));
+  for (const auto& p : trainer.planner()->parameters()) ASSERT_TRUE(torch::isfinite(p).all().item<bool>());
 }
 
 TEST(GrpoTrainer, IterationsAreDeterministicAndMoveThePlanner) {

@@ -1,5 +1,6 @@
 #include "train/grpo_trainer.h"
 
+#include <cmath>
 #include <stdexcept>
 
 #include <torch/nn/utils/clip_grad.h>
@@ -45,8 +46,14 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   ps.top_k = c.top_k;
   SamplingOptions ws;
   ws.greedy = c.world_greedy;
-  // The loss scores tokens under the distribution they were sampled from.
-  const TokenDistribution dist = sampled_distribution(vocab_, ps);
+  // Top-k shapes the sampling only. The ratio and the KL use the full
+  // softmax at the sampling temperature, whose support does not move between
+  // updates: under top-k a sampled token outside the reference's (or a later
+  // update's) top-k set gets log-probability -inf, an infinite KL, and the
+  // planner collapses (standard config, seed 1: val14 34.65 -> 0.00 in 20
+  // iterations).
+  TokenDistribution dist = sampled_distribution(vocab_, ps);
+  dist.top_k = 0;
   RolloutRecord rec;
   {
     LearnedTokenPolicy planner(planner_, vocab_, planner_view(inputs_), ps), world(world_, vocab_, inputs_, ws);
@@ -114,6 +121,9 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
     const SurrogateResult sur = clipped_surrogate(logp, old_logp, advantage, mask_t, c.clip);
     const torch::Tensor kl = masked_mean(kl_estimate(logp, ref_logp), mask_t);
     const torch::Tensor loss = sur.loss + c.kl_beta * kl;
+    if (!std::isfinite(loss.item<double>()))
+      throw std::runtime_error("GRPO update: the loss is not finite (surrogate " + std::to_string(sur.loss.item<double>()) +
+                               ", kl " + std::to_string(kl.item<double>()) + "); the parameters were left as they were");
     optimizer_->zero_grad();
     loss.backward();
     st.grad_norm = torch::nn::utils::clip_grad_norm_(planner_->parameters(), c.clip_norm);
