@@ -316,6 +316,22 @@ std::pair<torch::Tensor, torch::Tensor> TokenModelImpl::forward_with_features(co
   return {decoder_->decode(h, in.role, in.agent_type), h};
 }
 
+std::vector<torch::Tensor> TokenModelImpl::train_attacker_rows_only() {
+  if (!options_.role_embeddings) throw std::logic_error("train_attacker_rows_only: the model has no role embeddings");
+  for (auto& p : parameters()) p.set_requires_grad(false);
+  const int atk = static_cast<int>(Role::kAttacker);
+  std::vector<torch::Tensor> tables = decoder_->role_tables();
+  for (torch::Tensor& t : tables) {
+    t.set_requires_grad(true);
+    t.register_hook([atk](torch::Tensor g) {
+      torch::Tensor only = torch::zeros_like(g);
+      only[atk] = g[atk];
+      return only;
+    });
+  }
+  return tables;
+}
+
 void TokenModelImpl::init_attacker_from_background() {
   if (!options_.role_embeddings) throw std::logic_error("init_attacker_from_background: the model has no role embeddings");
   decoder_->copy_background_to_attacker();

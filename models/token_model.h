@@ -232,6 +232,8 @@ class RoleEmbeddedDecoderImpl : public torch::nn::Module {
   /// The atk rows of E_agent and E_dec become copies of the bg rows (Stage
   /// A's start: an all-atk AWM then equals pi_pred).
   void copy_background_to_attacker();
+  /// The two role tables, for Stage A's attacker-only training.
+  std::vector<torch::Tensor> role_tables() { return {e_agent_->weight, e_dec_->weight}; }
 
  private:
   bool use_roles_;
@@ -265,6 +267,11 @@ class TokenModelImpl : public torch::nn::Module {
   /// Stage A's initialisation (paper Sec. 3.2): atk = bg in both role
   /// embeddings. Throws without role embeddings.
   void init_attacker_from_background();
+  /// Freezes every parameter but the atk rows of E_agent and E_dec (a
+  /// gradient hook zeroes the other rows) and returns the two tables to
+  /// optimise: an all-bg scene then behaves as pi_pred at every point of
+  /// Stage A's training.
+  std::vector<torch::Tensor> train_attacker_rows_only();
   const TokenModelOptions& options() const { return options_; }
 
   /// Starts incremental inference on the map half of `in` for B x N slots.

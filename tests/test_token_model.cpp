@@ -403,6 +403,38 @@ TEST(TokenModel, AttackersStartAsBackground) {
   EXPECT_THROW(TokenModel(no_roles)->init_attacker_from_background(), std::logic_error);
 }
 
+TEST(TokenModel, TrainingOnlyTheAttackerRowsLeavesTheBackgroundAsPiPred) {
+  // Stage A's optimiser moves the atk rows only: after steps that push
+  // logits of attackers and background, an all-bg scene gives pi_pred's logits bitwise, an
+  // all-atk one does not.
+  const TokenBatch& b = fixture().batch;
+  TokenModel model = eval_model();
+  testing::randomize_role_embeddings(model);
+  model->init_attacker_from_background();
+  ModelInputs bg = b.inputs, atk = b.inputs;
+  atk.role = b.inputs.role.clone();
+  atk.role.narrow(1, 1, atk.role.size(1) - 1).fill_(static_cast<int64_t>(Role::kAttacker));
+  torch::Tensor before;
+  {
+    torch::NoGradGuard no_grad;
+    before = model->forward(bg);
+  }
+  torch::optim::AdamW opt(model->train_attacker_rows_only(), torch::optim::AdamWOptions(1e-2).weight_decay(0.0));
+  for (int i = 0; i < 3; ++i) {
+    opt.zero_grad();
+    // Both scenes in the loss: the bg and ego rows get gradients the hook must drop.
+    const torch::Tensor loss = model->forward(atk).select(-1, 0).mean() + model->forward(bg).select(-1, 1).mean();
+    loss.backward();
+    opt.step();
+  }
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(torch::equal(model->forward(bg), before));
+  EXPECT_FALSE(torch::equal(model->forward(atk), before));
+  for (const auto& p : model->named_parameters())
+    if (p.key().find("e_agent") == std::string::npos && p.key().find("e_dec") == std::string::npos)
+      EXPECT_FALSE(p.value().requires_grad()) << p.key();
+}
+
 TEST(TokenModel, ForwardWithFeaturesGivesTheLogitsAndTheAgentFeatures) {
   const TokenBatch& b = fixture().batch;
   torch::NoGradGuard no_grad;
