@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <memory>
 
@@ -35,21 +36,6 @@ struct SceneContext {
 
 OrientedBox box_of(const AgentState& s, const Agent& a) { return {{s.x, s.y}, s.heading, a.length, a.width}; }
 
-// First time in (0, horizon] at 0.1 s resolution when the boxes touch at
-// constant velocity, horizon + 1 when they do not.
-double time_to_collision(const AgentState& e, const Agent& ego, const AgentState& o, const Agent& other, double horizon) {
-  OrientedBox eb = box_of(e, ego), ob = box_of(o, other);
-  const Vec2 ev(e.vx, e.vy), ov(o.vx, o.vy);
-  const int steps = static_cast<int>(std::lround(horizon / 0.1));
-  for (int q = 0; q <= steps; ++q) {
-    OrientedBox ef = eb, of = ob;
-    ef.center += ev * (0.1 * q);
-    of.center += ov * (0.1 * q);
-    if (boxes_overlap(ef, of)) return 0.1 * q;
-  }
-  return horizon + 1.0;
-}
-
 bool in_lane_ahead(const MapIndex& map, const Pose2& ego, int ego_lane, const Vec2& p, double length) {
   if (ego_lane < 0) return false;
   const LaneMatch m = map.locate(Pose2(p.x, p.y, ego.heading));
@@ -58,6 +44,17 @@ bool in_lane_ahead(const MapIndex& map, const Pose2& ego, int ego_lane, const Ve
 }
 
 }  // namespace
+
+double constant_velocity_ttc(const OrientedBox& a, const Vec2& va, const OrientedBox& b, const Vec2& vb, double horizon) {
+  const int steps = static_cast<int>(std::lround(horizon / 0.1));
+  for (int q = 0; q <= steps; ++q) {
+    OrientedBox af = a, bf = b;
+    af.center += va * (0.1 * q);
+    bf.center += vb * (0.1 * q);
+    if (boxes_overlap(af, bf)) return 0.1 * q;
+  }
+  return std::numeric_limits<double>::infinity();
+}
 
 AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& rec, const AgentSignalOptions& o) {
   AgentSignals out;
@@ -102,7 +99,8 @@ AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& rec, 
         const double t_cpa = vv > 1e-9 ? std::clamp(-dp.dot(dv) / vv, 0.0, o.cpa_horizon) : 0.0;
         out.cpa_time[idx] = static_cast<float>(t_cpa);
         out.cpa_distance[idx] = static_cast<float>(std::max(0.0, (dp + dv * t_cpa).norm() - eb.radius() - ab.radius()));
-        out.ttc[idx] = static_cast<float>(time_to_collision(e, ego, a, agent, o.ttc_horizon));
+        const double ttc = constant_velocity_ttc(eb, {e.vx, e.vy}, ab, {a.vx, a.vy}, o.ttc_horizon);
+        out.ttc[idx] = static_cast<float>(std::isfinite(ttc) ? ttc : o.ttc_horizon + 1.0);
         out.ttc_indicator[idx] = out.ttc[idx] <= o.ttc_threshold ? 1.f : 0.f;
         for (int q = k - kStepsPerToken + 1; q <= k && out.collision[idx] == 0.f; ++q)
           if (boxes_overlap(box_of(rec.state(b, 0, q), ego), box_of(rec.state(b, i, q), agent))) out.collision[idx] = 1.f;

@@ -54,6 +54,11 @@ struct AgentSignals {
   size_t index(int b, int n, int t) const { return (size_t(b) * N + n) * T + t; }
 };
 
+/// Seconds until boxes `a` and `b`, moving at the constant velocities `va`
+/// and `vb`, first touch, on a 0.1 s grid up to `horizon` (0 when they touch
+/// now); +infinity when they do not within it.
+double constant_velocity_ttc(const OrientedBox& a, const Vec2& va, const OrientedBox& b, const Vec2& vb, double horizon);
+
 /// The signals of every non-ego agent of `record` (played on `batch`).
 AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& record, const AgentSignalOptions& options = {});
 

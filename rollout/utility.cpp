@@ -5,6 +5,7 @@
 #include <map>
 #include <memory>
 
+#include "rollout/agent_signals.h"
 #include "scenario/comfort.h"
 
 namespace awm {
@@ -83,12 +84,8 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
           const AgentState& o = rec.state(b, a, k_end);
           const OrientedBox ob{{o.x, o.y}, o.heading, scene.agents[a].length, scene.agents[a].width};
           if (boxes_overlap(eb, ob) || e.pose().inverse_transform(ob.center).x < -0.5 * ego.length) continue;
-          for (int q = 1; q <= 9 && !close; ++q) {  // the bound is 0.95 s: 0.1 .. 0.9 s suffice
-            OrientedBox ef = eb, of = ob;
-            ef.center += Vec2(e.vx, e.vy) * (0.1 * q);
-            of.center += Vec2(o.vx, o.vy) * (0.1 * q);
-            close = boxes_overlap(ef, of);
-          }
+          // The bound is 0.95 s: 0.1 .. 0.9 s suffice.
+          close = std::isfinite(constant_velocity_ttc(eb, {e.vx, e.vy}, ob, {o.vx, o.vy}, 0.9));
         }
         out.cost[kCostTtc][i] = close ? 1.f : 0.f;
       }
