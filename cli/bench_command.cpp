@@ -2,6 +2,7 @@
 #include "core/progress.h"
 #include "models/benchmarks.h"
 #include "models/model_config.h"
+#include "models/model_inputs.h"
 #include "models/threads.h"
 #include "planner/rule_planners.h"
 #include "rollout/benchmarks.h"
@@ -68,9 +69,7 @@ int run_model_bench(const AwmConfig& cfg) {
     FinetuneConfig fc = cfg.finetune;
     fc.group_size = 4;
     fc.horizon_tokens = 16;
-    InputOptions io;
-    io.max_agents = cfg.model.max_agents;
-    io.max_polygons = cfg.model.max_polygons;
+    const InputOptions io = input_options(cfg.model);
     for (const auto& [name, o] : {std::pair<const char*, TokenModelOptions>{"config size", quick}, {"reference size", reference}}) {
       const int threads = configure_torch_threads(0, gemm_heavy(o.hidden));
       const TokenVocabulary& v = o.vocab_size == quick.vocab_size ? quick_vocab : vocab;

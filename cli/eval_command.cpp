@@ -70,9 +70,7 @@ int run_eval(const AwmConfig& cfg) {
       host = [&vocab] { return std::make_unique<IdmTokenPolicy>(vocab); };
       Log::info("hosting an IDM token policy on {}", tokens);
     } else {
-      InputOptions io;
-      io.max_agents = cfg.model.max_agents;
-      io.max_polygons = cfg.model.max_polygons;
+      const InputOptions io = input_options(cfg.model);
       const std::string spec = is_model_spec(ec.host_model) ? ec.host_model : "ckpt:" + ec.host_model;
       try {
         load_token_policy(spec, vocab, io);  // fails early on a bad checkpoint

@@ -39,13 +39,15 @@ int run_pretrain(const AwmConfig& given, bool resume) {
     Log::info("");
     Log::info("{:<28} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}", "open loop, 8 s (val14)",
               "minADE", "minFDE", "collide", "vehicle", "ped", "cyclist", "object", "offroad", "edge", "junct", "away");
-    const std::string top_k = fmt::format("world model, top-{} x 6", r.top_k);
-    const std::pair<std::string, const OpenLoopFigures*> rows[] = {{"world model, 6 samples", &r.open_loop},
-                                                                   {top_k, &r.open_loop_top_k},
-                                                                   {"constant velocity", &r.constant_velocity},
-                                                                   {"log", &r.logged}};
+    // The sampled models, each a row of both tables; the top-k rollouts only when run.
+    std::vector<std::pair<std::string, const OpenLoopFigures*>> models = {{"world model, 6 samples", &r.open_loop}};
+    if (r.open_loop_top_k.vehicles > 0)
+      models.push_back({fmt::format("world model, top-{} x 6", pc.open_loop_top_k), &r.open_loop_top_k});
+    models.push_back({"constant velocity", &r.constant_velocity});
+    std::vector<std::pair<std::string, const OpenLoopFigures*>> rows = models;
+    rows.push_back({"log", &r.logged});
     for (const auto& [name, f] : rows)
-      if (f->vehicles > 0) Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
+      Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
                 name, f->min_ade, f->min_fde, f->collision_rate, f->collision_with[0], f->collision_with[1],
                 f->collision_with[2], f->collision_with[3], f->offroad_rate, f->offroad_at[1], f->offroad_at[2],
                 f->offroad_at[3]);
@@ -54,10 +56,8 @@ int run_pretrain(const AwmConfig& given, bool resume) {
     Log::info("");
     Log::info("{:<28} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "realism: JSD to the log", "speed", "accel", "yaw_rate",
               "nearest", "ttc", "lane_off");
-    std::vector<std::pair<std::string, std::array<double, kNumRealismFeatures>>> divergences = {
-        {"world model, 6 samples", realism_divergence(r.open_loop, r.logged)}};
-    if (r.open_loop_top_k.vehicles > 0) divergences.push_back({top_k, realism_divergence(r.open_loop_top_k, r.logged)});
-    divergences.push_back({"constant velocity", realism_divergence(r.constant_velocity, r.logged)});
+    std::vector<std::pair<std::string, std::array<double, kNumRealismFeatures>>> divergences;
+    for (const auto& [name, f] : models) divergences.push_back({name, realism_divergence(*f, r.logged)});
     divergences.push_back({"log, even vs odd scenes", realism_divergence(r.logged_even, r.logged_odd)});
     for (const auto& [name, d] : divergences)
       Log::info("{:<28} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f}", name, d[0], d[1], d[2], d[3], d[4], d[5]);

@@ -33,9 +33,7 @@ int run_probe(const AwmConfig& given) {
   TokenModel world(read_checkpoint_options(pc.world_model));
   load_checkpoint(pc.world_model, world);
   world->eval();
-  InputOptions io;
-  io.max_agents = cfg.model.max_agents;
-  io.max_polygons = cfg.model.max_polygons;
+  const InputOptions io = input_options(cfg.model);
   const std::unique_ptr<TokenPolicy> planner = load_token_policy("ckpt:" + pc.planner, vocab, planner_view(io));
   CoalitionSearch search(world->options().hidden, 16);  // untrained: the heuristic modes never consult it
   configure_torch_threads(0);

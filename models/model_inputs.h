@@ -7,6 +7,7 @@
 #include <memory>
 #include <vector>
 
+#include "models/model_config.h"
 #include "models/token_model.h"
 #include "rollout/motion_tokens.h"
 #include "scenario/scene.h"
@@ -15,6 +16,7 @@
 
 namespace awm {
 
+constexpr double kSignalReach = 60.0;  ///< m: signals further ahead are not an input
 constexpr int kPolygonPoints = 10;  ///< K: points per map polygon (18 m of lane at 2 m spacing)
 
 struct InputOptions {
@@ -28,6 +30,14 @@ struct InputOptions {
   /// every attacker to bg, so only the world model knows who attacks.
   bool sees_attackers = true;
 };
+
+/// The model's agent and polygon budget from its config section.
+inline InputOptions input_options(const ModelConfig& m) {
+  InputOptions io;
+  io.max_agents = m.max_agents;
+  io.max_polygons = m.max_polygons;
+  return io;
+}
 
 /// The planner's view of the inputs `io`: attackers look like bg.
 inline InputOptions planner_view(InputOptions io) {

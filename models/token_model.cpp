@@ -8,6 +8,7 @@
 #include <torch/nn/modules/activation.h>
 
 #include "rollout/token_rollout.h"
+#include "scenario/signal_ahead.h"
 
 namespace awm {
 
@@ -285,7 +286,7 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
   map_encoder_ = register_module("map_encoder", MapEncoder(o.hidden));
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(kNumTokenTypes * (o.vocab_size + 1), o.hidden));
   type_embedding_ = register_module("type_embedding", torch::nn::Embedding(kNumTokenTypes, o.hidden));
-  signal_embedding_ = register_module("signal_embedding", torch::nn::Embedding(kNumSignalInputs, o.hidden));
+  signal_embedding_ = register_module("signal_embedding", torch::nn::Embedding(kNumSignalStates, o.hidden));
   motion_mlp_ = register_module("motion_mlp", mlp(4, o.hidden, o.hidden));
   backbone_ = register_module("backbone", InteractionBackbone(o));
   decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));

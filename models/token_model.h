@@ -52,7 +52,7 @@ struct ModelInputs {
   torch::Tensor agent_type;   ///< [B, N] int64: 0 vehicle, 1 pedestrian, 2 cyclist (padding: 0)
   torch::Tensor agent_token;  ///< [B, N, T] int64: the token that ended at this step, -1 if none
   torch::Tensor agent_valid;  ///< [B, N, T] bool
-  torch::Tensor agent_signal;           ///< [B, N, T] int64: SignalAhead::status (0 none, 1 + TrafficLightStatus)
+  torch::Tensor agent_signal;           ///< [B, N, T] int64: SignalAhead::status (0 none, 1 + TrafficLightStatus; scenario/signal_ahead.h)
   torch::Tensor agent_signal_distance;  ///< [B, N, T] float: to that signal's stop line, m (0 if none)
   torch::Tensor role;         ///< [B, N] int64: 0 ego, 1 bg, 2 atk
   torch::Tensor map_points;   ///< [B, P, K, 2] float: points in the polygon's own frame
@@ -74,8 +74,6 @@ struct ModelInputs {
 };
 
 constexpr int kNumMapTypes = 5;
-constexpr int kNumSignalInputs = 5;  ///< agent_signal values (scenario/signal_ahead.h kNumSignalStates)
-constexpr double kSignalReach = 60.0; ///< m: signals further ahead are not an input
 constexpr int kNumRoles = 3;
 
 /// Relative pose of element j in element i's frame: [..., 5] = (dx, dy,

@@ -85,9 +85,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
       throw std::invalid_argument("finetune: the vocabulary has more tokens per type than the checkpoints' heads (" +
                                   std::to_string(planner->options().vocab_size) + ")");
   const int threads = configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
-  InputOptions io;
-  io.max_agents = m.max_agents;
-  io.max_polygons = m.max_polygons;
+  const InputOptions io = input_options(m);
   GrpoTrainer trainer(planner, reference, world, vocab, c, io);
 
   const std::string best_file = run.file("best.txt");

@@ -130,9 +130,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     Log::info("planner initialised from the world model {}", c.init);
   }
 
-  InputOptions io;
-  io.max_agents = m.max_agents;
-  io.max_polygons = m.max_polygons;
+  InputOptions io = input_options(m);
   io.map_along_ego_path = c.map_along_ego_path;
   std::vector<TokenBatch> val_batches;
   for (size_t i = 0; i < std::min<size_t>(val.size(), c.val_scenes); i += c.batch_scenes) {
@@ -187,7 +185,6 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
       top_k.top_k = c.open_loop_top_k;
       LearnedTokenPolicy world_k(model, vocab, io, top_k);
       result.open_loop_top_k = evaluate_open_loop(world_k, vocab, scenes, 6, c.seed);
-      result.top_k = c.open_loop_top_k;
     }
     ConstantVelocityTokenPolicy cv(vocab);
     result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
@@ -206,13 +203,13 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
                              {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]},
                              {"offroad_junction", f.offroad_at[2]}, {"offroad_away", f.offroad_at[3]},
                              {"vehicles", double(f.vehicles)}});
-    const std::pair<const char*, std::array<double, kNumRealismFeatures>> divergences[] = {
-        {"realism_world_model", realism_divergence(result.open_loop, result.logged)},
-        {"realism_world_model_top_k", realism_divergence(result.open_loop_top_k, result.logged)},
-        {"realism_constant_velocity", realism_divergence(result.constant_velocity, result.logged)},
-        {"realism_log_halves", realism_divergence(result.logged_even, result.logged_odd)}};
+    std::vector<std::pair<const char*, std::array<double, kNumRealismFeatures>>> divergences = {
+        {"realism_world_model", realism_divergence(result.open_loop, result.logged)}};
+    if (result.open_loop_top_k.vehicles > 0)
+      divergences.push_back({"realism_world_model_top_k", realism_divergence(result.open_loop_top_k, result.logged)});
+    divergences.push_back({"realism_constant_velocity", realism_divergence(result.constant_velocity, result.logged)});
+    divergences.push_back({"realism_log_halves", realism_divergence(result.logged_even, result.logged_odd)});
     for (const auto& [name, d] : divergences) {
-      if (name == std::string("realism_world_model_top_k") && result.top_k == 0) continue;
       std::vector<std::pair<std::string, double>> fields;
       for (int f = 0; f < kNumRealismFeatures; ++f)
         fields.emplace_back(std::string("jsd_") + realism_feature_name(static_cast<RealismFeature>(f)), d[f]);

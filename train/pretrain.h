@@ -95,7 +95,6 @@ struct PretrainResult {
   /// constant velocity on the same scenes.
   OpenLoopFigures open_loop, constant_velocity, logged;
   OpenLoopFigures open_loop_top_k;  ///< the world model sampled from its top-k tokens (vehicles 0 when not run)
-  int top_k = 0;
   /// The log on the even and on the odd open-loop scenes: their realism
   /// divergence is the floor that sampling alone gives.
   OpenLoopFigures logged_even, logged_odd;  ///< logged: the same rates of the logs themselves
