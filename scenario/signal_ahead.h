@@ -3,6 +3,7 @@
 // learned driver needs the same cue as an input (DESIGN.md 4.5).
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "scenario/map_index.h"
@@ -33,10 +34,10 @@ class SignalLocator {
   int next_lane(int lane, bool follow_route, bool signalised_only) const;
 
   const Scene& scene_;
-  MapIndex index_;
+  std::optional<MapIndex> index_;   ///< only for a scene with signals
   double reach_;
   std::vector<int> light_of_lane_;  ///< index into scene.traffic_lights, -1 if none
-  std::vector<double> length_, turn_;
+  std::vector<double> turn_;        ///< |heading change| from a lane's first to its last segment
   std::vector<uint8_t> on_route_;
 };
 
