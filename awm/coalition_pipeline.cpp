@@ -121,7 +121,7 @@ std::vector<Coalition> find_coalitions(const std::vector<const Scene*>& scenes, 
                       torch::tensor(a));
     const std::vector<double> g = to_vector(search.ranker->forward(phi));
     const int j = o.pair_ranker ? argmax(g) : 0;
-    c.partner = c.runner_ups[j] >= 0 ? c.pool[c.runner_ups[j]].slot : -1;
+    c.partner = c.pool[c.runner_ups[j]].slot;
     c.pair_gain = g[j];
     if (o.coalition == "k2") {
       c.p_pair = 1.0;

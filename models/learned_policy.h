@@ -9,12 +9,12 @@
 
 #include <torch/script.h>
 
-#include "models/model_inputs.h"
-#include "models/token_model.h"
 #include <array>
 #include <optional>
 
+#include "models/model_inputs.h"
 #include "models/token_log_probs.h"
+#include "models/token_model.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {

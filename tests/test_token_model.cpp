@@ -443,6 +443,10 @@ TEST(TokenModel, ForwardWithFeaturesGivesTheLogitsAndTheAgentFeatures) {
   EXPECT_TRUE(torch::equal(logits, model->forward(b.inputs)));
   const auto s = b.inputs.agent_pose.sizes();
   EXPECT_EQ(features.sizes(), (std::vector<int64_t>{s[0], s[1], s[2], tiny_options().hidden}));
+  // They are what the decoder reads: decoding them gives the logits.
+  const auto decoder = std::dynamic_pointer_cast<RoleEmbeddedDecoderImpl>(model->named_children()["decoder"]);
+  ASSERT_TRUE(decoder);
+  EXPECT_TRUE(torch::equal(decoder->decode(features, b.inputs.role, b.inputs.agent_type), logits));
 }
 
 TEST(TokenModel, ThePlannersViewHidesTheAttackers) {
@@ -465,13 +469,13 @@ TEST(TokenModel, ThePlannersViewHidesTheAttackers) {
   EXPECT_EQ(RolloutInputs(attacked, f.vocab, planner_view(io)).history(0, 4).role[0][1].item<int64_t>(),
             int64_t(Role::kBackground));
   ConstantVelocityTokenPolicy cv(f.vocab);
-  auto ego_tokens = [&](const RolloutBatch& batch, const InputOptions& view) {
+  auto ego_log_probs = [&](const RolloutBatch& batch, const InputOptions& view) {
     LearnedTokenPolicy p(planner, f.vocab, view);
     const RolloutRecord r = rollout(batch, f.vocab, p, cv, 6, 3);
     return std::vector<float>(r.log_probs.begin(), r.log_probs.begin() + 6);
   };
-  EXPECT_EQ(ego_tokens(plain, planner_view(io)), ego_tokens(attacked, planner_view(io)));
-  EXPECT_NE(ego_tokens(plain, io), ego_tokens(attacked, io)) << "the role input reaches the ego's logits";
+  EXPECT_EQ(ego_log_probs(plain, planner_view(io)), ego_log_probs(attacked, planner_view(io)));
+  EXPECT_NE(ego_log_probs(plain, io), ego_log_probs(attacked, io)) << "the role input reaches the ego's logits";
 }
 
 TEST(TokenModel, BranchesWithOneRoleTableRollOutAlikeWhereverTheySit) {
