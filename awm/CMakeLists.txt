@@ -4,6 +4,7 @@
 # models, rollout, losses <- awm <- train.
 awm_add_library(awm_adversary
   SOURCES
+    awm_checkpoint.cpp
     coalition_pipeline.cpp
     coalition_search.cpp
     threat_probe.cpp

@@ -73,10 +73,10 @@ std::vector<Coalition> find_coalitions(const std::vector<const Scene*>& scenes, 
     // 4: the primary attacker and the runner-up pool.
     std::vector<int64_t> slots;
     for (const Proposal& p : c.pool) slots.push_back(p.slot);
+    c.selector_input = selector_features(h_probe[b].index_select(0, torch::tensor(slots)), c.pool,
+                                         std::vector<uint8_t>(c.pool.size(), 1), o.proposal.budget);
     if (o.selector == "learned") {
-      const torch::Tensor x = selector_features(h_probe[b].index_select(0, torch::tensor(slots)), c.pool,
-                                                std::vector<uint8_t>(c.pool.size(), 1), o.proposal.budget);
-      c.selector_score = to_vector(search.selector->forward(x));
+      c.selector_score = to_vector(search.selector->forward(c.selector_input));
     } else {
       for (const Proposal& p : c.pool) c.selector_score.push_back(p.q_bar);
     }
@@ -115,20 +115,21 @@ std::vector<Coalition> find_coalitions(const std::vector<const Scene*>& scenes, 
       psi.push_back(j && primary ? float(residual_coverage(*j, {primary}, o.threat.gamma)) : (j ? float(j->q) : 0.f));
     }
     // 6: the pair ranker and the calibrator.
-    const torch::Tensor phi =
+    c.pair_input =
         pair_features(h_cond[k][c.primary], c.pool[best].q_bar, c.selector_score[best],
                       h_cond[k].index_select(0, torch::tensor(partner_slots)), torch::tensor(q_bar), torch::tensor(psi),
                       torch::tensor(a));
+    const torch::Tensor& phi = c.pair_input;
     const std::vector<double> g = to_vector(search.ranker->forward(phi));
     const int j = o.pair_ranker ? argmax(g) : 0;
     c.partner = c.pool[c.runner_ups[j]].slot;
     c.pair_gain = g[j];
+    c.calibrator_input = calibrator_features(phi[j], g[j], c.selector_score[best], static_cast<int>(c.pool.size()),
+                                             static_cast<int>(c.runner_ups.size()));
     if (o.coalition == "k2") {
       c.p_pair = 1.0;
     } else {
-      const torch::Tensor psi_s = calibrator_features(phi[j], g[j], c.selector_score[best], static_cast<int>(c.pool.size()),
-                                                      static_cast<int>(c.runner_ups.size()));
-      c.p_pair = 1.0 / (1.0 + std::exp(-search.calibrator->forward(psi_s).item<double>() / o.tau_risk));
+      c.p_pair = 1.0 / (1.0 + std::exp(-search.calibrator->forward(c.calibrator_input).item<double>() / o.tau_risk));
     }
     c.pair_admitted = c.p_pair >= o.admission;
   }

@@ -25,6 +25,10 @@ struct Coalition {
   double pair_gain = 0.0;          ///< g^(i*, j^)
   double p_pair = 0.0;             ///< p_s
   bool pair_admitted = false;
+  /// What the scorers read, for training them: x_i of the pool [P, H + 6],
+  /// phi(i*, j) of the runner-ups [R, 4H + 4] and psi_s of j^ [4H + 9]
+  /// (undefined when there is nothing to score).
+  torch::Tensor selector_input, pair_input, calibrator_input;
   /// The factual role table of the scene's agents: ego, atk for the coalition, bg else.
   std::vector<Role> roles(int num_agents) const;
 };

@@ -20,6 +20,7 @@ add_executable(awm
   pretrain_command.cpp
   probe_command.cpp
   select_hard_command.cpp
+  stage_a_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(awm PRIVATE awm_train)

@@ -5,6 +5,7 @@
 
 #include "awm/coalition_options.h"
 #include "train/finetune.h"
+#include "train/stage_a.h"
 #include "train/pretrain.h"
 #include "rollout/motion_tokens.h"
 #include "scenario/scenario_generator.h"
@@ -84,7 +85,7 @@ struct SelectHardConfig {
 /// `awm probe`: the AWM's coalition search on a split against the reference
 /// planner, with the heuristic modes until Stage A trains the learned ones.
 struct ProbeConfig {
-  std::string world_model;  ///< empty: the experiment's world/checkpoint.pt
+  std::string world_model;  ///< empty: the experiment's stage-a/awm.pt if there is one, else world/checkpoint.pt
   std::string planner;      ///< empty: the experiment's grpo/best.pt (the frozen reference)
   std::string split = "val14";
   int max_scenes = 0;
@@ -99,7 +100,9 @@ struct ProbeConfig {
   }
   template <class V>
   void visit(V& v) {
-    v("world_model", world_model, "the AWM (a world-model checkpoint); empty: the experiment's world/checkpoint.pt");
+    v("world_model", world_model,
+      "the AWM: an awm stage-a bundle (its learned selector, ranker and calibrator) or a bare world-model checkpoint "
+      "(heuristic modes only); empty: the experiment's stage-a/awm.pt when it exists, else world/checkpoint.pt");
     v("planner", planner, "the frozen reference planner driving the ego; empty: the experiment's grpo/best.pt");
     v("split", split, "split whose scenes are probed");
     v("max_scenes", max_scenes, "probe only the first N scenes; 0 = all");
@@ -119,6 +122,7 @@ struct AwmConfig {
   PretrainConfig pretrain;
   FinetuneConfig finetune;
   ProbeConfig probe;
+  StageAConfig stage_a;
 
   template <class V>
   void visit(V& v) {
@@ -131,6 +135,7 @@ struct AwmConfig {
     v("pretrain", pretrain, "next-token pretraining (awm pretrain)");
     v("finetune", finetune, "GRPO fine-tuning of the planner against the world model (awm finetune)");
     v("probe", probe, "the AWM's coalition search on a split (awm probe)");
+    v("stage_a", stage_a, "Stage A: the adversarial world model and its coalition search (awm stage-a)");
   }
 };
 

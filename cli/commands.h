@@ -39,6 +39,9 @@ int run_pretrain(const AwmConfig& cfg, bool resume);
 /// `awm finetune [--resume]`: GRPO fine-tuning of a pretrained planner
 /// against the frozen world model; <run>/checkpoint.pt and <run>/best.pt.
 int run_finetune(const AwmConfig& cfg, bool resume);
+/// `awm stage-a [--resume]`: Stage A against the experiment's GRPO planner;
+/// runs/<name>/stage-a/awm.pt (the AWM bundle), checkpoint.pt, best.pt.
+int run_stage_a(const AwmConfig& cfg, bool resume);
 /// `awm probe`: the AWM's coalitions of a split's scenes; per-scene CSV and a
 /// table per scenario type in runs/<name>/probe/.
 int run_probe(const AwmConfig& cfg);

@@ -68,6 +68,13 @@ int main(int argc, char** argv) {
   add_config_options(finetune_cmd, &finetune_args);
   finetune_cmd->add_flag("--resume", finetune_resume, "continue the stage from its checkpoint.pt in runs/<name>/<stage>/");
 
+  ConfigArgs stage_a_args;
+  bool stage_a_resume = false;
+  CLI::App* stage_a_cmd =
+      app.add_subcommand("stage-a", "Stage A: the adversarial world model and its coalition search against the reference planner");
+  add_config_options(stage_a_cmd, &stage_a_args);
+  stage_a_cmd->add_flag("--resume", stage_a_resume, "continue the stage from its checkpoint.pt in runs/<name>/stage-a/");
+
   ConfigArgs probe_args;
   CLI::App* probe_cmd = app.add_subcommand("probe", "the AWM's coalition search on a split against the reference planner");
   add_config_options(probe_cmd, &probe_args);
@@ -109,6 +116,8 @@ int main(int argc, char** argv) {
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
     if (*finetune_cmd)
       return awm::run_finetune(awm::load_config(finetune_args.file, finetune_args.overrides), finetune_resume);
+    if (*stage_a_cmd)
+      return awm::run_stage_a(awm::load_config(stage_a_args.file, stage_a_args.overrides), stage_a_resume);
     if (*probe_cmd) return awm::run_probe(awm::load_config(probe_args.file, probe_args.overrides));
     if (*export_cmd) return awm::run_export(export_checkpoint, export_out);
     if (*info_cmd) return awm::run_dataset_info(info_path);

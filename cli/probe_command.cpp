@@ -1,6 +1,8 @@
+#include <filesystem>
 #include <map>
 #include <sstream>
 
+#include "awm/awm_checkpoint.h"
 #include "awm/coalition_pipeline.h"
 #include "cli/commands.h"
 #include "cli/experiment.h"
@@ -17,25 +19,36 @@ int run_probe(const AwmConfig& given) {
   AwmConfig cfg = given;
   ProbeConfig& pc = cfg.probe;
   const CoalitionOptions& co = pc.coalition;
-  if (co.selector == "learned" || co.pair_ranker || co.coalition == "adaptive")
-    throw config::ConfigError(
-        "probe.coalition: the learned selector, pair ranker and calibrator need a trained coalition search, which "
-        "awm stage-a will write; probe with selector heuristic, pair_ranker false and coalition k1 or k2");
   if (pc.max_scenes < 0) throw config::ConfigError("probe.max_scenes must be >= 0, got " + std::to_string(pc.max_scenes));
   if (pc.batch_scenes < 1) throw config::ConfigError("probe.batch_scenes must be >= 1, got " + std::to_string(pc.batch_scenes));
-  pc.world_model = stage_input(cfg.run, "probe.world_model", pc.world_model, "world", "checkpoint.pt", "awm pretrain");
+  const bool has_awm = pc.world_model.empty() && std::filesystem::exists(stage_directory(cfg.run, "stage-a") + "/awm.pt");
+  pc.world_model = has_awm ? stage_directory(cfg.run, "stage-a") + "/awm.pt"
+                           : stage_input(cfg.run, "probe.world_model", pc.world_model, "world", "checkpoint.pt", "awm pretrain");
+  const bool bundle = is_awm_bundle(pc.world_model);
+  if (!bundle && (co.selector == "learned" || co.pair_ranker || co.coalition == "adaptive"))
+    throw config::ConfigError(
+        "probe.coalition: the learned selector, pair ranker and calibrator need a trained coalition search, and '" +
+        pc.world_model + "' is a bare world model; run awm stage-a (it writes stage-a/awm.pt) or probe with selector "
+        "heuristic, pair_ranker false and coalition k1 or k2");
   pc.planner = stage_input(cfg.run, "probe.planner", pc.planner, "grpo", "best.pt", "awm finetune");
   const std::string file = data_file(cfg, pc.split, "");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader reader(file);
   const size_t n = pc.max_scenes > 0 ? std::min<size_t>(reader.size(), pc.max_scenes) : reader.size();
   const std::vector<Scene> scenes = reader.read_range(0, n);
-  TokenModel world(read_checkpoint_options(pc.world_model));
-  load_checkpoint(pc.world_model, world);
+  AwmBundle awm;
+  if (bundle) {
+    awm = load_awm_bundle(pc.world_model);
+  } else {
+    awm.host = TokenModel(read_checkpoint_options(pc.world_model));
+    load_checkpoint(pc.world_model, awm.host);
+    awm.search = std::make_unique<CoalitionSearch>(awm.host->options().hidden, 16);  // the heuristic modes never consult it
+  }
+  TokenModel world = awm.host;
   world->eval();
   const InputOptions io = input_options(cfg.model);
   const std::unique_ptr<TokenPolicy> planner = load_token_policy("ckpt:" + pc.planner, vocab, planner_view(io));
-  CoalitionSearch search(world->options().hidden, 16);  // untrained: the heuristic modes never consult it
+  CoalitionSearch& search = *awm.search;
   configure_torch_threads(0);
   RunDirectory run = open_stage(cfg, "probe");
   Log::info("awm probe: coalitions of {} scenes of {} (world model {}, reference planner {}), selector {}, coalition {}",

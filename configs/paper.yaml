@@ -26,8 +26,6 @@ pretrain:
   val_scenes: 280
   checkpoint_every: 500
 finetune:         # Plan-R1's GRPO settings
-  planner: runs/paper-planner/checkpoint.pt
-  world_model: runs/paper/checkpoint.pt
   iterations: 5000
   scenes_per_iteration: 16
   group_size: 4

@@ -28,10 +28,6 @@ pretrain:
   open_loop_scenes: 8
   checkpoint_every: 60
 finetune:
-  # awm pretrain --set run.name=quickstart-planner --set pretrain.target=planner
-  #   --set pretrain.init=runs/quickstart/checkpoint.pt  writes the planner
-  planner: runs/quickstart-planner/checkpoint.pt
-  world_model: runs/quickstart/checkpoint.pt
   iterations: 80
   scenes_per_iteration: 4
   group_size: 4

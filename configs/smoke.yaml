@@ -35,3 +35,14 @@ finetune:
   val_every: 1
   val_scenes: 2
   checkpoint_every: 1
+stage_a:
+  iterations: 2
+  calibrator_iterations: 1
+  scenes_per_iteration: 2
+  samples: 2
+  selector_warmup: 1
+  val_every: 1
+  val_scenes: 2
+  checkpoint_every: 1
+  coalition:
+    horizon_tokens: 6

@@ -15,7 +15,7 @@ torch::Tensor counterfactual_credit(const torch::Tensor& u_factual, const torch:
     case CreditMode::kGlobalBroadcast: credit = team; break;
     case CreditMode::kAssignmentOnly: credit = loo; break;
   }
-  return torch::where(active, credit, torch::zeros_like(credit));
+  return torch::where(active.to(torch::kBool), credit, torch::zeros_like(credit));
 }
 
 torch::Tensor selector_target(const torch::Tensor& u_empty, const torch::Tensor& u_single) {

@@ -52,9 +52,34 @@ torch::serialize::InputArchive open(const std::string& path) {
   return archive;
 }
 
+// Copies the stored tensors `prefix` + name into `module`'s parameters and
+// buffers, all or none; each missing or misshapen entry is named.
+void load_module(torch::serialize::InputArchive& archive, const std::string& path, const std::string& prefix,
+                 torch::nn::Module& module) {
+  std::string problems;
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> copies;
+  auto take = [&](const std::string& key, const torch::Tensor& dst, bool buffer) {
+    torch::Tensor stored;
+    if (!archive.try_read(prefix + key, stored, buffer)) {
+      problems += "\n  " + prefix + key + ": missing from the checkpoint";
+    } else if (stored.sizes() != dst.sizes()) {
+      problems += "\n  " + prefix + key + ": checkpoint " + shape_of(stored) + ", model " + shape_of(dst);
+    } else {
+      copies.push_back({dst, stored});
+    }
+  };
+  for (const auto& p : module.named_parameters()) take("param/" + p.key(), p.value(), false);
+  for (const auto& b : module.named_buffers()) take("buffer/" + b.key(), b.value(), true);
+  if (!problems.empty())
+    throw CheckpointError("checkpoint '" + path + "' does not fit this model (another size or vocabulary?):" + problems);
+  torch::NoGradGuard no_grad;
+  for (auto& [dst, src] : copies) dst.copy_(src);
+}
+
 }  // namespace
 
-void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step) {
+void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step,
+                     const CheckpointExtras* extras) {
   torch::serialize::OutputArchive archive;
   const TokenModelOptions& o = model->options();
   for (const auto& [name, member] : kIntOptions) archive.write(std::string("meta/") + name, torch::tensor(int64_t(o.*member)));
@@ -71,6 +96,21 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
     torch::serialize::OutputArchive opt;
     optimizer->save(opt);
     archive.write("optimizer", opt);
+  }
+  if (extras) {
+    for (const auto& [name, module] : extras->modules) {
+      for (const auto& p : module->named_parameters())
+        archive.write("module/" + name + "/param/" + p.key(), p.value().detach());
+      for (const auto& b : module->named_buffers())
+        archive.write("module/" + name + "/buffer/" + b.key(), b.value(), /*is_buffer=*/true);
+    }
+    for (const auto& [name, opt] : extras->optimizers) {
+      torch::serialize::OutputArchive a;
+      opt->save(a);
+      archive.write("optimizer/" + name, a);
+    }
+    for (const auto& [name, text] : extras->text)
+      archive.write("text/" + name, torch::from_blob(const_cast<char*>(text.data()), {int64_t(text.size())}, torch::kUInt8).clone());
   }
   std::filesystem::create_directories(std::filesystem::path(path).parent_path().empty()
                                           ? std::filesystem::path(".")
@@ -99,26 +139,7 @@ TokenModelOptions read_checkpoint_options(const std::string& path) {
 
 int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer) {
   torch::serialize::InputArchive archive = open(path);
-  std::string problems;
-  std::vector<std::pair<torch::Tensor, torch::Tensor>> copies;
-  for (const auto& p : model->named_parameters()) {
-    torch::Tensor stored;
-    if (!archive.try_read("param/" + p.key(), stored)) {
-      problems += "\n  " + p.key() + ": missing from the checkpoint";
-      continue;
-    }
-    if (stored.sizes() != p.value().sizes()) {
-      problems += "\n  " + p.key() + ": checkpoint " + shape_of(stored) + ", model " + shape_of(p.value());
-      continue;
-    }
-    copies.push_back({p.value(), stored});
-  }
-  if (!problems.empty())
-    throw CheckpointError("checkpoint '" + path + "' does not fit this model (another size or vocabulary?):" + problems);
-  {
-    torch::NoGradGuard no_grad;
-    for (auto& [dst, src] : copies) dst.copy_(src);
-  }
+  load_module(archive, path, "", *model);
   if (optimizer) {
     torch::serialize::InputArchive opt;
     if (!archive.try_read("optimizer", opt)) throw CheckpointError("checkpoint '" + path + "' has no optimiser state to resume");
@@ -126,6 +147,23 @@ int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim
   }
   torch::Tensor step;
   return archive.try_read("meta/step", step) ? step.item<int64_t>() : 0;
+}
+
+void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras) {
+  torch::serialize::InputArchive archive = open(path);
+  for (auto& [name, module] : extras->modules) load_module(archive, path, "module/" + name + "/", *module);
+  for (auto& [name, opt] : extras->optimizers) {
+    torch::serialize::InputArchive a;
+    if (!archive.try_read("optimizer/" + name, a))
+      throw CheckpointError("checkpoint '" + path + "' has no optimiser state 'optimizer/" + name + "' to resume");
+    opt->load(a);
+  }
+  for (auto& [name, text] : extras->text) {
+    torch::Tensor t;
+    if (!archive.try_read("text/" + name, t)) throw CheckpointError("checkpoint '" + path + "' has no 'text/" + name + "'");
+    t = t.to(torch::kUInt8).contiguous();
+    text.assign(reinterpret_cast<const char*>(t.data_ptr<uint8_t>()), size_t(t.numel()));
+  }
 }
 
 TokenModel clone_model(const TokenModel& model) {

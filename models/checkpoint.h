@@ -6,6 +6,8 @@
 
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <torch/optim/optimizer.h>
 
@@ -18,8 +20,20 @@ class CheckpointError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// Writes `path` (via a temporary file and a rename). `optimizer` may be null.
-void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step);
+/// What a checkpoint holds beside the token model (Stage A's bundle: the
+/// coalition search's modules, one optimiser per training phase, the
+/// resolved config): modules under module/<name>/, optimisers under
+/// optimizer/<name>, `text` entries (name, content) under text/<name>.
+struct CheckpointExtras {
+  std::vector<std::pair<std::string, torch::nn::Module*>> modules;
+  std::vector<std::pair<std::string, torch::optim::Optimizer*>> optimizers;
+  std::vector<std::pair<std::string, std::string>> text;
+};
+
+/// Writes `path` (via a temporary file and a rename). `optimizer` and
+/// `extras` may be null.
+void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step,
+                     const CheckpointExtras* extras = nullptr);
 
 /// The architecture stored in a checkpoint.
 TokenModelOptions read_checkpoint_options(const std::string& path);
@@ -28,6 +42,11 @@ TokenModelOptions read_checkpoint_options(const std::string& path);
 /// null) into `model`; returns the stored step. Throws CheckpointError when
 /// the file is missing or unreadable, or when names or shapes differ.
 int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer = nullptr);
+
+/// Loads `extras`' modules (names and shapes checked as for the model),
+/// optimisers and text entries (their contents are overwritten) from `path`.
+/// Throws CheckpointError naming the first missing entry.
+void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras);
 
 /// A deep copy of `model`: the same architecture with its parameters and
 /// buffers copied (a snapshot that later training does not touch).

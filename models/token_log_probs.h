@@ -28,6 +28,14 @@ torch::Tensor token_log_probs(const torch::Tensor& logits, int64_t history, cons
                               const torch::Tensor& agent_type, const TokenDistribution& dist,
                               torch::Tensor* entropy = nullptr);
 
+/// KL(p || q) [B, N, T] per slot and step between the distributions of
+/// `logits` (p, with gradients) and `reference_logits` (q), both
+/// [B, N, H + T, V], at steps H.. over each slot's type vocabulary under
+/// dist's temperature (the whole vocabulary: top-k is ignored, so the KL
+/// stays finite when the two top-k sets differ).
+torch::Tensor token_kl(const torch::Tensor& logits, const torch::Tensor& reference_logits, int64_t history, int64_t T,
+                       const torch::Tensor& agent_type, const TokenDistribution& dist);
+
 /// The ego's (slot 0, of type index `ego_type`) row of token_log_probs,
 /// [B, T], for ego tokens [B, T].
 torch::Tensor ego_token_log_probs(const torch::Tensor& logits, int64_t history, const torch::Tensor& tokens,

@@ -47,6 +47,15 @@ ModelInputs ModelInputs::narrow_steps(int64_t first, int64_t count) const {
   return out;
 }
 
+ModelInputs ModelInputs::narrow_batch(int64_t first, int64_t count) const {
+  ModelInputs out = *this;
+  for (torch::Tensor* t : {&out.agent_pose, &out.agent_speed, &out.agent_size, &out.agent_type, &out.agent_token,
+                           &out.agent_valid, &out.agent_signal, &out.agent_signal_distance, &out.role, &out.map_points,
+                           &out.map_pose, &out.map_type, &out.map_speed, &out.map_route, &out.map_valid})
+    *t = t->narrow(0, first, count);
+  return out;
+}
+
 ModelInputs ModelInputs::append_steps(const ModelInputs& later) const {
   ModelInputs out = *this, next = later;
   const std::vector<torch::Tensor*> mine = out.step_fields(), theirs = next.step_fields();

@@ -69,6 +69,8 @@ struct ModelInputs {
   }
   /// Token steps [first, first + count) of the per-step fields; the others shared.
   ModelInputs narrow_steps(int64_t first, int64_t count) const;
+  /// Rollouts [first, first + count) of every field (dimension 0).
+  ModelInputs narrow_batch(int64_t first, int64_t count) const;
   /// The per-step fields of `later` appended after this one's steps.
   ModelInputs append_steps(const ModelInputs& later) const;
 };

@@ -24,6 +24,7 @@ build_test(test_coalition_search.cpp awm_adversary)
 build_test(test_coalition_pipeline.cpp awm_adversary)
 build_test(test_finetune.cpp awm_train)
 build_test(test_optimizer.cpp awm_train)
+build_test(test_stage_a.cpp awm_train)
 
 # The layering of DESIGN.md 2: no folder includes from a folder its library
 # may not depend on, and the plain C++ folders include no torch.

@@ -199,7 +199,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(slurp(experiment / "probe" / "coalitions_val14.csv").find("seed,scenario_type,pool,primary"), std::string::npos);
   const Result untrained = run("probe " + pt + " --set probe.coalition.selector=learned");
   EXPECT_NE(untrained.code, 0);
-  EXPECT_NE(untrained.output.find("awm stage-a will write"), std::string::npos) << untrained.output;
+  EXPECT_NE(untrained.output.find("run awm stage-a"), std::string::npos) << untrained.output;
   const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());
   EXPECT_NE(missing_ckpt.code, 0);
   EXPECT_NE(missing_ckpt.output.find("none.pt' does not exist"), std::string::npos) << missing_ckpt.output;

@@ -1,6 +1,6 @@
 # awm_train: the training algorithms (Algorithm 1's phases): next-token
-# pretraining, GRPO fine-tuning of the reference planner; Stage A and
-# Stage B to come.
+# pretraining, GRPO fine-tuning of the reference planner, Stage A (the
+# adversarial world model and its coalition search); Stage B to come.
 awm_add_library(awm_train
   SOURCES
     benchmarks.cpp
@@ -8,6 +8,8 @@ awm_add_library(awm_train
     grpo_trainer.cpp
     optimizer.cpp
     pretrain.cpp
+    stage_a.cpp
+    stage_a_trainer.cpp
   DEPS
     awm_adversary
     awm_losses

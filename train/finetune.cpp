@@ -27,16 +27,6 @@ TokenModel load_model(const std::string& path) {
   return model;
 }
 
-// Scenes of iteration `it`: a seeded draw from the training split, each
-// cut to the agents the model sees.
-std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents) {
-  Rng rng(derive_seed(seed, static_cast<uint64_t>(it)));
-  std::vector<Scene> out;
-  for (int i = 0; i < count; ++i)
-    out.push_back(with_nearest_agents(train[rng.uniform_int(0, static_cast<int>(train.size()) - 1)], max_agents));
-  return out;
-}
-
 // The best validation so far: "<iteration> <score>" in <run>/best.txt.
 void read_best(const std::string& path, int* iteration, double* score) {
   std::ifstream in(path);
@@ -44,6 +34,14 @@ void read_best(const std::string& path, int* iteration, double* score) {
 }
 
 }  // namespace
+
+std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents) {
+  Rng rng(derive_seed(seed, static_cast<uint64_t>(it)));
+  std::vector<Scene> out;
+  for (int i = 0; i < count; ++i)
+    out.push_back(with_nearest_agents(train[rng.uniform_int(0, static_cast<int>(train.size()) - 1)], max_agents));
+  return out;
+}
 
 void validate(const FinetuneConfig& c) {
   auto fail = [](const std::string& what) { throw std::invalid_argument("finetune." + what); };

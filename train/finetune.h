@@ -90,6 +90,11 @@ struct FinetuneConfig {
 /// Throws std::invalid_argument naming the first key with a value out of range.
 void validate(const FinetuneConfig& config);
 
+/// The training scenes of iteration `it`: `count` scenes drawn from `train`
+/// by a generator seeded from (seed, it), each cut to its `max_agents`
+/// agents nearest the ego (a resumed run draws what an uninterrupted one did).
+std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents);
+
 /// Per-iteration figures of a GRPO run (means over the iteration's rollouts).
 struct GrpoStats {
   double reward = 0.0;            ///< Plan-R1 reward per counted step

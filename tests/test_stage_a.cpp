@@ -1,0 +1,242 @@
+// Stage A: the credit of role-switched branches against the paper's formula,
+// the KL anchor against a naive sum, the checkpoint bundle, an iteration
+// that moves only the atk rows (pi_pred's behaviour intact), and resuming
+// that reaches the parameters of an uninterrupted run.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "awm/awm_checkpoint.h"
+#include "core/run_directory.h"
+#include "models/model_config.h"
+#include "models/token_log_probs.h"
+#include "train/stage_a_trainer.h"
+#include "tests/model_test_support.h"
+#include "tests/planner_test_support.h"
+
+namespace awm {
+namespace {
+
+const testing::TrainingData& data() {
+  static const testing::TrainingData d = testing::training_data(4, 0, 31, 32);
+  return d;
+}
+
+ModelConfig tiny_model() { return testing::tiny_model_config(); }
+
+TokenModel random_model(uint64_t seed) {
+  torch::manual_seed(seed);
+  TokenModel m(token_model_options(tiny_model(), 32));
+  testing::randomize_role_embeddings(m);
+  return m;
+}
+
+StageAConfig short_run(int iterations, int calibrator_iterations) {
+  StageAConfig c;
+  c.iterations = iterations;
+  c.calibrator_iterations = calibrator_iterations;
+  c.scenes_per_iteration = 3;
+  c.samples = 2;
+  c.selector_warmup = 1;
+  c.coalition.horizon_tokens = 4;
+  c.coalition.threat.w_kin = c.coalition.threat.w_road = c.coalition.threat.w_obs = 0.0;  // random models move wildly
+  c.coalition.proposal.threshold = 0.0;
+  c.val_every = 100;
+  c.checkpoint_every = 1;
+  c.threads = 1;
+  c.search_hidden = 8;
+  return c;
+}
+
+TEST(AttackerCredit, FollowsTheHybridFormulaOnAHandCase) {
+  // One scene: coalitions {}, {3}, {5}, {3, 5}; one sample.
+  BranchRollouts br;
+  br.coalitions = {{{}, {3}, {5}, {3, 5}}};
+  br.first = {0};
+  br.samples = 1;
+  br.utility = {10.f, 7.f, 9.f, 4.f};
+  CreditWeights w;  // 0.5 / 0.5 hybrid
+  const AttackerCredit h = attacker_credit(br, w);
+  ASSERT_EQ(h.rollout, (std::vector<int>{1, 2, 3}));
+  // {3}: loo = team = U({}) - U({3}) = 3; {5}: 1; {3, 5}: member 3 loo =
+  // U({5}) - U({3, 5}) = 5, member 5 loo = U({3}) - U({3, 5}) = 3, team 6.
+  const torch::Tensor expected = torch::tensor({3.f, 0.f, 1.f, 0.f, 5.5f, 4.5f}).reshape({3, 2});
+  EXPECT_TRUE(torch::allclose(h.credit, expected)) << h.credit;
+  EXPECT_TRUE(torch::equal(h.active, torch::tensor({1.f, 0.f, 1.f, 0.f, 1.f, 1.f}).reshape({3, 2})));
+  w.mode = CreditMode::kGlobalBroadcast;
+  EXPECT_TRUE(torch::allclose(attacker_credit(br, w).credit[2], torch::tensor({6.f, 6.f})));
+  w.mode = CreditMode::kAssignmentOnly;
+  EXPECT_TRUE(torch::allclose(attacker_credit(br, w).credit[2], torch::tensor({5.f, 3.f})));
+}
+
+TEST(AttackerCredit, PairsEachSampleWithItsOwnCounterfactuals) {
+  // Two samples with different utilities: sample g's credit uses sample g's
+  // counterfactuals only.
+  BranchRollouts br;
+  br.coalitions = {{{4}, {}}};  // the empty coalition need not come first
+  br.first = {0};
+  br.samples = 2;
+  br.utility = {1.f, 2.f, 5.f, 3.f};  // ({4}, g0), ({4}, g1), ({}, g0), ({}, g1)
+  const AttackerCredit a = attacker_credit(br, CreditWeights{});
+  ASSERT_EQ(a.rollout, (std::vector<int>{0, 1}));
+  EXPECT_FLOAT_EQ(a.credit[0][0].item<float>(), 4.f);
+  EXPECT_FLOAT_EQ(a.credit[1][0].item<float>(), 1.f);
+  // Centred over the two samples of the branch: +-1.5, inactive slots 0.
+  const torch::Tensor c = centre_over_samples(a.credit, a.active, 2);
+  EXPECT_TRUE(torch::allclose(c, torch::tensor({1.5f, 0.f, -1.5f, 0.f}).reshape({2, 2}))) << c;
+  EXPECT_TRUE(torch::equal(centre_over_samples(a.credit, a.active, 1), a.credit));
+}
+
+TEST(TokenKl, MatchesTheNaiveSumOverEachTypesVocabulary) {
+  torch::manual_seed(3);
+  const int64_t B = 2, N = 3, H = 1, T = 2, V = 6;
+  const torch::Tensor p = torch::randn({B, N, H + T, V}, torch::requires_grad());
+  const torch::Tensor q = torch::randn({B, N, H + T, V});
+  const torch::Tensor type = torch::tensor({0, 1, 2, 2, 0, 1}).reshape({B, N});
+  TokenDistribution dist;
+  dist.vocab = {6, 4, 2};
+  dist.temperature = 2.0;
+  dist.top_k = 3;  // ignored: the KL runs over the whole vocabulary
+  const torch::Tensor kl = token_kl(p, q, H, T, type, dist);
+  ASSERT_EQ(kl.sizes(), (std::vector<int64_t>{B, N, T}));
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t t = 0; t < T; ++t) {
+        const int64_t K = dist.vocab[type[b][n].item<int64_t>()];
+        double zp = 0, zq = 0;
+        for (int64_t v = 0; v < K; ++v) {
+          zp += std::exp(p[b][n][H + t][v].item<double>() / 2.0);
+          zq += std::exp(q[b][n][H + t][v].item<double>() / 2.0);
+        }
+        double expected = 0;
+        for (int64_t v = 0; v < K; ++v) {
+          const double pv = std::exp(p[b][n][H + t][v].item<double>() / 2.0) / zp;
+          const double qv = std::exp(q[b][n][H + t][v].item<double>() / 2.0) / zq;
+          expected += pv * std::log(pv / qv);
+        }
+        EXPECT_NEAR(kl[b][n][t].item<double>(), expected, 1e-5) << b << n << t;
+      }
+  // Tokens beyond a type's vocabulary carry -inf inside: the gradient must stay finite.
+  kl.sum().backward();
+  EXPECT_TRUE(torch::isfinite(p.grad()).all().item<bool>());
+  EXPECT_FLOAT_EQ(token_kl(q, q, H, T, type, dist).abs().max().item<float>(), 0.f);
+}
+
+TEST(AwmBundle, HoldsTheHostAndTheSearchAndNamesWhatIsMissing) {
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_bundle";
+  std::filesystem::create_directories(root);
+  TokenModel host = random_model(5);
+  torch::manual_seed(6);
+  CoalitionSearch search(host->options().hidden, 8);
+  const std::string path = (root / "awm.pt").string();
+  save_awm_bundle(path, host, search, 8, "stage_a:\n  iterations: 3\n", 7);
+  ASSERT_TRUE(is_awm_bundle(path));
+  const AwmBundle b = load_awm_bundle(path);
+  EXPECT_EQ(b.search_hidden, 8);
+  EXPECT_EQ(b.config_yaml, "stage_a:\n  iterations: 3\n");
+  const torch::Tensor x = torch::randn({4, host->options().hidden + kSelectorStats});
+  EXPECT_TRUE(torch::equal(b.search->selector->forward(x), search.selector->forward(x)));
+  const auto stored = b.host->named_parameters();
+  for (const auto& p : host->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), stored[p.key()])) << p.key();
+  // A bare token-model checkpoint is not a bundle, and says so.
+  const std::string bare = (root / "bare.pt").string();
+  save_checkpoint(bare, host, nullptr, 0);
+  EXPECT_FALSE(is_awm_bundle(bare));
+  try {
+    load_awm_bundle(bare);
+    FAIL() << "a bare checkpoint loaded as a bundle";
+  } catch (const CheckpointError& e) {
+    EXPECT_NE(std::string(e.what()).find("not an AWM bundle"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(root);
+}
+
+TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) {
+  const testing::TrainingData& d = data();
+  TokenModel world = random_model(11), planner = random_model(12);
+  world->init_attacker_from_background();
+  const TokenModel before = clone_model(world);
+  StageAConfig c = short_run(1, 0);
+  c.lr_host = 0.1;  // a visible step
+  InputOptions io = input_options(tiny_model());
+  StageATrainer trainer(world, planner, d.vocab, c, io);
+  std::vector<Scene> cut;
+  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : cut) scenes.push_back(&s);
+  const BranchRollouts normal_before = trainer.roll(scenes, std::vector<std::vector<std::vector<int>>>(scenes.size(), {{}}), 9);
+  const StageAStats st = trainer.iterate(scenes, 17, true);
+  ASSERT_GT(st.attacked, 0) << "no scene was attacked: the test exercises nothing";
+  EXPECT_GT(st.rollouts, 0);
+  EXPECT_TRUE(std::isfinite(st.policy_loss) && std::isfinite(st.selector_loss) && std::isfinite(st.kl_background));
+  const auto old = before->named_parameters();
+  bool atk_moved = false;
+  for (const auto& p : world->named_parameters()) {
+    const bool role_table = p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos;
+    if (!role_table) {
+      EXPECT_TRUE(torch::equal(p.value(), old[p.key()])) << p.key();
+      continue;
+    }
+    const int64_t atk = static_cast<int64_t>(Role::kAttacker);
+    for (int64_t r = 0; r < p.value().size(0); ++r) {
+      if (r != atk) EXPECT_TRUE(torch::equal(p.value()[r], old[p.key()][r])) << p.key() << " row " << r;
+    }
+    atk_moved |= !torch::equal(p.value()[atk], old[p.key()][atk]);
+  }
+  EXPECT_TRUE(atk_moved);
+  const BranchRollouts normal_after = trainer.roll(scenes, std::vector<std::vector<std::vector<int>>>(scenes.size(), {{}}), 9);
+  EXPECT_EQ(normal_before.utility, normal_after.utility) << "an all-bg scene must stay pi_pred's";
+  EXPECT_EQ(normal_before.record.tokens, normal_after.record.tokens);
+}
+
+TEST(StageA, ResumingGivesTheBundleOfAnUninterruptedRun) {
+  const testing::TrainingData& d = data();
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_a_resume";
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  TokenModel world = random_model(21), planner = random_model(22);
+  StageAConfig c = short_run(2, 2);
+  c.world_model = (root / "world.pt").string();
+  c.planner = (root / "planner.pt").string();
+  save_checkpoint(c.world_model, world, nullptr, 0);
+  save_checkpoint(c.planner, planner, nullptr, 0);
+  StageAResult straight, resumed;
+  {
+    RunDirectory run(root.string(), "straight", "");
+    straight = run_stage_a(c, tiny_model(), d.vocab, d.train, {}, run, false, "cfg");
+  }
+  {
+    RunDirectory run(root.string(), "killed", "");
+    StageAConfig part = c;
+    part.iterations = 1;
+    part.calibrator_iterations = 0;
+    run_stage_a(part, tiny_model(), d.vocab, d.train, {}, run, false, "cfg");  // killed after iteration 1
+    part.iterations = 2;
+    part.calibrator_iterations = 1;
+    run_stage_a(part, tiny_model(), d.vocab, d.train, {}, run, true, "cfg");   // killed inside Stage II
+    resumed = run_stage_a(c, tiny_model(), d.vocab, d.train, {}, run, true, "cfg");
+  }
+  EXPECT_EQ(straight.iterations_done, 2);
+  EXPECT_EQ(resumed.calibrator_iterations_done, 2);
+  const AwmBundle a = load_awm_bundle(straight.awm_checkpoint), b = load_awm_bundle(resumed.awm_checkpoint);
+  const auto pb = b.host->named_parameters();
+  for (const auto& p : a.host->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pb[p.key()])) << p.key();
+  for (auto [ma, mb] : {std::pair{a.search->selector.ptr(), b.search->selector.ptr()},
+                        std::pair{a.search->ranker.ptr(), b.search->ranker.ptr()},
+                        std::pair{a.search->calibrator.ptr(), b.search->calibrator.ptr()}}) {
+    const auto qb = mb->named_parameters();
+    for (const auto& p : ma->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), qb[p.key()])) << p.key();
+  }
+  // The run moved the atk rows away from pi_pred's bg rows.
+  TokenModel start = random_model(21);
+  start->init_attacker_from_background();
+  bool moved = false;
+  const auto ps = start->named_parameters();
+  for (const auto& p : a.host->named_parameters()) moved |= !torch::equal(p.value(), ps[p.key()]);
+  EXPECT_TRUE(moved);
+  std::filesystem::remove_all(root);
+}
+
+}  // namespace
+}  // namespace awm

@@ -1,0 +1,221 @@
+#include "train/stage_a.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include <torch/utils.h>
+
+#include "awm/awm_checkpoint.h"
+#include "core/progress.h"
+#include "core/random.h"
+#include "core/run_directory.h"
+#include "core/stopwatch.h"
+#include "models/threads.h"
+#include "train/finetune.h"
+#include "train/stage_a_trainer.h"
+
+namespace awm {
+
+namespace {
+
+TokenModel load_model(const std::string& path) {
+  TokenModel model(read_checkpoint_options(path));
+  load_checkpoint(path, model);
+  return model;
+}
+
+std::vector<std::pair<std::string, double>> validation_metrics(int iteration, const StageAValidation& v) {
+  return {{"iteration", iteration},
+          {"u_normal", v.u_normal},
+          {"u_top1", v.u_top1},
+          {"u_pair", v.u_pair},
+          {"u_adversarial", v.u_adversarial},
+          {"drop", v.drop},
+          {"worst_drop", v.worst_drop},
+          {"tail_drop", v.tail_drop},
+          {"collision_normal", v.collision_normal},
+          {"collision_adversarial", v.collision_adversarial},
+          {"kinematic_pred", v.kinematic_pred},
+          {"kinematic_attacker", v.kinematic_attacker},
+          {"offroad_attacker", v.offroad_attacker},
+          {"attacked", v.attacked},
+          {"pair_fraction", v.pair_fraction},
+          {"pool_size", v.pool_size},
+          {"runner_ups", v.runner_ups},
+          {"p_pair", v.p_pair},
+          {"pair_label", v.pair_label},
+          {"calibration_gap", v.calibration_gap}};
+}
+
+// Stage I's selection rule: realistic enough, then the largest tail drop.
+bool realistic(const StageAValidation& v) {
+  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= 1.5 * v.kinematic_pred + 1e-9;
+}
+
+void read_best(const std::string& path, int* iteration, double* tail_drop) {
+  std::ifstream in(path);
+  if (!(in >> *iteration >> *tail_drop)) *iteration = -1, *tail_drop = 0.0;
+}
+
+}  // namespace
+
+void validate(const StageAConfig& c) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("stage_a." + what); };
+  if (c.iterations < 0 || c.calibrator_iterations < 0)
+    fail("iterations and stage_a.calibrator_iterations must be >= 0");
+  if (c.iterations + c.calibrator_iterations < 1) fail("iterations + stage_a.calibrator_iterations must be >= 1");
+  if (c.scenes_per_iteration < 1) fail("scenes_per_iteration must be >= 1, got " + std::to_string(c.scenes_per_iteration));
+  if (c.samples < 1) fail("samples must be >= 1, got " + std::to_string(c.samples));
+  if (c.selector_warmup < 0) fail("selector_warmup must be >= 0, got " + std::to_string(c.selector_warmup));
+  if (!(c.temperature > 0.0)) fail("temperature must be > 0, got " + std::to_string(c.temperature));
+  for (const auto& [key, value] : {std::pair<const char*, double>{"w_loo", c.w_loo}, {"w_team", c.w_team},
+                                   {"realism_weight", c.realism_weight}, {"stab_weight", c.stab_weight},
+                                   {"attacker_kl", c.attacker_kl}, {"lambda_pri", c.lambda_pri},
+                                   {"lambda_pair", c.lambda_pair}})
+    if (!(value >= 0.0) || !std::isfinite(value)) fail(std::string(key) + " must be finite and >= 0, got " + std::to_string(value));
+  for (const auto& [key, value] : {std::pair<const char*, double>{"lr_host", c.lr_host}, {"lr_search", c.lr_search},
+                                   {"lr_calibrator", c.lr_calibrator}, {"clip_norm", c.clip_norm}})
+    if (!(value > 0.0) || !std::isfinite(value)) fail(std::string(key) + " must be finite and > 0, got " + std::to_string(value));
+  if (c.search_hidden < 1 || c.search_hidden > 4096) fail("search_hidden must be in [1, 4096], got " + std::to_string(c.search_hidden));
+  if (c.val_every < 1 || c.checkpoint_every < 1) fail("val_every and stage_a.checkpoint_every must be >= 1");
+  if (c.val_scenes < 0) fail("val_scenes must be >= 0, got " + std::to_string(c.val_scenes));
+  const CoalitionOptions& co = c.coalition;
+  if (co.horizon_tokens < 1 || co.horizon_tokens > 16)
+    fail("coalition.horizon_tokens must be in [1, 16], got " + std::to_string(co.horizon_tokens));
+  if (co.pair_budget < 1) fail("coalition.pair_budget must be >= 1, got " + std::to_string(co.pair_budget));
+  if (co.proposal.budget < 1) fail("coalition.proposal.budget must be >= 1, got " + std::to_string(co.proposal.budget));
+  if (!(co.tau_risk > 0.0)) fail("coalition.tau_risk must be > 0, got " + std::to_string(co.tau_risk));
+}
+
+StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
+                         const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
+                         bool resume, const std::string& config_yaml) {
+  validate(c);
+  if (train.empty()) throw std::invalid_argument("stage_a: the training split has no scenes");
+  for (const auto& [key, path] : {std::pair<const char*, const std::string&>{"world_model", c.world_model}, {"planner", c.planner}})
+    if (path.empty()) throw std::invalid_argument(std::string("stage_a.") + key + " is empty: name a checkpoint");
+  StageAResult result;
+  result.checkpoint = run.file("checkpoint.pt");
+  result.best_checkpoint = run.file("best.pt");
+  result.awm_checkpoint = run.file("awm.pt");
+  for (const std::string& in : {c.world_model, c.planner})
+    for (const std::string& out : {result.checkpoint, result.best_checkpoint, result.awm_checkpoint})
+      if (std::filesystem::exists(in) && std::filesystem::exists(out) && std::filesystem::equivalent(in, out))
+        throw std::invalid_argument("stage_a: input '" + in + "' is where this run writes its checkpoints: choose another run.name");
+
+  TokenModel awm = load_model(c.world_model);
+  if (!awm->options().role_embeddings)
+    throw std::invalid_argument("stage_a.world_model '" + c.world_model + "' has no role embeddings: Stage A needs the atk role");
+  awm->init_attacker_from_background();
+  TokenModel planner = load_model(c.planner);
+  configure_torch_threads(c.threads, gemm_heavy(awm->options().hidden));
+  const InputOptions io = input_options(m);
+  torch::manual_seed(derive_seed(c.seed, 0x5ea2c4ULL));  // the search modules' initialisation follows the seed
+  StageATrainer trainer(awm, planner, vocab, c, io);
+  const int total = c.iterations + c.calibrator_iterations;
+
+  const std::string best_file = run.file("best.txt");
+  double best_tail = 0.0;
+  int step = 0;
+  if (resume) {
+    step = static_cast<int>(load_checkpoint(result.checkpoint, awm));
+    CheckpointExtras state = trainer.training_state();
+    load_checkpoint_extras(result.checkpoint, &state);
+    read_best(best_file, &result.best_iteration, &best_tail);
+    Log::info("resumed {} at step {} of {} (best tail drop {:.3f} at iteration {})", result.checkpoint, step, total,
+              best_tail, result.best_iteration);
+  }
+  auto save = [&](const std::string& path, int done, bool with_optimizers) {
+    CheckpointExtras state = trainer.training_state();
+    if (!with_optimizers) state.optimizers.clear();
+    save_checkpoint(path, awm, nullptr, done, &state);
+  };
+
+  std::vector<const Scene*> val_scenes;
+  const size_t nv = std::min<size_t>(val.size(), static_cast<size_t>(c.val_scenes));
+  std::vector<Scene> val_cut;
+  val_cut.reserve(nv);
+  for (size_t i = 0; i < nv; ++i) val_cut.push_back(with_nearest_agents(val[i * val.size() / nv], m.max_agents));
+  for (const Scene& s : val_cut) val_scenes.push_back(&s);
+  const uint64_t val_seed = derive_seed(c.seed, 0x5a1ULL);
+  const bool learned = c.coalition.selector == "learned";
+  auto validate_at = [&](int iteration, bool stage_one) {
+    if (val_scenes.empty()) return StageAValidation{};
+    const StageAValidation v = trainer.validate(val_scenes, val_seed, learned && iteration >= c.selector_warmup);
+    Log::info("iteration {}: val14 utility normal {:.3f} adversarial {:.3f} (drop {:.3f}, tail {:.3f}); ego collisions "
+              "{:.2f} -> {:.2f}; attacked {:.0f}%, pairs {:.0f}%; kinematic violations pi_pred {:.3f}, attackers {:.3f}",
+              iteration, v.u_normal, v.u_adversarial, v.drop, v.tail_drop, v.collision_normal, v.collision_adversarial,
+              100 * v.attacked, 100 * v.pair_fraction, v.kinematic_pred, v.kinematic_attacker);
+    run.log_metrics("val", validation_metrics(iteration, v));
+    if (stage_one && realistic(v) && (result.best_iteration < 0 || v.tail_drop > best_tail)) {
+      best_tail = v.tail_drop;
+      result.best_iteration = iteration;
+      result.best = v;
+      save(result.best_checkpoint, iteration, false);
+      write_file_atomic(best_file, std::to_string(iteration) + " " + std::to_string(v.tail_drop) + "\n");
+    }
+    return v;
+  };
+
+  const Stopwatch watch;
+  ProgressBar bar("stage-a", total);
+  if (!resume) result.initial = validate_at(0, true);
+  for (; step < c.iterations; ++step) {
+    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, step, c.scenes_per_iteration, m.max_agents);
+    std::vector<const Scene*> ptrs;
+    for (const Scene& s : scenes) ptrs.push_back(&s);
+    const StageAStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, uint64_t(step)),
+                                           learned && step >= c.selector_warmup);
+    result.last = st;
+    const int done = step + 1;
+    run.log_metrics("train", {{"iteration", done}, {"attacked", double(st.attacked) / std::max(1, st.scenes)},
+                              {"pool_size", st.pool_size}, {"runner_ups", st.runner_ups}, {"u_empty", st.u_empty},
+                              {"u_single", st.u_single}, {"u_pair", st.u_pair}, {"credit", st.credit},
+                              {"realism", st.realism}, {"policy_loss", st.policy_loss}, {"kl_background", st.kl_background},
+                              {"kl_attacker", st.kl_attacker}, {"selector_loss", st.selector_loss},
+                              {"ranker_loss", st.ranker_loss}, {"selector_hit", st.selector_hit},
+                              {"rollouts", st.rollouts}, {"seconds", st.seconds}});
+    bar.update(done);
+    if (done % c.val_every == 0 || done == c.iterations) result.final = validate_at(done, true);
+    if (done % c.checkpoint_every == 0 || done == c.iterations) save(result.checkpoint, done, true);
+  }
+  result.iterations_done = std::min(step, c.iterations);
+
+  // Stage II starts from Stage I's best host and search.
+  if (step == c.iterations && result.best_iteration >= 0 && std::filesystem::exists(result.best_checkpoint)) {
+    load_checkpoint(result.best_checkpoint, awm);
+    CheckpointExtras modules = trainer.training_state();
+    modules.optimizers.clear();
+    load_checkpoint_extras(result.best_checkpoint, &modules);
+  }
+  const bool calibrated = c.coalition.coalition == "adaptive";
+  if (!calibrated && c.calibrator_iterations > 0)
+    Log::info("stage A: coalition {} never consults the calibrator; Stage II is skipped", c.coalition.coalition);
+  for (; step < total; ++step) {
+    const int k = step - c.iterations;
+    if (calibrated) {
+      const std::vector<Scene> scenes =
+          iteration_scenes(train, c.seed ^ 0xca1ULL, k, c.scenes_per_iteration, m.max_agents);
+      std::vector<const Scene*> ptrs;
+      for (const Scene& s : scenes) ptrs.push_back(&s);
+      const StageAStats st = trainer.calibrate(ptrs, derive_seed(c.seed ^ 0xca11b8a7eULL, uint64_t(k)));
+      result.last.calibrator_loss = st.calibrator_loss;
+      result.last.calibrator_label = st.calibrator_label;
+      run.log_metrics("calibrate", {{"iteration", k + 1}, {"loss", st.calibrator_loss}, {"label", st.calibrator_label},
+                                    {"rollouts", st.rollouts}, {"seconds", st.seconds}});
+    }
+    const int done = step + 1;
+    bar.update(done);
+    if ((k + 1) % c.checkpoint_every == 0 || done == total) save(result.checkpoint, done, true);
+  }
+  bar.finish();
+  result.calibrator_iterations_done = std::max(0, step - c.iterations);
+  result.final = validate_at(step, false);
+  save_awm_bundle(result.awm_checkpoint, awm, trainer.search(), c.search_hidden, config_yaml, step);
+  result.seconds = watch.seconds();
+  return result;
+}
+
+}  // namespace awm
