@@ -200,6 +200,27 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result untrained = run("probe " + pt + " --set probe.coalition.selector=learned");
   EXPECT_NE(untrained.code, 0);
   EXPECT_NE(untrained.output.find("run awm stage-a"), std::string::npos) << untrained.output;
+  // Stage A on the experiment's world model and GRPO planner, no path given;
+  // resumed; its bundle gives probe the learned coalition search.
+  const Result stage_a = run("stage-a " + pt + " --set stage_a.iterations=1 --set stage_a.calibrator_iterations=0");
+  ASSERT_EQ(stage_a.code, 0) << stage_a.output;
+  EXPECT_NE(stage_a.output.find("U normal"), std::string::npos) << stage_a.output;
+  const fs::path sa_dir = experiment / "stage-a";
+  EXPECT_TRUE(fs::exists(sa_dir / "awm.pt"));
+  EXPECT_NE(slurp(sa_dir / "config.yaml").find("planner: " + (ft_dir / "best.pt").string()), std::string::npos);
+  const Result stage_a_more = run("stage-a " + pt + " --resume");
+  ASSERT_EQ(stage_a_more.code, 0) << stage_a_more.output;
+  EXPECT_NE(stage_a_more.output.find("at step 1 of 3"), std::string::npos) << stage_a_more.output;
+  const std::string sa_metrics = slurp(sa_dir / "metrics.jsonl");
+  EXPECT_NE(sa_metrics.find("\"event\": \"train\", \"iteration\": 2"), std::string::npos) << sa_metrics;
+  EXPECT_NE(sa_metrics.find("\"event\": \"calibrate\", \"iteration\": 1"), std::string::npos) << sa_metrics;
+  const Result learned_probe = run("probe " + pt + " --set probe.max_scenes=3 --set probe.coalition.selector=learned" +
+                                   " --set probe.coalition.pair_ranker=true --set probe.coalition.coalition=adaptive");
+  ASSERT_EQ(learned_probe.code, 0) << learned_probe.output;
+  EXPECT_NE(learned_probe.output.find((sa_dir / "awm.pt").string()), std::string::npos) << learned_probe.output;
+  const Result bad_samples = run("stage-a " + pt + " --set stage_a.samples=0");
+  EXPECT_NE(bad_samples.code, 0);
+  EXPECT_NE(bad_samples.output.find("stage_a.samples must be >= 1, got 0"), std::string::npos) << bad_samples.output;
   const Result missing_ckpt = run("finetune " + ft + " --set finetune.world_model=" + (dir_ / "none.pt").string());
   EXPECT_NE(missing_ckpt.code, 0);
   EXPECT_NE(missing_ckpt.output.find("none.pt' does not exist"), std::string::npos) << missing_ckpt.output;
@@ -233,6 +254,15 @@ TEST_F(Cli, ConfigPrecedenceAndResolvedOutput) {
     const Result e = run(std::string("config --config @") + name);
     EXPECT_EQ(e.code, 0) << name << "\n" << e.output;
     EXPECT_NE(e.output.find(std::string("output_dir: data/") + name), std::string::npos) << name;
+    // Stage inputs come from the experiment directory: a config that pins
+    // them sends every run.name to one experiment's files.
+    for (const char* section : {"\nfinetune:\n", "\nstage_a:\n", "\nprobe:\n"}) {
+      const size_t at = e.output.find(section);
+      ASSERT_NE(at, std::string::npos) << section;
+      const std::string head = e.output.substr(at, 80);
+      EXPECT_NE(head.find("  planner: \"\"\n"), std::string::npos) << name << head;
+      EXPECT_NE(head.find("  world_model: \"\"\n"), std::string::npos) << name << head;
+    }
   }
 }
 
