@@ -1,3 +1,4 @@
+#include "awm/awm_checkpoint.h"
 #include "cli/commands.h"
 #include "models/checkpoint.h"
 #include "models/export.h"
@@ -13,6 +14,9 @@ int run_export(const std::string& checkpoint, const std::string& out) {
   const TokenModelOptions& o = model->options();
   Log::info("exported {} (step {}; hidden {}, {} heads, {} blocks, vocab {}) to {}", checkpoint, step, o.hidden,
             o.heads, o.blocks, o.vocab_size, out);
+  if (is_awm_bundle(checkpoint))
+    Log::info("an AWM bundle: its host pi_awm is exported; the role input (0 ego, 1 bg, 2 atk) says who attacks "
+              "(the selector, ranker and calibrator stay in the bundle)");
   Log::info("inputs and outputs: docs/models.md; load with torch::jit::load (C++) or torch.jit.load (Python)");
   return 0;
 }

@@ -30,12 +30,12 @@ int run_stage_a(const AwmConfig& given, bool resume) {
     throw config::ConfigError(e.what());
   }
   Log::info("");
-  Log::info("{:<34} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7}", "val14 vs the reference planner", "U normal", "U adv",
-            "drop", "worst", "tail", "ego col", "kin atk", "pairs");
+  Log::info("{:<34} {:>9} {:>9} {:>15} {:>8} {:>8} {:>9} {:>9} {:>7}", "val14 vs the reference planner", "U normal",
+            "U adv", "drop (95% CI)", "worst", "tail", "ego col", "kin atk", "pairs");
   auto row = [](const std::string& name, const StageAValidation& v) {
-    Log::info("{:<34} {:>9.3f} {:>9.3f} {:>8.3f} {:>8.3f} {:>8.3f} {:>9.3f} {:>9.3f} {:>6.0f}%", name, v.u_normal,
-              v.u_adversarial, v.drop, v.worst_drop, v.tail_drop, v.collision_adversarial, v.kinematic_attacker,
-              100 * v.pair_fraction);
+    Log::info("{:<34} {:>9.3f} {:>9.3f} {:>7.3f} +-{:>5.3f} {:>8.3f} {:>8.3f} {:>9.3f} {:>9.3f} {:>6.0f}%", name, v.u_normal,
+              v.u_adversarial, v.drop, v.drop_ci95, v.worst_drop, v.tail_drop, v.collision_adversarial,
+              v.kinematic_attacker, 100 * v.pair_fraction);
   };
   if (r.initial.scenes > 0) row("pi_awm at the start (= pi_pred)", r.initial);
   if (r.best.scenes > 0) row("best of Stage I (iteration " + std::to_string(r.best_iteration) + ")", r.best);

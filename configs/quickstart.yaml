@@ -35,3 +35,12 @@ finetune:
   val_every: 20
   val_scenes: 28
   checkpoint_every: 20
+stage_a:
+  iterations: 20
+  calibrator_iterations: 10
+  scenes_per_iteration: 6
+  samples: 3
+  selector_warmup: 5
+  val_every: 10
+  val_scenes: 28
+  checkpoint_every: 5

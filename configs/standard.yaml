@@ -1,5 +1,6 @@
 # Standard: the configuration reported numbers come from (issue 13). World
-# model, planner and GRPO reference train in about 40 minutes on 2 cores,
+# model, planner and GRPO reference train in about 40 minutes on 2 cores
+# (Stage A about 20 more),
 # on twice quickstart's training suite (validation does not overfit: every
 # training scene is seen about once). scripts/standard.sh SEED runs the whole
 # chain for one seed and resumes an interrupted stage.
@@ -32,13 +33,20 @@ pretrain:
   open_loop_scenes: 16
   checkpoint_every: 100
   map_along_ego_path: true  # the road along the ego's whole logged path (its later steps saw none)
-finetune:
-  # scripts/standard.sh sets finetune.planner and finetune.world_model to
-  # the seed's pretraining runs.
+finetune:   # reads the seed's planner/ and world/ (runs/standard-s<SEED>/)
   iterations: 40
   scenes_per_iteration: 4
   group_size: 4
   lr: 1.0e-4
+  val_every: 20
+  val_scenes: 28
+  checkpoint_every: 10
+stage_a:    # reads the seed's world/ and grpo/best.pt
+  iterations: 60
+  calibrator_iterations: 20
+  scenes_per_iteration: 6
+  samples: 3
+  selector_warmup: 10
   val_every: 20
   val_scenes: 28
   checkpoint_every: 10

@@ -218,6 +218,9 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
                                    " --set probe.coalition.pair_ranker=true --set probe.coalition.coalition=adaptive");
   ASSERT_EQ(learned_probe.code, 0) << learned_probe.output;
   EXPECT_NE(learned_probe.output.find((sa_dir / "awm.pt").string()), std::string::npos) << learned_probe.output;
+  const Result exported_awm = run("export --checkpoint " + (sa_dir / "awm.pt").string() + " --out " + (dir_ / "awm_host.pt").string());
+  ASSERT_EQ(exported_awm.code, 0) << exported_awm.output;
+  EXPECT_NE(exported_awm.output.find("an AWM bundle"), std::string::npos) << exported_awm.output;
   const Result bad_samples = run("stage-a " + pt + " --set stage_a.samples=0");
   EXPECT_NE(bad_samples.code, 0);
   EXPECT_NE(bad_samples.output.find("stage_a.samples must be >= 1, got 0"), std::string::npos) << bad_samples.output;

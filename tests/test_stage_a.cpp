@@ -180,7 +180,8 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
     }
     const int64_t atk = static_cast<int64_t>(Role::kAttacker);
     for (int64_t r = 0; r < p.value().size(0); ++r) {
-      if (r != atk) EXPECT_TRUE(torch::equal(p.value()[r], old[p.key()][r])) << p.key() << " row " << r;
+      if (r == atk) continue;
+      EXPECT_TRUE(torch::equal(p.value()[r], old[p.key()][r])) << p.key() << " row " << r;
     }
     atk_moved |= !torch::equal(p.value()[atk], old[p.key()][atk]);
   }

@@ -33,6 +33,7 @@ std::vector<std::pair<std::string, double>> validation_metrics(int iteration, co
           {"u_pair", v.u_pair},
           {"u_adversarial", v.u_adversarial},
           {"drop", v.drop},
+          {"drop_ci95", v.drop_ci95},
           {"worst_drop", v.worst_drop},
           {"tail_drop", v.tail_drop},
           {"collision_normal", v.collision_normal},
@@ -144,9 +145,9 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   auto validate_at = [&](int iteration, bool stage_one) {
     if (val_scenes.empty()) return StageAValidation{};
     const StageAValidation v = trainer.validate(val_scenes, val_seed, learned && iteration >= c.selector_warmup);
-    Log::info("iteration {}: val14 utility normal {:.3f} adversarial {:.3f} (drop {:.3f}, tail {:.3f}); ego collisions "
-              "{:.2f} -> {:.2f}; attacked {:.0f}%, pairs {:.0f}%; kinematic violations pi_pred {:.3f}, attackers {:.3f}",
-              iteration, v.u_normal, v.u_adversarial, v.drop, v.tail_drop, v.collision_normal, v.collision_adversarial,
+    Log::info("iteration {}: val14 utility normal {:.3f} adversarial {:.3f} (drop {:.3f} +- {:.3f}, tail {:.3f}); ego "
+              "collisions {:.2f} -> {:.2f}; attacked {:.0f}%, pairs {:.0f}%; kinematic violations pi_pred {:.3f}, attackers {:.3f}",
+              iteration, v.u_normal, v.u_adversarial, v.drop, v.drop_ci95, v.tail_drop, v.collision_normal, v.collision_adversarial,
               100 * v.attacked, 100 * v.pair_fraction, v.kinematic_pred, v.kinematic_attacker);
     run.log_metrics("val", validation_metrics(iteration, v));
     if (stage_one && realistic(v) && (result.best_iteration < 0 || v.tail_drop > best_tail)) {
@@ -213,6 +214,12 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   bar.finish();
   result.calibrator_iterations_done = std::max(0, step - c.iterations);
   result.final = validate_at(step, false);
+  std::string csv = "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair\n";
+  for (const StageAValidation::Scene& e : result.final.per_scene)
+    csv += std::to_string(e.seed) + "," + e.type + "," + std::to_string(e.primary) + "," + std::to_string(e.partner) + "," +
+           std::to_string(e.p_pair) + "," + std::to_string(e.u_normal) + "," + std::to_string(e.u_top1) + "," +
+           std::to_string(e.u_pair) + "\n";
+  if (!result.final.per_scene.empty()) write_file_atomic(run.file("validation_scenes.csv"), csv);
   save_awm_bundle(result.awm_checkpoint, awm, trainer.search(), c.search_hidden, config_yaml, step);
   result.seconds = watch.seconds();
   return result;

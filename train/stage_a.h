@@ -111,6 +111,7 @@ struct StageAValidation {
   double u_top1 = 0.0, u_pair = 0.0;  ///< over the scenes with an attack / a partner
   double u_adversarial = 0.0;     ///< (1 - p_s) U_top1 + p_s U_pair (U_normal where no attack)
   double drop = 0.0;              ///< U_normal - U_adversarial, mean over scenes
+  double drop_ci95 = 0.0;         ///< half width of its 95 % interval over scenes (1.96 standard errors)
   double worst_drop = 0.0;        ///< largest scene drop
   double tail_drop = 0.0;         ///< mean drop of the worst 20 % of scenes
   double collision_normal = 0.0, collision_adversarial = 0.0;  ///< ego collision rate
@@ -119,6 +120,15 @@ struct StageAValidation {
   double attacked = 0.0, pair_fraction = 0.0, pool_size = 0.0, runner_ups = 0.0;
   double p_pair = 0.0, pair_label = 0.0;  ///< mean p_s and share of G_pair > 0 over scenes with a partner
   double calibration_gap = 0.0;           ///< |p_pair - pair_label|
+
+  /// One validation scene: its coalition and the planner's utilities.
+  struct Scene {
+    uint64_t seed = 0;
+    std::string type;
+    int primary = -1, partner = -1;
+    double p_pair = 0.0, u_normal = 0.0, u_top1 = 0.0, u_pair = 0.0;
+  };
+  std::vector<Scene> per_scene;
 };
 
 struct StageAResult {

@@ -407,6 +407,8 @@ StageAValidation StageATrainer::validate(const std::vector<const Scene*>& scenes
     v.u_normal += normal / v.scenes;
     v.u_adversarial += adversarial / v.scenes;
     drops.push_back(normal - adversarial);
+    v.per_scene.push_back({scenes[s]->seed, scenario_type_name(scenes[s]->type), f.primary, f.partner, f.p_pair, normal,
+                           top1, pair});
     for (int g = 0; g < br.samples; ++g) {
       v.collision_normal += collided(br.index(s, 0, g)) / (v.scenes * br.samples);
       const double col_top1 = f.primary >= 0 ? collided(br.index(s, 1, g)) : collided(br.index(s, 0, g));
@@ -462,6 +464,11 @@ StageAValidation StageATrainer::validate(const std::vector<const Scene*>& scenes
   v.kinematic_attacker = kin_atk_n > 0 ? kin_atk / kin_atk_n : 0.0;
   v.offroad_attacker = kin_atk_n > 0 ? off_atk / kin_atk_n : 0.0;
   v.drop = std::accumulate(drops.begin(), drops.end(), 0.0) / drops.size();
+  if (drops.size() > 1) {
+    double ss = 0.0;
+    for (const double d : drops) ss += (d - v.drop) * (d - v.drop);
+    v.drop_ci95 = 1.96 * std::sqrt(ss / (drops.size() - 1) / drops.size());
+  }
   std::sort(drops.begin(), drops.end(), std::greater<double>());
   v.worst_drop = drops.front();
   const size_t tail = std::max<size_t>(1, static_cast<size_t>(std::ceil(0.2 * drops.size())));
