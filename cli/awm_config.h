@@ -91,6 +91,7 @@ struct ProbeConfig {
   int max_scenes = 0;
   int batch_scenes = 8;
   uint64_t seed = 1;
+  int samples = 0;
   CoalitionOptions coalition;
 
   ProbeConfig() {
@@ -108,6 +109,9 @@ struct ProbeConfig {
     v("max_scenes", max_scenes, "probe only the first N scenes; 0 = all");
     v("batch_scenes", batch_scenes, "scenes per batched probe");
     v("seed", seed, "seed of the probe rollouts");
+    v("samples", samples,
+      "> 0: also roll out the normal, top-1 and pair branches this many times per scene against the reference planner "
+      "and report the planner's utility under each (sampling and utility from stage_a); 0: coalitions only");
     v("coalition", coalition, "the coalition search");
   }
 };

@@ -11,9 +11,55 @@
 #include "models/checkpoint.h"
 #include "models/threads.h"
 #include "planner/planner_spec.h"
+#include "core/stopwatch.h"
 #include "scenario/dataset.h"
+#include "train/stage_a_trainer.h"
 
 namespace awm {
+
+namespace {
+
+// The planner's utility under the AWM's normal, top-1 and pair branches of
+// every scene (Stage A's validation figures), a table and a per-scene CSV.
+void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& scenes, const AwmBundle& awm,
+                             const TokenVocabulary& vocab, const InputOptions& io, const RunDirectory& run) {
+  const ProbeConfig& pc = cfg.probe;
+  TokenModel planner(read_checkpoint_options(pc.planner));
+  load_checkpoint(pc.planner, planner);
+  planner->eval();
+  StageAConfig sc = cfg.stage_a;
+  sc.coalition = pc.coalition;
+  sc.samples = pc.samples;
+  const AwmActors actors{awm.host, planner, vocab, sc, io, awm.search.get()};
+  std::vector<const Scene*> ptrs;
+  for (const Scene& s : scenes) ptrs.push_back(&s);
+  const Stopwatch watch;
+  const StageAValidation v = actors.evaluate(ptrs, pc.seed, pc.coalition.selector == "learned", pc.batch_scenes);
+  Log::info("");
+  Log::info("the reference planner's utility U over {} scenes x {} samples ({:.0f} s):", v.scenes, pc.samples, watch.seconds());
+  Log::info("  normal (every agent bg)   {:>8.3f}", v.u_normal);
+  Log::info("  top-1 (attacked scenes)   {:>8.3f}", v.u_top1);
+  Log::info("  pair (scenes with j^)     {:>8.3f}", v.u_pair);
+  Log::info("  adversarial (1-p) U_top1 + p U_pair {:>8.3f}", v.u_adversarial);
+  Log::info("  drop {:.3f} +- {:.3f} (95 % CI over scenes), worst {:.3f}, tail (worst 20 %) {:.3f}", v.drop, v.drop_ci95,
+            v.worst_drop, v.tail_drop);
+  Log::info("  ego collisions {:.3f} -> {:.3f}; kinematic violations pi_pred {:.4f}, attackers {:.4f}; attackers off-road {:.3f}",
+            v.collision_normal, v.collision_adversarial, v.kinematic_pred, v.kinematic_attacker, v.offroad_attacker);
+  Log::info("  pairs {:.1f}%, p_s {:.3f} vs label {:.3f} (calibration gap {:.3f}), |P_s| {:.2f}, |R_s| {:.2f}",
+            100 * v.pair_fraction, v.p_pair, v.pair_label, v.calibration_gap, v.pool_size, v.runner_ups);
+  write_file_atomic(run.file("branches_" + pc.split + ".csv"), per_scene_csv(v));
+  run.log_metrics("branches", {{"scenes", double(v.scenes)}, {"samples", double(pc.samples)}, {"u_normal", v.u_normal},
+                               {"u_top1", v.u_top1}, {"u_pair", v.u_pair}, {"u_adversarial", v.u_adversarial},
+                               {"drop", v.drop}, {"drop_ci95", v.drop_ci95}, {"worst_drop", v.worst_drop},
+                               {"tail_drop", v.tail_drop}, {"collision_normal", v.collision_normal},
+                               {"collision_adversarial", v.collision_adversarial}, {"kinematic_pred", v.kinematic_pred},
+                               {"kinematic_attacker", v.kinematic_attacker}, {"offroad_attacker", v.offroad_attacker},
+                               {"pair_fraction", v.pair_fraction}, {"p_pair", v.p_pair}, {"pair_label", v.pair_label},
+                               {"calibration_gap", v.calibration_gap}});
+  Log::info("per-scene utilities: {}", run.file("branches_" + pc.split + ".csv"));
+}
+
+}  // namespace
 
 int run_probe(const AwmConfig& given) {
   AwmConfig cfg = given;
@@ -21,6 +67,7 @@ int run_probe(const AwmConfig& given) {
   const CoalitionOptions& co = pc.coalition;
   if (pc.max_scenes < 0) throw config::ConfigError("probe.max_scenes must be >= 0, got " + std::to_string(pc.max_scenes));
   if (pc.batch_scenes < 1) throw config::ConfigError("probe.batch_scenes must be >= 1, got " + std::to_string(pc.batch_scenes));
+  if (pc.samples < 0) throw config::ConfigError("probe.samples must be >= 0, got " + std::to_string(pc.samples));
   const bool has_awm = pc.world_model.empty() && std::filesystem::exists(stage_directory(cfg.run, "stage-a") + "/awm.pt");
   pc.world_model = has_awm ? stage_directory(cfg.run, "stage-a") + "/awm.pt"
                            : stage_input(cfg.run, "probe.world_model", pc.world_model, "world", "checkpoint.pt", "awm pretrain");
@@ -35,13 +82,15 @@ int run_probe(const AwmConfig& given) {
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader reader(file);
   const size_t n = pc.max_scenes > 0 ? std::min<size_t>(reader.size(), pc.max_scenes) : reader.size();
-  const std::vector<Scene> scenes = reader.read_range(0, n);
+  std::vector<Scene> scenes = reader.read_range(0, n);
+  for (Scene& s : scenes) s = with_nearest_agents(std::move(s), cfg.model.max_agents);
   AwmBundle awm;
   if (bundle) {
     awm = load_awm_bundle(pc.world_model);
   } else {
     awm.host = TokenModel(read_checkpoint_options(pc.world_model));
     load_checkpoint(pc.world_model, awm.host);
+    if (awm.host->options().role_embeddings) awm.host->init_attacker_from_background();  // an untrained AWM is pi_pred
     awm.search = std::make_unique<CoalitionSearch>(awm.host->options().hidden, 16);  // the heuristic modes never consult it
   }
   TokenModel world = awm.host;
@@ -95,6 +144,7 @@ int run_probe(const AwmConfig& given) {
                             {"runner_ups", all.runner_ups / std::max(1, all.scenes)},
                             {"pairs", double(all.pairs) / std::max(1, all.scenes)}});
   Log::info("per-scene coalitions: {}", run.file("coalitions_" + pc.split + ".csv"));
+  if (pc.samples > 0) report_branch_utilities(cfg, scenes, awm, vocab, io, run);
   return 0;
 }
 

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include <torch/utils.h>
@@ -61,6 +62,15 @@ void read_best(const std::string& path, int* iteration, double* tail_drop) {
 }
 
 }  // namespace
+
+std::string per_scene_csv(const StageAValidation& v) {
+  std::ostringstream csv;
+  csv << "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair\n";
+  for (const StageAValidation::SceneResult& e : v.per_scene)
+    csv << e.seed << ',' << e.type << ',' << e.primary << ',' << e.partner << ',' << e.p_pair << ',' << e.u_normal << ','
+        << e.u_top1 << ',' << e.u_pair << '\n';
+  return csv.str();
+}
 
 void validate(const StageAConfig& c) {
   auto fail = [](const std::string& what) { throw std::invalid_argument("stage_a." + what); };
@@ -214,12 +224,7 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   bar.finish();
   result.calibrator_iterations_done = std::max(0, step - c.iterations);
   result.final = validate_at(step, false);
-  std::string csv = "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair\n";
-  for (const StageAValidation::Scene& e : result.final.per_scene)
-    csv += std::to_string(e.seed) + "," + e.type + "," + std::to_string(e.primary) + "," + std::to_string(e.partner) + "," +
-           std::to_string(e.p_pair) + "," + std::to_string(e.u_normal) + "," + std::to_string(e.u_top1) + "," +
-           std::to_string(e.u_pair) + "\n";
-  if (!result.final.per_scene.empty()) write_file_atomic(run.file("validation_scenes.csv"), csv);
+  if (!result.final.per_scene.empty()) write_file_atomic(run.file("validation_scenes.csv"), per_scene_csv(result.final));
   save_awm_bundle(result.awm_checkpoint, awm, trainer.search(), c.search_hidden, config_yaml, step);
   result.seconds = watch.seconds();
   return result;

@@ -122,14 +122,18 @@ struct StageAValidation {
   double calibration_gap = 0.0;           ///< |p_pair - pair_label|
 
   /// One validation scene: its coalition and the planner's utilities.
-  struct Scene {
+  struct SceneResult {
     uint64_t seed = 0;
     std::string type;
     int primary = -1, partner = -1;
     double p_pair = 0.0, u_normal = 0.0, u_top1 = 0.0, u_pair = 0.0;
   };
-  std::vector<Scene> per_scene;
+  std::vector<SceneResult> per_scene;
 };
+
+/// The per-scene results as CSV: seed, scenario_type, primary, partner,
+/// p_pair, u_normal, u_top1, u_pair.
+std::string per_scene_csv(const StageAValidation& v);
 
 struct StageAResult {
   int iterations_done = 0, calibrator_iterations_done = 0;

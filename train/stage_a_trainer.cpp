@@ -121,7 +121,8 @@ StageATrainer::StageATrainer(TokenModel awm, TokenModel planner, const TokenVoca
       vocab_(vocab),
       config_(config),
       inputs_(inputs),
-      search_(awm_->options().hidden, config.search_hidden) {
+      search_(awm_->options().hidden, config.search_hidden),
+      actors_{awm_, planner_, vocab, config, inputs, &search_} {
   awm::validate(config);
   planner_->eval();
   awm_->eval();  // no dropout in the rollouts or in the replayed update
@@ -147,23 +148,24 @@ CheckpointExtras StageATrainer::training_state() {
   return e;
 }
 
-std::vector<Coalition> StageATrainer::coalitions_of(const std::vector<const Scene*>& scenes, uint64_t seed,
-                                                    bool learned_selector, const std::string& coalition_mode) {
-  CoalitionOptions co = config_.coalition;
+std::vector<Coalition> AwmActors::coalitions(const std::vector<const Scene*>& scenes, uint64_t seed,
+                                             bool learned_selector, const std::string& coalition_mode) const {
+  CoalitionOptions co = config.coalition;
   if (!learned_selector) co.selector = "heuristic";
   co.coalition = coalition_mode;
   SamplingOptions greedy;
   greedy.greedy = true;
-  LearnedTokenPolicy planner(planner_, vocab_, planner_view(inputs_), greedy);
-  return find_coalitions(scenes, awm_, planner, search_, vocab_, inputs_, co, seed);
+  LearnedTokenPolicy ego(planner, vocab, planner_view(inputs), greedy);
+  TokenModel host = awm;
+  return find_coalitions(scenes, host, ego, *search, vocab, inputs, co, seed);
 }
 
-BranchRollouts StageATrainer::roll(const std::vector<const Scene*>& scenes,
-                                   std::vector<std::vector<std::vector<int>>> coalitions, uint64_t seed) {
+BranchRollouts AwmActors::roll(const std::vector<const Scene*>& scenes,
+                               std::vector<std::vector<std::vector<int>>> coalitions, uint64_t seed) const {
   torch::NoGradGuard no_grad;
   BranchRollouts r;
   r.coalitions = std::move(coalitions);
-  r.samples = config_.samples;
+  r.samples = config.samples;
   std::vector<RolloutBatch::Branch> branches;
   int flat = 0;
   for (size_t s = 0; s < scenes.size(); ++s) {
@@ -175,16 +177,16 @@ BranchRollouts StageATrainer::roll(const std::vector<const Scene*>& scenes,
   if (branches.empty()) return r;
   r.batch = RolloutBatch::from_branches(branches);
   SamplingOptions attack;
-  attack.temperature = config_.temperature;
-  attack.top_k = config_.top_k;
+  attack.temperature = config.temperature;
+  attack.top_k = config.top_k;
   SamplingOptions background = attack, greedy;
-  background.greedy = config_.background_greedy;
+  background.greedy = config.background_greedy;
   greedy.greedy = true;
-  LearnedTokenPolicy world(awm_, vocab_, inputs_, background);
+  LearnedTokenPolicy world(awm, vocab, inputs, background);
   world.set_role_sampling(Role::kAttacker, attack);
-  LearnedTokenPolicy planner(planner_, vocab_, planner_view(inputs_), greedy);
-  r.record = rollout(r.batch, vocab_, planner, world, config_.coalition.horizon_tokens, seed);
-  r.utility = scene_utility(step_terms(r.batch, r.record), config_.utility);
+  LearnedTokenPolicy ego(planner, vocab, planner_view(inputs), greedy);
+  r.record = rollout(r.batch, vocab, ego, world, config.coalition.horizon_tokens, seed);
+  r.utility = scene_utility(step_terms(r.batch, r.record), config.utility);
   return r;
 }
 
@@ -196,7 +198,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
 
   // Coalitions: the probe, the pool, i* and the runner-ups of every scene.
   const bool pairs = c.coalition.coalition != "k1";
-  const std::vector<Coalition> found = coalitions_of(scenes, seed, learned_selector, pairs ? "k2" : "k1");
+  const std::vector<Coalition> found = actors_.coalitions(scenes, seed, learned_selector, pairs ? "k2" : "k1");
   std::vector<const Scene*> attacked;
   std::vector<const Coalition*> coalition;
   std::vector<std::vector<std::vector<int>>> branches;
@@ -220,7 +222,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
   }
 
   // Branch rollouts and the planner's utility in each.
-  const BranchRollouts br = roll(attacked, branches, seed);
+  const BranchRollouts br = actors_.roll(attacked, branches, seed);
   st.rollouts = br.batch.B;
   const AgentSignals signals = agent_signals(br.batch, br.record, c.coalition.signals);
 
@@ -340,7 +342,7 @@ StageAStats StageATrainer::calibrate(const std::vector<const Scene*>& scenes, ui
   const Stopwatch watch;
   StageAStats st;
   st.scenes = static_cast<int>(scenes.size());
-  const std::vector<Coalition> found = coalitions_of(scenes, seed, config_.coalition.selector == "learned", "adaptive");
+  const std::vector<Coalition> found = actors_.coalitions(scenes, seed, config_.coalition.selector == "learned", "adaptive");
   std::vector<const Scene*> paired;
   std::vector<torch::Tensor> features;
   std::vector<std::vector<std::vector<int>>> branches;
@@ -356,7 +358,7 @@ StageAStats StageATrainer::calibrate(const std::vector<const Scene*>& scenes, ui
     st.seconds = watch.seconds();
     return st;
   }
-  const BranchRollouts br = roll(paired, branches, seed);
+  const BranchRollouts br = actors_.roll(paired, branches, seed);
   st.rollouts = br.batch.B;
   const int S = static_cast<int>(paired.size());
   torch::Tensor gain = torch::zeros({S});
@@ -374,77 +376,83 @@ StageAStats StageATrainer::calibrate(const std::vector<const Scene*>& scenes, ui
   return st;
 }
 
-StageAValidation StageATrainer::validate(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector) {
+StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes, uint64_t seed, bool learned_selector,
+                                     int batch_scenes) const {
   StageAValidation v;
-  v.scenes = static_cast<int>(scenes.size());
-  if (scenes.empty()) return v;
-  const std::string mode = config_.coalition.coalition;
-  const std::vector<Coalition> found = coalitions_of(scenes, seed, learned_selector, mode);
-  std::vector<std::vector<std::vector<int>>> branches(scenes.size());
-  for (size_t s = 0; s < scenes.size(); ++s) {
-    const Coalition& f = found[s];
-    branches[s].push_back({});
-    if (f.primary >= 0) branches[s].push_back({f.primary});
-    if (f.partner >= 0) branches[s].push_back({f.primary, f.partner});
-  }
-  const BranchRollouts br = roll(scenes, branches, seed);
-  const AgentSignals signals = agent_signals(br.batch, br.record, config_.coalition.signals);
-  const int T = br.record.T;
-  auto collided = [&](int b) {
-    for (int t = 0; t < T; ++t)
-      if (br.record.ego_collision[size_t(b) * T + t] > 0.f) return 1.0;
-    return 0.0;
-  };
+  v.scenes = static_cast<int>(all_scenes.size());
+  if (all_scenes.empty()) return v;
+  const std::string mode = config.coalition.coalition;
   std::vector<double> drops;
   double kin_pred = 0, kin_pred_n = 0, kin_atk = 0, kin_atk_n = 0, off_atk = 0, attacked = 0, with_partner = 0;
-  for (int s = 0; s < v.scenes; ++s) {
-    const Coalition& f = found[s];
-    const double normal = br.mean_utility(s, 0);
-    const double top1 = f.primary >= 0 ? br.mean_utility(s, 1) : normal;
-    const double pair = f.partner >= 0 ? br.mean_utility(s, 2) : top1;
-    const double p = f.primary < 0 ? 0.0 : mode == "k1" ? 0.0 : mode == "k2" ? 1.0 : f.p_pair;
-    const double adversarial = (1.0 - p) * top1 + p * pair;
-    v.u_normal += normal / v.scenes;
-    v.u_adversarial += adversarial / v.scenes;
-    drops.push_back(normal - adversarial);
-    v.per_scene.push_back({scenes[s]->seed, scenario_type_name(scenes[s]->type), f.primary, f.partner, f.p_pair, normal,
-                           top1, pair});
-    for (int g = 0; g < br.samples; ++g) {
-      v.collision_normal += collided(br.index(s, 0, g)) / (v.scenes * br.samples);
-      const double col_top1 = f.primary >= 0 ? collided(br.index(s, 1, g)) : collided(br.index(s, 0, g));
-      const double col_pair = f.partner >= 0 ? collided(br.index(s, 2, g)) : col_top1;
-      v.collision_adversarial += ((1.0 - p) * col_top1 + p * col_pair) / (v.scenes * br.samples);
-      for (size_t c = 0; c < br.coalitions[s].size(); ++c) {
-        const int b = br.index(s, static_cast<int>(c), g);
-        const std::vector<int>& members = br.coalitions[s][c];
-        for (int n = 1; n < signals.N; ++n) {
-          const bool atk = std::find(members.begin(), members.end(), n) != members.end();
-          if (c > 0 && !atk) continue;
-          for (int t = 0; t < signals.T; ++t) {
-            const size_t i = signals.index(b, n, t);
-            if (!signals.valid[i]) continue;
-            const bool violation = signals.kinematic[i] > 0.f;
-            if (atk) {
-              kin_atk += violation, kin_atk_n += 1, off_atk += signals.offroad[i] > 0.f;
-            } else {
-              kin_pred += violation, kin_pred_n += 1;
+  const size_t chunk = batch_scenes > 0 ? static_cast<size_t>(batch_scenes) : all_scenes.size();
+  for (size_t first = 0; first < all_scenes.size(); first += chunk) {
+    const std::vector<const Scene*> scenes(all_scenes.begin() + first,
+                                           all_scenes.begin() + std::min(all_scenes.size(), first + chunk));
+    const std::vector<Coalition> found = coalitions(scenes, seed, learned_selector, mode);
+    std::vector<std::vector<std::vector<int>>> branches(scenes.size());
+    for (size_t s = 0; s < scenes.size(); ++s) {
+      const Coalition& f = found[s];
+      branches[s].push_back({});
+      if (f.primary >= 0) branches[s].push_back({f.primary});
+      if (f.partner >= 0) branches[s].push_back({f.primary, f.partner});
+    }
+    const BranchRollouts br = roll(scenes, branches, seed);
+    const AgentSignals signals = agent_signals(br.batch, br.record, config.coalition.signals);
+    const int T = br.record.T;
+    auto collided = [&](int b) {
+      for (int t = 0; t < T; ++t)
+        if (br.record.ego_collision[size_t(b) * T + t] > 0.f) return 1.0;
+      return 0.0;
+    };
+    for (int s = 0; s < static_cast<int>(scenes.size()); ++s) {
+      const Coalition& f = found[s];
+      const double normal = br.mean_utility(s, 0);
+      const double top1 = f.primary >= 0 ? br.mean_utility(s, 1) : normal;
+      const double pair = f.partner >= 0 ? br.mean_utility(s, 2) : top1;
+      const double p = f.primary < 0 ? 0.0 : mode == "k1" ? 0.0 : mode == "k2" ? 1.0 : f.p_pair;
+      const double adversarial = (1.0 - p) * top1 + p * pair;
+      v.u_normal += normal / v.scenes;
+      v.u_adversarial += adversarial / v.scenes;
+      drops.push_back(normal - adversarial);
+      v.per_scene.push_back(
+          {scenes[s]->seed, scenario_type_name(scenes[s]->type), f.primary, f.partner, f.p_pair, normal, top1, pair});
+      for (int g = 0; g < br.samples; ++g) {
+        v.collision_normal += collided(br.index(s, 0, g)) / (v.scenes * br.samples);
+        const double col_top1 = f.primary >= 0 ? collided(br.index(s, 1, g)) : collided(br.index(s, 0, g));
+        const double col_pair = f.partner >= 0 ? collided(br.index(s, 2, g)) : col_top1;
+        v.collision_adversarial += ((1.0 - p) * col_top1 + p * col_pair) / (v.scenes * br.samples);
+        for (size_t c = 0; c < br.coalitions[s].size(); ++c) {
+          const int b = br.index(s, static_cast<int>(c), g);
+          const std::vector<int>& members = br.coalitions[s][c];
+          for (int n = 1; n < signals.N; ++n) {
+            const bool atk = std::find(members.begin(), members.end(), n) != members.end();
+            if (c > 0 && !atk) continue;
+            for (int t = 0; t < signals.T; ++t) {
+              const size_t i = signals.index(b, n, t);
+              if (!signals.valid[i]) continue;
+              const bool violation = signals.kinematic[i] > 0.f;
+              if (atk) {
+                kin_atk += violation, kin_atk_n += 1, off_atk += signals.offroad[i] > 0.f;
+              } else {
+                kin_pred += violation, kin_pred_n += 1;
+              }
             }
           }
         }
       }
-    }
-    if (f.primary >= 0) {
-      attacked += 1;
-      v.u_top1 += top1;
-      v.pool_size += double(f.pool.size());
-      v.runner_ups += double(f.runner_ups.size());
-      v.pair_fraction += f.pair_admitted;
-    }
-    if (f.partner >= 0) {
-      with_partner += 1;
-      v.u_pair += pair;
-      v.p_pair += f.p_pair;
-      v.pair_label += top1 - pair > 0.0;
+      if (f.primary >= 0) {
+        attacked += 1;
+        v.u_top1 += top1;
+        v.pool_size += double(f.pool.size());
+        v.runner_ups += double(f.runner_ups.size());
+        v.pair_fraction += f.pair_admitted;
+      }
+      if (f.partner >= 0) {
+        with_partner += 1;
+        v.u_pair += pair;
+        v.p_pair += f.p_pair;
+        v.pair_label += top1 - pair > 0.0;
+      }
     }
   }
   v.attacked = attacked / v.scenes;

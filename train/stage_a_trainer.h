@@ -50,6 +50,29 @@ AttackerCredit attacker_credit(const BranchRollouts& br, const CreditWeights& we
 /// branch (its own baseline), 0 where `active` is 0; unchanged for one sample.
 torch::Tensor centre_over_samples(const torch::Tensor& reward, const torch::Tensor& active, int samples);
 
+/// The AWM, the frozen reference planner and the coalition search at work
+/// on scenes: coalitions, branch rollouts and the validation figures (what
+/// Stage A's validation and `awm probe` report).
+struct AwmActors {
+  TokenModel awm, planner;
+  const TokenVocabulary& vocab;
+  StageAConfig config;  ///< sampling, samples, utility and coalition options
+  InputOptions inputs;
+  CoalitionSearch* search = nullptr;
+
+  /// find_coalitions with greedy probes (i* by qbar unless `learned_selector`).
+  std::vector<Coalition> coalitions(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector,
+                                    const std::string& coalition_mode) const;
+  /// Rolls out `coalitions` of `scenes`: config.samples rollouts each,
+  /// attackers sampling, the reference planner greedy.
+  BranchRollouts roll(const std::vector<const Scene*>& scenes, std::vector<std::vector<std::vector<int>>> coalitions,
+                      uint64_t seed) const;
+  /// Normal, top-1 and pair branches of `scenes` under config.coalition,
+  /// `batch_scenes` scenes per batched rollout (<= 0: all at once).
+  StageAValidation evaluate(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector,
+                            int batch_scenes = 0) const;
+};
+
 class StageATrainer {
  public:
   /// `awm` is pi_pred with atk = bg (only its atk rows train); `planner`
@@ -64,11 +87,14 @@ class StageATrainer {
   /// Stage II: {i*} and {i*, j^} per scene with a partner, one BCE step of the calibrator.
   StageAStats calibrate(const std::vector<const Scene*>& scenes, uint64_t seed);
   /// Normal, top-1 and pair branches of `scenes` under the current AWM.
-  StageAValidation validate(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector);
-
+  StageAValidation validate(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector) const {
+    return actors_.evaluate(scenes, seed, learned_selector);
+  }
   /// Rolls out `coalitions` of `scenes` with the AWM against the reference planner.
   BranchRollouts roll(const std::vector<const Scene*>& scenes, std::vector<std::vector<std::vector<int>>> coalitions,
-                      uint64_t seed);
+                      uint64_t seed) const {
+    return actors_.roll(scenes, std::move(coalitions), seed);
+  }
 
   TokenModel awm() const { return awm_; }
   CoalitionSearch& search() { return search_; }
@@ -76,14 +102,12 @@ class StageATrainer {
   CheckpointExtras training_state();
 
  private:
-  std::vector<Coalition> coalitions_of(const std::vector<const Scene*>& scenes, uint64_t seed, bool learned_selector,
-                                       const std::string& coalition_mode);
-
   TokenModel awm_, planner_;
   const TokenVocabulary& vocab_;
   StageAConfig config_;
   InputOptions inputs_;
   CoalitionSearch search_;
+  AwmActors actors_;
   std::unique_ptr<torch::optim::Adam> host_optimizer_;
   std::unique_ptr<torch::optim::AdamW> search_optimizer_, calibrator_optimizer_;
 };
