@@ -92,6 +92,7 @@ struct ProbeConfig {
   int batch_scenes = 8;
   uint64_t seed = 1;
   int samples = 0;
+  int save_worst = 0;
   CoalitionOptions coalition;
 
   ProbeConfig() {
@@ -112,6 +113,9 @@ struct ProbeConfig {
     v("samples", samples,
       "> 0: also roll out the normal, top-1 and pair branches this many times per scene against the reference planner "
       "and report the planner's utility under each (sampling and utility from stage_a); 0: coalitions only");
+    v("save_worst", save_worst,
+      "with samples > 0: write the normal, top-1 and pair rollouts (sample 0) of the N scenes the AWM hurts most to "
+      "branches_<split>.h5 for scripts/render.py --attackers");
     v("coalition", coalition, "the coalition search");
   }
 };

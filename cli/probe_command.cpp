@@ -1,5 +1,6 @@
 #include <filesystem>
 #include <map>
+#include <numeric>
 #include <sstream>
 
 #include "awm/awm_checkpoint.h"
@@ -18,6 +19,51 @@
 namespace awm {
 
 namespace {
+
+// The normal, top-1 and pair rollouts (sample 0, the evaluation's random
+// numbers) of the probe.save_worst scenes with the largest utility drop, as
+// a scene file, and the render command of each attack.
+void save_worst_attacks(const AwmConfig& cfg, const StageAValidation& v, const std::vector<const Scene*>& scenes,
+                        const AwmActors& actors, const RunDirectory& run) {
+  const ProbeConfig& pc = cfg.probe;
+  std::vector<int> order(v.per_scene.size());
+  std::iota(order.begin(), order.end(), 0);
+  auto drop = [&](int i) {
+    const StageAValidation::SceneResult& e = v.per_scene[i];
+    const double p = e.primary < 0 ? 0.0 : pc.coalition.coalition == "k1" ? 0.0 : pc.coalition.coalition == "k2" ? 1.0 : e.p_pair;
+    return e.u_normal - ((1.0 - p) * e.u_top1 + p * e.u_pair);
+  };
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return drop(a) > drop(b); });
+  order.resize(std::min<size_t>(order.size(), static_cast<size_t>(pc.save_worst)));
+  std::vector<const Scene*> chosen;
+  std::vector<std::vector<std::vector<int>>> coalitions;
+  for (const int i : order) {
+    const StageAValidation::SceneResult& e = v.per_scene[i];
+    if (e.primary < 0) continue;
+    chosen.push_back(scenes[i]);
+    coalitions.push_back({{}, {e.primary}});
+    if (e.partner >= 0) coalitions.back().push_back({e.primary, e.partner});
+  }
+  if (chosen.empty()) return;
+  AwmActors one = actors;
+  one.config.samples = 1;
+  const BranchRollouts br = one.roll(chosen, coalitions, pc.seed);
+  std::vector<Scene> out;
+  const std::string file = run.file("branches_" + pc.split + ".h5");
+  Log::info("the {} scenes the AWM hurts most: {} (render: scripts/render.py FILE --scene N --step K --attackers SLOTS)",
+            chosen.size(), file);
+  const char* names[] = {"normal", "top-1", "pair"};
+  for (size_t s = 0; s < chosen.size(); ++s)
+    for (size_t c = 0; c < coalitions[s].size(); ++c) {
+      const int b = br.index(static_cast<int>(s), static_cast<int>(c), 0);
+      std::string slots;
+      for (const int a : coalitions[s][c]) slots += (slots.empty() ? "" : ",") + std::to_string(a);
+      Log::info("  --scene {:<3} seed {} {} {}, U {:.3f}{}", out.size(), chosen[s]->seed, scenario_type_name(chosen[s]->type),
+                names[c], br.utility[b], slots.empty() ? "" : " --attackers " + slots);
+      out.push_back(record_scene(br.batch, br.record, b));
+    }
+  write_dataset(file, out);
+}
 
 // The planner's utility under the AWM's normal, top-1 and pair branches of
 // every scene (Stage A's validation figures), a table and a per-scene CSV.
@@ -57,6 +103,7 @@ void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& sce
                                {"pair_fraction", v.pair_fraction}, {"p_pair", v.p_pair}, {"pair_label", v.pair_label},
                                {"calibration_gap", v.calibration_gap}});
   Log::info("per-scene utilities: {}", run.file("branches_" + pc.split + ".csv"));
+  if (pc.save_worst > 0) save_worst_attacks(cfg, v, ptrs, actors, run);
 }
 
 }  // namespace

@@ -318,4 +318,24 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   return rec;
 }
 
+Scene record_scene(const RolloutBatch& batch, const RolloutRecord& record, int b) {
+  Scene out = *batch.scenes.at(b);
+  const int start = out.history_steps, K = 5 * record.T;
+  out.num_steps = std::min(out.num_steps, start + K + 1);
+  for (TrafficLight& light : out.traffic_lights) light.status.resize(out.num_steps);
+  for (size_t i = 0; i < out.agents.size(); ++i) {
+    Agent& a = out.agents[i];
+    a.states.resize(out.num_steps);
+    a.valid.resize(out.num_steps);
+    if (static_cast<int>(i) >= record.N) continue;
+    const bool alive = record.alive[size_t(b) * record.N + i];
+    for (int k = 0; start + k < out.num_steps; ++k) {
+      const bool present = k == 0 || record.present[(size_t(b) * record.N + i) * record.T + (k - 1) / 5];
+      a.valid[start + k] = alive && present;
+      if (alive && present) a.states[start + k] = record.state(b, static_cast<int>(i), k);
+    }
+  }
+  return out;
+}
+
 }  // namespace awm

@@ -142,6 +142,11 @@ struct RolloutRecord {
   const AgentState& state(int b, int i, int k) const { return states[(size_t(b) * N + i) * (5 * T + 1) + k]; }
 };
 
+/// Rollout b of `record` as a scene (for scene files and scripts/render.py):
+/// its scene's log up to the history end, then the rolled-out 10 Hz states
+/// of every slot; the log ends with the rollout.
+Scene record_scene(const RolloutBatch& batch, const RolloutRecord& record, int b);
+
 /// Rolls B rollouts for T tokens from each scene's history end: the ego
 /// policy controls the slots whose role is kEgo, the world policy the rest.
 RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, TokenPolicy& ego_policy,

@@ -7,7 +7,9 @@ Shows the drivable area, lanes (dashed centerlines, boundaries; connectors
 dotted), hatched crosswalks, the ego route and goal, traffic-light states on
 the first segment of the connectors they control, and every agent as an
 oriented box at step K (default: history_steps, where closed-loop simulation
-starts) with its logged path. The ego is red.
+starts) with its logged path. The ego is red; agents named with
+`--attackers 3,5` (slots, e.g. from awm probe's branches file) are outlined
+in magenta and labelled.
 """
 import argparse
 import os
@@ -35,6 +37,7 @@ SUPPORTED_VERSION = 1
 AGENT_COLOURS = {"vehicle": "tab:blue", "pedestrian": "tab:green", "cyclist": "tab:purple", "static": "tab:brown"}
 LIGHT_COLOURS = {"green": "limegreen", "yellow": "gold", "red": "red", "unknown": "grey"}
 EGO_COLOUR = "red"
+ATTACKER_COLOUR = "magenta"
 
 
 def text(v):
@@ -110,7 +113,7 @@ def box_corners(x, y, heading, length, width):
     return np.stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c], axis=1)
 
 
-def draw(sc, index, step, out):
+def draw(sc, index, step, out, attackers=(), title=""):
     fig, ax = plt.subplots(figsize=(9, 9))
     for poly in sc["drivable"]:
         ax.add_patch(Polygon(poly, closed=True, facecolor="0.9", edgecolor="none", zorder=0))
@@ -138,11 +141,13 @@ def draw(sc, index, step, out):
     for a in reversed(range(len(sc["agent_type"]))):  # ego drawn last, on top
         ego = a == 0
         kind = sc["agent_type"][a]
-        colour = EGO_COLOUR if ego else AGENT_COLOURS.get(kind, "black")
+        attacker = a in attackers
+        colour = EGO_COLOUR if ego else ATTACKER_COLOUR if attacker else AGENT_COLOURS.get(kind, "black")
         st, valid = sc["states"][a], sc["valid"][a]
         path = st[valid]
         if len(path) > 1 and kind != "static":
-            ax.plot(path[:, 0], path[:, 1], color=colour, lw=2.0 if ego else 0.8, alpha=0.9 if ego else 0.6, zorder=5)
+            ax.plot(path[:, 0], path[:, 1], color=colour, lw=2.0 if ego or attacker else 0.8,
+                    alpha=0.9 if ego or attacker else 0.6, zorder=5)
         if valid[step]:
             x, y, h = st[step, :3]
             corners = box_corners(x, y, h, sc["length"][a], sc["width"][a])
@@ -151,6 +156,10 @@ def draw(sc, index, step, out):
                                  hatch="xx" if kind == "static" else None, zorder=7 if ego else 6))
             front = (corners[0] + corners[3]) / 2
             ax.plot([x, front[0]], [y, front[1]], color="black", lw=0.8, zorder=8)
+            if attacker:
+                ax.add_patch(Polygon(corners, closed=True, facecolor="none", edgecolor=ATTACKER_COLOUR, lw=2.5, zorder=8))
+                ax.annotate(f"atk {a}", (x, y), xytext=(6, 6), textcoords="offset points", color=ATTACKER_COLOUR,
+                            fontsize=8, weight="bold", zorder=9)
     ax.plot(*sc["goal"], marker="*", ms=16, color="gold", markeredgecolor="black", zorder=9)
 
     ego_path = sc["states"][0][sc["valid"][0], :2]
@@ -163,9 +172,11 @@ def draw(sc, index, step, out):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"scene {index}   seed {sc['seed']}   split {sc['split']}\n{sc['type']}   "
-                 f"step {step} / {sc['num_steps'] - 1}")
+                 f"step {step} / {sc['num_steps'] - 1}" + (f"\n{title}" if title else ""))
 
     handles = [Patch(color=EGO_COLOUR, label="ego")]
+    if attackers:
+        handles.append(Patch(color=ATTACKER_COLOUR, label="attacker"))
     handles += [Patch(color=c, alpha=0.6, label=k) for k, c in AGENT_COLOURS.items()]
     handles += [Line2D([], [], color="orange", lw=5, alpha=0.35, label="ego route"),
                 Line2D([], [], color="0.55", ls="--", label="lane"),
@@ -186,6 +197,8 @@ def main():
     p.add_argument("--scene", type=int, default=0, help="scene index (default 0)")
     p.add_argument("--step", type=int, default=None, help="step to draw (default: the scene's history_steps)")
     p.add_argument("--out", default="scene.png", help="output PNG (default scene.png)")
+    p.add_argument("--attackers", default="", help="comma-separated agent slots to mark as attackers")
+    p.add_argument("--title", default="", help="extra title line")
     args = p.parse_args()
 
     with open_file(args.file) as f:
@@ -201,7 +214,14 @@ def main():
         fail(f"step {step} out of range: scenes in '{args.file}' have {sc['num_steps']} steps")
     if len(sc["agent_type"]) == 0:
         fail(f"dataset '{args.file}': scene {args.scene} has no agents")
-    draw(sc, args.scene, step, args.out)
+    try:
+        attackers = {int(a) for a in args.attackers.split(",") if a.strip()}
+    except ValueError:
+        fail(f"--attackers '{args.attackers}': expected comma-separated agent slots such as 3,5")
+    bad = [a for a in attackers if not 0 < a < len(sc["agent_type"])]
+    if bad:
+        fail(f"--attackers: slot {bad[0]} is not a non-ego agent of scene {args.scene} (1..{len(sc['agent_type']) - 1})")
+    draw(sc, args.scene, step, args.out, attackers, args.title)
     print(f"wrote {args.out}")
 
 

@@ -216,12 +216,16 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(sa_metrics.find("\"event\": \"calibrate\", \"iteration\": 1"), std::string::npos) << sa_metrics;
   const Result learned_probe = run("probe " + pt + " --set probe.max_scenes=3 --set probe.coalition.selector=learned" +
                                    " --set probe.coalition.pair_ranker=true --set probe.coalition.coalition=adaptive" +
-                                   " --set probe.coalition.horizon_tokens=6 --set probe.samples=1");
+                                   " --set probe.coalition.horizon_tokens=6 --set probe.samples=1 --set probe.save_worst=2");
   ASSERT_EQ(learned_probe.code, 0) << learned_probe.output;
   EXPECT_NE(learned_probe.output.find((sa_dir / "awm.pt").string()), std::string::npos) << learned_probe.output;
   EXPECT_NE(learned_probe.output.find("utility U over 3 scenes x 1 samples"), std::string::npos) << learned_probe.output;
   EXPECT_NE(slurp(experiment / "probe" / "branches_val14.csv").find("seed,scenario_type,primary,partner,p_pair"),
             std::string::npos);
+  EXPECT_NE(learned_probe.output.find("scenes the AWM hurts most"), std::string::npos) << learned_probe.output;
+  EXPECT_TRUE(fs::exists(experiment / "probe" / "branches_val14.h5"));
+  const Result branches_info = run("dataset info " + (experiment / "probe" / "branches_val14.h5").string());
+  EXPECT_EQ(branches_info.code, 0) << branches_info.output;
   const Result exported_awm = run("export --checkpoint " + (sa_dir / "awm.pt").string() + " --out " + (dir_ / "awm_host.pt").string());
   ASSERT_EQ(exported_awm.code, 0) << exported_awm.output;
   EXPECT_NE(exported_awm.output.find("an AWM bundle"), std::string::npos) << exported_awm.output;

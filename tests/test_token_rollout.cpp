@@ -153,6 +153,31 @@ TEST(Rollout, CommonRandomNumbersAcrossBranches) {
   EXPECT_EQ(again.tokens, r.tokens);
 }
 
+TEST(Rollout, RecordSceneHoldsTheLogThenTheRolledOutStates) {
+  const TokenVocabulary v = small_vocab();
+  Scene s = road(4);
+  s.traffic_lights.push_back({0, std::vector<uint8_t>(s.num_steps, 1)});
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  RandomWalk policy;
+  const RolloutRecord r = rollout(batch, v, policy, policy, 6, 3);
+  const Scene out = record_scene(batch, r, 0);
+  const int h = s.history_steps;
+  ASSERT_EQ(out.num_steps, h + 31);
+  ASSERT_EQ(out.traffic_lights[0].status.size(), size_t(out.num_steps));
+  for (size_t i = 0; i < s.agents.size(); ++i) {
+    ASSERT_EQ(out.agents[i].states.size(), size_t(out.num_steps));
+    for (int t = 0; t < h; ++t) {
+      EXPECT_EQ(out.agents[i].states[t], s.agents[i].states[t]) << i << " " << t;
+      EXPECT_EQ(out.agents[i].valid[t], s.agents[i].valid[t]);
+    }
+    for (int k = 0; k <= 30; ++k) {
+      EXPECT_TRUE(out.agents[i].valid[h + k]);
+      EXPECT_EQ(out.agents[i].states[h + k], r.state(0, static_cast<int>(i), k)) << i << " " << k;
+    }
+  }
+  EXPECT_FALSE(out.agents[1].states[h + 30] == s.agents[1].states[h + 30]) << "the rollout, not the log";
+}
+
 TEST(Rollout, LogReplayFollowsTheLogAndPaddingStaysEmpty) {
   const std::vector<Scene> scenes = testing::generated_scenes(6, 21);
   const TokenVocabulary vocab = testing::fitted_vocabulary(scenes, 512);

@@ -40,7 +40,7 @@ struct StageAConfig {
   double stab_weight = 1.0;        ///< Omega_stab: KL(pi_awm || pi_pred) of the bg agents of attacked branches
   double attacker_kl = 0.02;       ///< KL(pi_awm || pi_pred) of the attackers themselves
   double lambda_pri = 1.0, lambda_pair = 1.0;
-  double lr_host = 3e-3, lr_search = 1e-3, lr_calibrator = 1e-3;
+  double lr_host = 3e-2, lr_search = 1e-3, lr_calibrator = 1e-3;
   int search_hidden = 64;          ///< hidden width of f_pri, f_pair and q_eta
   double clip_norm = 1.0;
   int val_every = 20;

@@ -290,7 +290,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
     for (int p = 0; p < P; ++p) u_single[0][p] = br.mean_utility(s, 1 + p);
     const torch::Tensor y_pri = selector_target(torch::tensor({br.mean_utility(s, 0)}), u_single).squeeze(0);
     const torch::Tensor a = search_.selector->forward(f.selector_input);
-    selector_loss = selector_loss + (a - y_pri).pow(2).mean() / S;
+    selector_loss = selector_loss + torch::smooth_l1_loss(a, y_pri) / S;
     st.selector_hit += double(index_of_max(a.detach()) == index_of_max(y_pri)) / S;
     if (!pairs || f.runner_ups.empty()) continue;
     const int R = static_cast<int>(f.runner_ups.size());
@@ -298,7 +298,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
     for (int r = 0; r < R; ++r) u_pair[0][r] = br.mean_utility(s, 1 + P + r);
     const int primary = br.find(s, {f.primary});
     const torch::Tensor y_pair = pair_target(torch::tensor({br.mean_utility(s, primary)}), u_pair).squeeze(0);
-    ranker_loss = ranker_loss + (search_.ranker->forward(f.pair_input) - y_pair).pow(2).mean();
+    ranker_loss = ranker_loss + torch::smooth_l1_loss(search_.ranker->forward(f.pair_input), y_pair);
     ++pair_scenes;
     st.u_pair += u_pair.mean().item<double>();
   }
