@@ -229,6 +229,26 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result exported_awm = run("export --checkpoint " + (sa_dir / "awm.pt").string() + " --out " + (dir_ / "awm_host.pt").string());
   ASSERT_EQ(exported_awm.code, 0) << exported_awm.output;
   EXPECT_NE(exported_awm.output.find("an AWM bundle"), std::string::npos) << exported_awm.output;
+  // Every ablation switch of Stage A runs end to end.
+  const std::string inputs = " --set stage_a.world_model=" + ckpt + " --set stage_a.planner=" + (ft_dir / "best.pt").string() +
+                             " --set stage_a.iterations=1 --set stage_a.calibrator_iterations=1";
+  const char* switches[] = {"stage_a.credit=broadcast", "stage_a.credit=assignment", "stage_a.coalition.selector=heuristic",
+                            "stage_a.coalition.pair_ranker=false", "stage_a.coalition.coalition=k1",
+                            "stage_a.coalition.coalition=k2", "stage_a.coalition.proposal.budget=2"};
+  int ablation = 0;
+  for (const char* sw : switches) {
+    const std::string name = "ablate-" + std::to_string(ablation++);
+    const Result r = run("stage-a " + pt + " --set run.name=" + name + inputs + " --set " + sw);
+    ASSERT_EQ(r.code, 0) << sw << "\n" << r.output;
+    EXPECT_TRUE(fs::exists(fs::path(runs) / name / "stage-a" / "awm.pt")) << sw;
+    const std::string value = std::string(sw).substr(std::string(sw).rfind('.') + 1);
+    EXPECT_NE(slurp(fs::path(runs) / name / "stage-a" / "config.yaml").find(value.substr(0, value.find('=')) + ": " +
+                                                                            value.substr(value.find('=') + 1)),
+              std::string::npos)
+        << sw;
+    if (std::string(sw).find("coalition=k") != std::string::npos)
+      EXPECT_NE(r.output.find("Stage II is skipped"), std::string::npos) << sw << "\n" << r.output;
+  }
   const Result bad_samples = run("stage-a " + pt + " --set stage_a.samples=0");
   EXPECT_NE(bad_samples.code, 0);
   EXPECT_NE(bad_samples.output.find("stage_a.samples must be >= 1, got 0"), std::string::npos) << bad_samples.output;

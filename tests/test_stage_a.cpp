@@ -191,6 +191,30 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
   EXPECT_EQ(normal_before.record.tokens, normal_after.record.tokens);
 }
 
+TEST(StageATrainer, BranchesFollowTheCoalitionMode) {
+  // Per attacked scene: the empty coalition, every single of P_s and (not
+  // with k1) every pair {i*, j}, j in R_s, each `samples` times.
+  const testing::TrainingData& d = data();
+  std::vector<Scene> cut;
+  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : cut) scenes.push_back(&s);
+  for (const char* mode : {"k1", "k2", "adaptive"}) {
+    TokenModel world = random_model(31), planner = random_model(32);
+    world->init_attacker_from_background();
+    StageAConfig c = short_run(1, 0);
+    c.coalition.coalition = mode;
+    StageATrainer trainer(world, planner, d.vocab, c, input_options(tiny_model()));
+    const StageAStats st = trainer.iterate(scenes, 5, false);
+    ASSERT_GT(st.attacked, 0) << mode;
+    const double singles = st.pool_size * st.scenes, pairs = st.runner_ups * st.scenes;
+    const double expected = c.samples * (st.attacked + singles + (std::string(mode) == "k1" ? 0.0 : pairs));
+    EXPECT_NEAR(st.rollouts, expected, 1e-6) << mode;
+    if (std::string(mode) == "k1") EXPECT_EQ(st.runner_ups, 0.0);
+    else EXPECT_GT(st.runner_ups, 0.0) << mode << ": the test exercises no pair";
+  }
+}
+
 TEST(StageA, ResumingGivesTheBundleOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_a_resume";
