@@ -191,6 +191,32 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
   EXPECT_EQ(normal_before.record.tokens, normal_after.record.tokens);
 }
 
+TEST(StageATrainer, AnUpdateInChunksEqualsOnePass) {
+  const testing::TrainingData& d = data();
+  std::vector<Scene> cut;
+  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : cut) scenes.push_back(&s);
+  std::vector<TokenModel> after;
+  std::vector<StageAStats> stats;
+  for (const int chunk : {1000, 5}) {
+    TokenModel world = random_model(41), planner = random_model(42);
+    world->init_attacker_from_background();
+    StageAConfig c = short_run(1, 0);
+    c.update_batch = chunk;
+    c.lr_host = 0.1;
+    StageATrainer trainer(world, planner, d.vocab, c, input_options(tiny_model()));
+    stats.push_back(trainer.iterate(scenes, 23, false));
+    ASSERT_GT(stats.back().rollouts, 5) << "one chunk only: the test compares nothing";
+    after.push_back(world);
+  }
+  EXPECT_NEAR(stats[0].policy_loss, stats[1].policy_loss, 1e-6);
+  EXPECT_NEAR(stats[0].kl_attacker, stats[1].kl_attacker, 1e-7);
+  const auto q = after[1]->named_parameters();
+  for (const auto& p : after[0]->named_parameters())
+    EXPECT_TRUE(torch::allclose(p.value(), q[p.key()], 1e-5, 1e-6)) << p.key();
+}
+
 TEST(StageATrainer, BranchesFollowTheCoalitionMode) {
   // Per attacked scene: the empty coalition, every single of P_s and (not
   // with k1) every pair {i*, j}, j in R_s, each `samples` times.

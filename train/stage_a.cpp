@@ -90,6 +90,7 @@ void validate(const StageAConfig& c) {
                                    {"lr_calibrator", c.lr_calibrator}, {"clip_norm", c.clip_norm}})
     if (!(value > 0.0) || !std::isfinite(value)) fail(std::string(key) + " must be finite and > 0, got " + std::to_string(value));
   if (c.search_hidden < 1 || c.search_hidden > 4096) fail("search_hidden must be in [1, 4096], got " + std::to_string(c.search_hidden));
+  if (c.update_batch < 1) fail("update_batch must be >= 1, got " + std::to_string(c.update_batch));
   if (c.val_every < 1 || c.checkpoint_every < 1) fail("val_every and stage_a.checkpoint_every must be >= 1");
   if (c.val_scenes < 0) fail("val_scenes must be >= 0, got " + std::to_string(c.val_scenes));
   const CoalitionOptions& co = c.coalition;

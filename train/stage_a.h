@@ -43,6 +43,7 @@ struct StageAConfig {
   double lr_host = 3e-2, lr_search = 1e-3, lr_calibrator = 1e-3;
   int search_hidden = 64;          ///< hidden width of f_pri, f_pair and q_eta
   double clip_norm = 1.0;
+  int update_batch = 32;           ///< rollouts per teacher-forced pass of the update (gradients accumulated)
   int val_every = 20;
   int val_scenes = 28;
   int checkpoint_every = 10;
@@ -77,6 +78,7 @@ struct StageAConfig {
     v("lr_calibrator", lr_calibrator, "AdamW learning rate of the calibrator (Stage II)");
     v("search_hidden", search_hidden, "hidden width of the selector, ranker and calibrator MLPs");
     v("clip_norm", clip_norm, "gradient norm clip of each optimiser");
+    v("update_batch", update_batch, "rollouts per teacher-forced pass of the update, gradients accumulated (bounds its memory)");
     v("val_every", val_every, "iterations between validations on val14 (also before the first and at each stage's end)");
     v("val_scenes", val_scenes, "val14 scenes of the validation, spread evenly over the split");
     v("checkpoint_every", checkpoint_every, "iterations between checkpoints (and at each stage's end)");

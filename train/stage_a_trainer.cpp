@@ -268,17 +268,36 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
   for (int k = 0; k < 3; ++k) dist.vocab[k] = static_cast<int64_t>(vocab_.tokens[k].size());
   dist.temperature = c.temperature;
 
-  torch::Tensor pred_logits;
-  {
-    torch::NoGradGuard no_grad;
-    pred_logits = awm_->forward(pred_in);
+  // In chunks of update_batch rollouts, gradients accumulated (the memory of
+  // one pass over every branch grows with the batch: 7.4 GB on standard).
+  host_optimizer_->zero_grad();
+  search_optimizer_->zero_grad();
+  const double n_atk = std::max(1.0, atk_mask.sum().item<double>()), n_bg = std::max(1.0, bg_mask.sum().item<double>());
+  double policy_sum = 0.0, kl_bg_sum = 0.0, kl_atk_sum = 0.0;
+  for (int64_t first = 0; first < B; first += c.update_batch) {
+    const int64_t count = std::min<int64_t>(c.update_batch, B - first);
+    const ModelInputs part = in.narrow_batch(first, count);
+    torch::Tensor pred_logits;
+    {
+      torch::NoGradGuard no_grad;
+      pred_logits = awm_->forward(pred_in.narrow_batch(first, count));
+    }
+    const torch::Tensor logits = awm_->forward(part);
+    const torch::Tensor am = atk_mask.narrow(0, first, count), bm = bg_mask.narrow(0, first, count);
+    const torch::Tensor logp = token_log_probs(logits, H, tokens.narrow(0, first, count), part.agent_type, dist);
+    const torch::Tensor policy = -(slot_advantage.narrow(0, first, count).unsqueeze(-1) * logp * am).sum() / n_atk;
+    const torch::Tensor kl = token_kl(logits, pred_logits, H, T, part.agent_type, dist);
+    const torch::Tensor kl_bg = (kl * bm).sum() / n_bg, kl_atk = (kl * am).sum() / n_atk;
+    const torch::Tensor loss = policy + c.stab_weight * kl_bg + c.attacker_kl * kl_atk;
+    if (!std::isfinite(loss.item<double>()))
+      throw std::runtime_error("stage A update: the loss is not finite (policy " + std::to_string(policy.item<double>()) +
+                               ", kl bg " + std::to_string(kl_bg.item<double>()) + ", kl atk " +
+                               std::to_string(kl_atk.item<double>()) + "); the parameters were left as they were");
+    loss.backward();
+    policy_sum += policy.item<double>();
+    kl_bg_sum += kl_bg.item<double>();
+    kl_atk_sum += kl_atk.item<double>();
   }
-  const torch::Tensor logits = awm_->forward(in);
-  const torch::Tensor logp = token_log_probs(logits, H, tokens, in.agent_type, dist);
-  const torch::Tensor policy_loss =
-      -(slot_advantage.unsqueeze(-1) * logp * atk_mask).sum() / atk_mask.sum().clamp_min(1.0);
-  const torch::Tensor kl = token_kl(logits, pred_logits, H, T, in.agent_type, dist);
-  const torch::Tensor kl_bg = masked_mean(kl, bg_mask), kl_atk = masked_mean(kl, atk_mask);
 
   // Selector and ranker regression on the observed utility gaps (App. B.2).
   torch::Tensor selector_loss = torch::zeros({}), ranker_loss = torch::zeros({});
@@ -313,15 +332,12 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
     st.u_single += single / coalition[s]->pool.size() / S;
   }
 
-  const torch::Tensor loss = policy_loss + c.stab_weight * kl_bg + c.attacker_kl * kl_atk +
-                             c.lambda_pri * selector_loss + c.lambda_pair * ranker_loss;
-  if (!std::isfinite(loss.item<double>()))
-    throw std::runtime_error("stage A update: the loss is not finite (policy " + std::to_string(policy_loss.item<double>()) +
-                             ", kl bg " + std::to_string(kl_bg.item<double>()) + ", selector " +
-                             std::to_string(selector_loss.item<double>()) + "); the parameters were left as they were");
-  host_optimizer_->zero_grad();
-  search_optimizer_->zero_grad();
-  loss.backward();
+  const torch::Tensor search_loss = c.lambda_pri * selector_loss + c.lambda_pair * ranker_loss;
+  if (!std::isfinite(search_loss.item<double>()))
+    throw std::runtime_error("stage A update: the selector / ranker loss is not finite (selector " +
+                             std::to_string(selector_loss.item<double>()) + ", ranker " +
+                             std::to_string(ranker_loss.item<double>()) + "); the parameters were left as they were");
+  search_loss.backward();
   for (auto* opt : {static_cast<torch::optim::Optimizer*>(host_optimizer_.get()),
                     static_cast<torch::optim::Optimizer*>(search_optimizer_.get())})
     for (auto& group : opt->param_groups())
@@ -329,9 +345,9 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
         throw std::runtime_error("stage A update: a gradient is not finite; the parameters were left as they were");
   host_optimizer_->step();
   search_optimizer_->step();
-  st.policy_loss = policy_loss.item<double>();
-  st.kl_background = kl_bg.item<double>();
-  st.kl_attacker = kl_atk.item<double>();
+  st.policy_loss = policy_sum;
+  st.kl_background = kl_bg_sum;
+  st.kl_attacker = kl_atk_sum;
   st.selector_loss = selector_loss.item<double>();
   st.ranker_loss = ranker_loss.item<double>();
   st.seconds = watch.seconds();
