@@ -236,8 +236,11 @@ TEST(StageATrainer, BranchesFollowTheCoalitionMode) {
     const double singles = st.pool_size * st.scenes, pairs = st.runner_ups * st.scenes;
     const double expected = c.samples * (st.attacked + singles + (std::string(mode) == "k1" ? 0.0 : pairs));
     EXPECT_NEAR(st.rollouts, expected, 1e-6) << mode;
-    if (std::string(mode) == "k1") EXPECT_EQ(st.runner_ups, 0.0);
-    else EXPECT_GT(st.runner_ups, 0.0) << mode << ": the test exercises no pair";
+    if (std::string(mode) == "k1") {
+      EXPECT_EQ(st.runner_ups, 0.0);
+    } else {
+      EXPECT_GT(st.runner_ups, 0.0) << mode << ": the test exercises no pair";
+    }
   }
 }
 

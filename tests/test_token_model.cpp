@@ -430,9 +430,12 @@ TEST(TokenModel, TrainingOnlyTheAttackerRowsLeavesTheBackgroundAsPiPred) {
   torch::NoGradGuard no_grad;
   EXPECT_TRUE(torch::equal(model->forward(bg), before));
   EXPECT_FALSE(torch::equal(model->forward(atk), before));
-  for (const auto& p : model->named_parameters())
-    if (p.key().find("e_agent") == std::string::npos && p.key().find("e_dec") == std::string::npos)
+  for (const auto& p : model->named_parameters()) {
+    const bool role_table = p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos;
+    if (!role_table) {
       EXPECT_FALSE(p.value().requires_grad()) << p.key();
+    }
+  }
 }
 
 TEST(TokenModel, ForwardWithFeaturesGivesTheLogitsAndTheAgentFeatures) {
