@@ -45,8 +45,7 @@ AwmBundle load_awm_bundle(const std::string& path) {
   if (b.search_hidden < 1 || b.search_hidden > 65536)
     throw CheckpointError("checkpoint '" + path + "': search_hidden " + std::to_string(b.search_hidden) + " is out of range");
   b.config_yaml = meta.text[1].second;
-  b.host = TokenModel(read_checkpoint_options(path));
-  load_checkpoint(path, b.host);
+  b.host = load_token_model(path);
   b.search = std::make_unique<CoalitionSearch>(b.host->options().hidden, b.search_hidden);
   CheckpointExtras modules = search_extras(*b.search);
   load_checkpoint_extras(path, &modules);

@@ -26,12 +26,18 @@ std::vector<double> to_vector(const torch::Tensor& t) {
 
 }  // namespace
 
-std::vector<Role> Coalition::roles(int num_agents) const {
-  std::vector<Role> r(num_agents, Role::kBackground);
+std::vector<Role> coalition_roles(int num_agents, const std::vector<int>& attackers) {
+  std::vector<Role> r(std::max(0, num_agents), Role::kBackground);
   if (num_agents > 0) r[0] = Role::kEgo;
-  if (primary > 0 && primary < num_agents) r[primary] = Role::kAttacker;
-  if (pair_admitted && partner > 0 && partner < num_agents) r[partner] = Role::kAttacker;
+  for (const int a : attackers)
+    if (a > 0 && a < num_agents) r[a] = Role::kAttacker;
   return r;
+}
+
+std::vector<Role> Coalition::roles(int num_agents) const {
+  std::vector<int> attackers{primary};
+  if (pair_admitted) attackers.push_back(partner);
+  return coalition_roles(num_agents, attackers);
 }
 
 torch::Tensor probe_features(TokenModel& model, const RolloutBatch& batch, const RolloutRecord& record,

@@ -15,6 +15,10 @@
 
 namespace awm {
 
+/// The role table of a scene of `num_agents` agents with `attackers` (slots)
+/// as atk: ego for slot 0, bg for the rest.
+std::vector<Role> coalition_roles(int num_agents, const std::vector<int>& attackers);
+
 /// The coalition the AWM proposes for one scene (slots of the scene's agents).
 struct Coalition {
   std::vector<Proposal> pool;      ///< P_s, admission order

@@ -33,7 +33,7 @@ std::vector<AgentThreat> agent_threats(const AgentSignals& s, int b, const Threa
                          std::max(0.0, 1.0 - s.cpa_time[i] / std::max(1e-9, s.cpa_horizon));
       const double dense = c.w_prox * prox + c.w_cpa * cpa + c.w_block * s.blocking[i] + c.w_cutin * s.cut_in[i];
       a.r_probe[t] = std::max({dense, c.lambda_ttc * s.ttc_indicator[i], c.lambda_col * s.collision[i]});
-      a.r_bar[t] = a.r_probe[t] - c.w_kin * s.kinematic[i] - c.w_road * s.offroad[i] - c.w_obs * s.static_contact[i];
+      a.r_bar[t] = a.r_probe[t] - realism_cost(s, i, c);
     }
     if (!seen) continue;
     a.q = max_discounted_return(a.r_probe, c.gamma);

@@ -50,6 +50,12 @@ struct AgentThreat {
   double q = 0.0, q_bar = 0.0;
 };
 
+/// w_kin c_kin + w_road c_road + w_obs c_obs of signal entry `i`: what
+/// rbar subtracts from r_probe (and Stage A from an attacker's reward).
+inline double realism_cost(const AgentSignals& s, size_t i, const ThreatConfig& c) {
+  return c.w_kin * s.kinematic[i] + c.w_road * s.offroad[i] + c.w_obs * s.static_contact[i];
+}
+
 /// The threats of every agent valid at some step of rollout b (0 at steps
 /// where it is not present).
 std::vector<AgentThreat> agent_threats(const AgentSignals& signals, int b, const ThreatConfig& config);

@@ -11,7 +11,6 @@
 #include "core/run_directory.h"
 #include "models/checkpoint.h"
 #include "models/threads.h"
-#include "planner/planner_spec.h"
 #include "core/stopwatch.h"
 #include "scenario/dataset.h"
 #include "train/stage_a_trainer.h"
@@ -28,11 +27,7 @@ void save_worst_attacks(const AwmConfig& cfg, const StageAValidation& v, const s
   const ProbeConfig& pc = cfg.probe;
   std::vector<int> order(v.per_scene.size());
   std::iota(order.begin(), order.end(), 0);
-  auto drop = [&](int i) {
-    const StageAValidation::SceneResult& e = v.per_scene[i];
-    const double p = e.primary < 0 ? 0.0 : pc.coalition.coalition == "k1" ? 0.0 : pc.coalition.coalition == "k2" ? 1.0 : e.p_pair;
-    return e.u_normal - ((1.0 - p) * e.u_top1 + p * e.u_pair);
-  };
+  auto drop = [&](int i) { return v.per_scene[i].u_normal - v.per_scene[i].u_adversarial; };
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return drop(a) > drop(b); });
   order.resize(std::min<size_t>(order.size(), static_cast<size_t>(pc.save_worst)));
   std::vector<const Scene*> chosen;
@@ -68,11 +63,9 @@ void save_worst_attacks(const AwmConfig& cfg, const StageAValidation& v, const s
 // The planner's utility under the AWM's normal, top-1 and pair branches of
 // every scene (Stage A's validation figures), a table and a per-scene CSV.
 void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& scenes, const AwmBundle& awm,
-                             const TokenVocabulary& vocab, const InputOptions& io, const RunDirectory& run) {
+                             const TokenModel& planner, const TokenVocabulary& vocab, const InputOptions& io,
+                             const RunDirectory& run) {
   const ProbeConfig& pc = cfg.probe;
-  TokenModel planner(read_checkpoint_options(pc.planner));
-  load_checkpoint(pc.planner, planner);
-  planner->eval();
   StageAConfig sc = cfg.stage_a;
   sc.coalition = pc.coalition;
   sc.samples = pc.samples;
@@ -135,15 +128,18 @@ int run_probe(const AwmConfig& given) {
   if (bundle) {
     awm = load_awm_bundle(pc.world_model);
   } else {
-    awm.host = TokenModel(read_checkpoint_options(pc.world_model));
-    load_checkpoint(pc.world_model, awm.host);
+    awm.host = load_token_model(pc.world_model);
     if (awm.host->options().role_embeddings) awm.host->init_attacker_from_background();  // an untrained AWM is pi_pred
     awm.search = std::make_unique<CoalitionSearch>(awm.host->options().hidden, 16);  // the heuristic modes never consult it
   }
   TokenModel world = awm.host;
   world->eval();
   const InputOptions io = input_options(cfg.model);
-  const std::unique_ptr<TokenPolicy> planner = load_token_policy("ckpt:" + pc.planner, vocab, planner_view(io));
+  TokenModel planner_model = load_token_model(pc.planner);
+  planner_model->eval();
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  LearnedTokenPolicy planner(planner_model, vocab, planner_view(io), greedy);
   CoalitionSearch& search = *awm.search;
   configure_torch_threads(0);
   RunDirectory run = open_stage(cfg, "probe");
@@ -158,7 +154,7 @@ int run_probe(const AwmConfig& given) {
   for (size_t first = 0; first < n; first += pc.batch_scenes) {
     std::vector<const Scene*> chunk;
     for (size_t i = first; i < std::min(n, first + pc.batch_scenes); ++i) chunk.push_back(&scenes[i]);
-    const std::vector<Coalition> found = find_coalitions(chunk, world, *planner, search, vocab, io, co, pc.seed);
+    const std::vector<Coalition> found = find_coalitions(chunk, world, planner, search, vocab, io, co, pc.seed);
     for (size_t k = 0; k < chunk.size(); ++k) {
       const Coalition& c = found[k];
       const std::string type = scenario_type_name(chunk[k]->type);
@@ -191,7 +187,7 @@ int run_probe(const AwmConfig& given) {
                             {"runner_ups", all.runner_ups / std::max(1, all.scenes)},
                             {"pairs", double(all.pairs) / std::max(1, all.scenes)}});
   Log::info("per-scene coalitions: {}", run.file("coalitions_" + pc.split + ".csv"));
-  if (pc.samples > 0) report_branch_utilities(cfg, scenes, awm, vocab, io, run);
+  if (pc.samples > 0) report_branch_utilities(cfg, scenes, awm, planner_model, vocab, io, run);
   return 0;
 }
 

@@ -166,6 +166,12 @@ void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras) {
   }
 }
 
+TokenModel load_token_model(const std::string& path) {
+  TokenModel model(read_checkpoint_options(path));
+  load_checkpoint(path, model);
+  return model;
+}
+
 TokenModel clone_model(const TokenModel& model) {
   TokenModel copy(model->options());
   torch::NoGradGuard no_grad;

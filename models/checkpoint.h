@@ -48,6 +48,10 @@ int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim
 /// Throws CheckpointError naming the first missing entry.
 void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras);
 
+/// A model of the checkpoint's architecture with its parameters (the
+/// step and any optimiser state ignored).
+TokenModel load_token_model(const std::string& path);
+
 /// A deep copy of `model`: the same architecture with its parameters and
 /// buffers copied (a snapshot that later training does not touch).
 TokenModel clone_model(const TokenModel& model);

@@ -31,9 +31,7 @@ std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const To
       throw CheckpointError("'" + path + "' is not a TorchScript module: " + std::string(e.what_without_backtrace()).substr(0, 200));
     }
   }
-  TokenModel model(read_checkpoint_options(path));
-  load_checkpoint(path, model);
-  return std::make_unique<LearnedTokenPolicy>(model, vocab, io, greedy());
+  return std::make_unique<LearnedTokenPolicy>(load_token_model(path), vocab, io, greedy());
 }
 
 bool is_model_spec(const std::string& spec) { return spec.rfind("ckpt:", 0) == 0 || spec.rfind("ts:", 0) == 0; }

@@ -21,12 +21,6 @@ namespace awm {
 
 namespace {
 
-TokenModel load_model(const std::string& path) {
-  TokenModel model(read_checkpoint_options(path));
-  load_checkpoint(path, model);
-  return model;
-}
-
 // The best validation so far: "<iteration> <score>" in <run>/best.txt.
 void read_best(const std::string& path, int* iteration, double* score) {
   std::ifstream in(path);
@@ -75,9 +69,9 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
       if (std::filesystem::exists(path) && std::filesystem::exists(out) && std::filesystem::equivalent(path, out))
         throw std::invalid_argument(std::string("finetune.") + key + " '" + path +
                                     "' is where this run writes its checkpoints: choose another run.name");
-  TokenModel planner = load_model(c.planner);
+  TokenModel planner = load_token_model(c.planner);
   TokenModel reference = clone_model(planner);  // the frozen KL anchor
-  TokenModel world = load_model(c.world_model);
+  TokenModel world = load_token_model(c.world_model);
   for (const auto& t : vocab.tokens)
     if (static_cast<int>(t.size()) > planner->options().vocab_size || static_cast<int>(t.size()) > world->options().vocab_size)
       throw std::invalid_argument("finetune: the vocabulary has more tokens per type than the checkpoints' heads (" +

@@ -21,12 +21,6 @@ namespace awm {
 
 namespace {
 
-TokenModel load_model(const std::string& path) {
-  TokenModel model(read_checkpoint_options(path));
-  load_checkpoint(path, model);
-  return model;
-}
-
 std::vector<std::pair<std::string, double>> validation_metrics(int iteration, const StageAValidation& v) {
   return {{"iteration", iteration},
           {"u_normal", v.u_normal},
@@ -117,11 +111,11 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
       if (std::filesystem::exists(in) && std::filesystem::exists(out) && std::filesystem::equivalent(in, out))
         throw std::invalid_argument("stage_a: input '" + in + "' is where this run writes its checkpoints: choose another run.name");
 
-  TokenModel awm = load_model(c.world_model);
+  TokenModel awm = load_token_model(c.world_model);
   if (!awm->options().role_embeddings)
     throw std::invalid_argument("stage_a.world_model '" + c.world_model + "' has no role embeddings: Stage A needs the atk role");
   awm->init_attacker_from_background();
-  TokenModel planner = load_model(c.planner);
+  TokenModel planner = load_token_model(c.planner);
   configure_torch_threads(c.threads, gemm_heavy(awm->options().hidden));
   const InputOptions io = input_options(m);
   torch::manual_seed(derive_seed(c.seed, 0x5ea2c4ULL));  // the search modules' initialisation follows the seed

@@ -129,6 +129,7 @@ struct StageAValidation {
     std::string type;
     int primary = -1, partner = -1;
     double p_pair = 0.0, u_normal = 0.0, u_top1 = 0.0, u_pair = 0.0;
+    double u_adversarial = 0.0;  ///< (1 - p) U_top1 + p U_pair with the coalition mode's p
   };
   std::vector<SceneResult> per_scene;
 };

@@ -7,6 +7,7 @@
 
 #include <torch/nn/utils/clip_grad.h>
 
+#include "awm/awm_checkpoint.h"
 #include "core/stopwatch.h"
 #include "losses/counterfactual_credit.h"
 #include "losses/grpo.h"
@@ -35,18 +36,10 @@ double realism_penalty(const AgentSignals& s, int b, int n, const ThreatConfig& 
   for (int t = 0; t < s.T; ++t) {
     const size_t i = s.index(b, n, t);
     if (!s.valid[i]) continue;
-    sum += w.w_kin * s.kinematic[i] + w.w_road * s.offroad[i] + w.w_obs * s.static_contact[i];
+    sum += realism_cost(s, i, w);
     ++count;
   }
   return count ? sum / count : 0.0;
-}
-
-std::vector<Role> role_table(const Scene& scene, const std::vector<int>& attackers) {
-  std::vector<Role> r(scene.agents.size(), Role::kBackground);
-  if (!r.empty()) r[0] = Role::kEgo;
-  for (const int a : attackers)
-    if (a > 0 && a < static_cast<int>(r.size())) r[a] = Role::kAttacker;
-  return r;
 }
 
 int index_of_max(const torch::Tensor& t) { return static_cast<int>(t.argmax().item<int64_t>()); }
@@ -138,10 +131,7 @@ StageATrainer::StageATrainer(TokenModel awm, TokenModel planner, const TokenVoca
 }
 
 CheckpointExtras StageATrainer::training_state() {
-  CheckpointExtras e;
-  e.modules = {{"selector", search_.selector.ptr().get()},
-               {"ranker", search_.ranker.ptr().get()},
-               {"calibrator", search_.calibrator.ptr().get()}};
+  CheckpointExtras e = search_extras(search_);
   e.optimizers = {{"host", host_optimizer_.get()},
                   {"search", search_optimizer_.get()},
                   {"calibrator", calibrator_optimizer_.get()}};
@@ -172,7 +162,7 @@ BranchRollouts AwmActors::roll(const std::vector<const Scene*>& scenes,
     r.first.push_back(flat);
     for (size_t c = 0; c < r.coalitions[s].size(); ++c, ++flat)
       for (int g = 0; g < r.samples; ++g)
-        branches.push_back({scenes[s], g, static_cast<int>(c), role_table(*scenes[s], r.coalitions[s][c])});
+        branches.push_back({scenes[s], g, static_cast<int>(c), coalition_roles(static_cast<int>(scenes[s]->agents.size()), r.coalitions[s][c])});
   }
   if (branches.empty()) return r;
   r.batch = RolloutBatch::from_branches(branches);
@@ -264,9 +254,9 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
   const torch::Tensor is_bg = (in.role == static_cast<int64_t>(Role::kBackground)).unsqueeze(-1);
   const torch::Tensor atk_mask = (is_atk & step_valid & (tokens >= 0)).to(torch::kFloat);
   const torch::Tensor bg_mask = (is_bg & step_valid & attacked_branch).to(torch::kFloat);
-  TokenDistribution dist;
-  for (int k = 0; k < 3; ++k) dist.vocab[k] = static_cast<int64_t>(vocab_.tokens[k].size());
-  dist.temperature = c.temperature;
+  SamplingOptions full;  // the attackers' temperature over the whole vocabulary (top-k shapes the sampling only)
+  full.temperature = c.temperature;
+  const TokenDistribution dist = sampled_distribution(vocab_, full);
 
   // In chunks of update_batch rollouts, gradients accumulated (the memory of
   // one pass over every branch grows with the batch: 7.4 GB on standard).
@@ -431,7 +421,8 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
       v.u_adversarial += adversarial / v.scenes;
       drops.push_back(normal - adversarial);
       v.per_scene.push_back(
-          {scenes[s]->seed, scenario_type_name(scenes[s]->type), f.primary, f.partner, f.p_pair, normal, top1, pair});
+          {scenes[s]->seed, scenario_type_name(scenes[s]->type), f.primary, f.partner, f.p_pair, normal, top1, pair,
+           adversarial});
       for (int g = 0; g < br.samples; ++g) {
         v.collision_normal += collided(br.index(s, 0, g)) / (v.scenes * br.samples);
         const double col_top1 = f.primary >= 0 ? collided(br.index(s, 1, g)) : collided(br.index(s, 0, g));
