@@ -21,6 +21,7 @@ add_executable(awm
   probe_command.cpp
   select_hard_command.cpp
   stage_a_command.cpp
+  stage_b_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(awm PRIVATE awm_train)

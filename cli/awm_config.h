@@ -6,6 +6,7 @@
 #include "awm/coalition_options.h"
 #include "train/finetune.h"
 #include "train/stage_a.h"
+#include "train/stage_b.h"
 #include "train/pretrain.h"
 #include "rollout/motion_tokens.h"
 #include "scenario/scenario_generator.h"
@@ -131,6 +132,7 @@ struct AwmConfig {
   FinetuneConfig finetune;
   ProbeConfig probe;
   StageAConfig stage_a;
+  StageBConfig stage_b;
 
   template <class V>
   void visit(V& v) {
@@ -144,6 +146,7 @@ struct AwmConfig {
     v("finetune", finetune, "GRPO fine-tuning of the planner against the world model (awm finetune)");
     v("probe", probe, "the AWM's coalition search on a split (awm probe)");
     v("stage_a", stage_a, "Stage A: the adversarial world model and its coalition search (awm stage-a)");
+    v("stage_b", stage_b, "Stage B: the regret-aware robust planner against the frozen AWM (awm stage-b)");
   }
 };
 

@@ -42,6 +42,10 @@ int run_finetune(const AwmConfig& cfg, bool resume);
 /// `awm stage-a [--resume]`: Stage A against the experiment's GRPO planner;
 /// runs/<name>/stage-a/awm.pt (the AWM bundle), checkpoint.pt, best.pt.
 int run_stage_a(const AwmConfig& cfg, bool resume);
+
+/// `awm stage-b [--resume]`: Stage B, the robust planner against the
+/// experiment's frozen AWM; runs/<name>/stage-b/best.pt, checkpoint.pt.
+int run_stage_b(const AwmConfig& cfg, bool resume);
 /// `awm probe`: the AWM's coalitions of a split's scenes; per-scene CSV and a
 /// table per scenario type in runs/<name>/probe/.
 int run_probe(const AwmConfig& cfg);

@@ -74,6 +74,12 @@ int main(int argc, char** argv) {
       app.add_subcommand("stage-a", "Stage A: the adversarial world model and its coalition search against the reference planner");
   add_config_options(stage_a_cmd, &stage_a_args);
   stage_a_cmd->add_flag("--resume", stage_a_resume, "continue the stage from its checkpoint.pt in runs/<name>/stage-a/");
+  ConfigArgs stage_b_args;
+  bool stage_b_resume = false;
+  CLI::App* stage_b_cmd =
+      app.add_subcommand("stage-b", "Stage B: the regret-aware robust planner against the frozen AWM of Stage A");
+  add_config_options(stage_b_cmd, &stage_b_args);
+  stage_b_cmd->add_flag("--resume", stage_b_resume, "continue the stage from its checkpoint.pt in runs/<name>/stage-b/");
 
   ConfigArgs probe_args;
   CLI::App* probe_cmd = app.add_subcommand("probe", "the AWM's coalition search on a split against the reference planner");
@@ -118,6 +124,8 @@ int main(int argc, char** argv) {
       return awm::run_finetune(awm::load_config(finetune_args.file, finetune_args.overrides), finetune_resume);
     if (*stage_a_cmd)
       return awm::run_stage_a(awm::load_config(stage_a_args.file, stage_a_args.overrides), stage_a_resume);
+    if (*stage_b_cmd)
+      return awm::run_stage_b(awm::load_config(stage_b_args.file, stage_b_args.overrides), stage_b_resume);
     if (*probe_cmd) return awm::run_probe(awm::load_config(probe_args.file, probe_args.overrides));
     if (*export_cmd) return awm::run_export(export_checkpoint, export_out);
     if (*info_cmd) return awm::run_dataset_info(info_path);

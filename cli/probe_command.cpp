@@ -79,7 +79,8 @@ void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& sce
   Log::info("  normal (every agent bg)   {:>8.3f}", v.u_normal);
   Log::info("  top-1 (attacked scenes)   {:>8.3f}", v.u_top1);
   Log::info("  pair (scenes with j^)     {:>8.3f}", v.u_pair);
-  Log::info("  adversarial (1-p) U_top1 + p U_pair {:>8.3f}", v.u_adversarial);
+  Log::info("  adversarial (1-p) U_top1 + p U_pair {:>8.3f}; Tail-CVaR (mean of the worst 20 % of scenes) {:.3f}",
+            v.u_adversarial, v.tail_cvar);
   Log::info("  drop {:.3f} +- {:.3f} (95 % CI over scenes), worst {:.3f}, tail (worst 20 %) {:.3f}", v.drop, v.drop_ci95,
             v.worst_drop, v.tail_drop);
   Log::info("  ego collisions {:.3f} -> {:.3f}; kinematic violations pi_pred {:.4f}, attackers {:.4f}; attackers off-road {:.3f}",
@@ -87,7 +88,7 @@ void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& sce
   Log::info("  pairs {:.1f}%, p_s {:.3f} vs label {:.3f} (calibration gap {:.3f}), |P_s| {:.2f}, |R_s| {:.2f}",
             100 * v.pair_fraction, v.p_pair, v.pair_label, v.calibration_gap, v.pool_size, v.runner_ups);
   write_file_atomic(run.file("branches_" + pc.split + ".csv"), per_scene_csv(v));
-  run.log_metrics("branches", {{"scenes", double(v.scenes)}, {"samples", double(pc.samples)}, {"u_normal", v.u_normal},
+  run.log_metrics("branches", {{"scenes", double(v.scenes)}, {"samples", double(pc.samples)}, {"u_normal", v.u_normal}, {"tail_cvar", v.tail_cvar},
                                {"u_top1", v.u_top1}, {"u_pair", v.u_pair}, {"u_adversarial", v.u_adversarial},
                                {"drop", v.drop}, {"drop_ci95", v.drop_ci95}, {"worst_drop", v.worst_drop},
                                {"tail_drop", v.tail_drop}, {"collision_normal", v.collision_normal},

@@ -46,3 +46,15 @@ stage_a:
   checkpoint_every: 1
   coalition:
     horizon_tokens: 6
+stage_b:
+  iterations: 2
+  scenes_per_iteration: 2
+  group_size: 2
+  horizon_tokens: 6
+  alternating_warmup: 1
+  val_every: 1
+  val_scenes: 2
+  val_samples: 1
+  checkpoint_every: 1
+  coalition:
+    horizon_tokens: 6

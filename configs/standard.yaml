@@ -52,3 +52,10 @@ stage_a:    # reads the seed's world/ and grpo/best.pt
   checkpoint_every: 10
 eval:
   replan_interval: 5
+stage_b:    # reads the seed's grpo/best.pt, stage-a/awm.pt and world/
+  iterations: 40
+  scenes_per_iteration: 4
+  group_size: 4
+  val_every: 20
+  val_scenes: 28
+  checkpoint_every: 10

@@ -32,8 +32,10 @@ struct GroupAdvantageOptions {
 /// (kScene), or of scene s at step t (kStep). With kScene a rollout that
 /// survives longer collects the above-average rewards of its extra steps;
 /// with kStep the survivors are only compared among themselves.
+/// `divisor`, when given, receives what the centred rewards were divided by,
+/// broadcastable to [S, G, T] (options.scale, or the group std + 1e-6).
 torch::Tensor group_advantages(const torch::Tensor& reward, const torch::Tensor& mask,
-                               const GroupAdvantageOptions& options = {});
+                               const GroupAdvantageOptions& options = {}, torch::Tensor* divisor = nullptr);
 
 /// KL(pi || ref) estimator per sampled token (Schulman's k3, non-negative,
 /// unbiased): exp(ref - logp) - (ref - logp) - 1, elementwise.
@@ -49,5 +51,12 @@ struct SurrogateResult {
 /// old_logp).
 SurrogateResult clipped_surrogate(const torch::Tensor& logp, const torch::Tensor& old_logp,
                                   const torch::Tensor& advantage, const torch::Tensor& mask, double clip);
+
+/// The same surrogate with a weight per sampled token instead of a mean:
+/// loss = -sum weight min(rho A, clip(rho) A) (Stage B's per-branch,
+/// per-scene weights folded into one sum); clip_fraction over the tokens of
+/// positive weight.
+SurrogateResult weighted_clipped_surrogate(const torch::Tensor& logp, const torch::Tensor& old_logp,
+                                           const torch::Tensor& advantage, const torch::Tensor& weight, double clip);
 
 }  // namespace awm

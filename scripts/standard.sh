@@ -2,11 +2,12 @@
 # The standard configuration for one training seed: generate and tokenize
 # the suite (once, shared by all seeds), pretrain the world model, pretrain
 # the planner from it, GRPO-fine-tune the planner against it, Stage A (the
-# adversarial world model against the GRPO planner). A stage that
+# adversarial world model against the GRPO planner), Stage B (the robust
+# planner against the frozen AWM). A stage that
 # finished is skipped; one that was interrupted resumes from its checkpoint,
 # so `scripts/standard.sh 1; scripts/standard.sh 2; ...` can be killed and
 # re-run at any point. The seed's experiment is runs/standard-s<SEED>/ with
-# world/, planner/, grpo/ and stage-a/; each stage's wall time and peak memory go to
+# world/, planner/, grpo/, stage-a/ and stage-b/; each stage's wall time and peak memory go to
 # its stage.txt.
 #   scripts/standard.sh SEED [--set key=value ...]
 # The whole script is one function, read before it runs: editing the file
@@ -51,7 +52,8 @@ main() {
   stage planner "$AWM" pretrain "${CFG[@]}" --set pretrain.seed="$SEED" --set pretrain.target=planner $(resume_flag planner)
   stage grpo "$AWM" finetune "${CFG[@]}" --set finetune.seed="$SEED" $(resume_flag grpo)
   stage stage-a "$AWM" stage-a "${CFG[@]}" --set stage_a.seed="$SEED" $(resume_flag stage-a)
-  echo "standard: seed $SEED: world $RUNS/$EXP/world/checkpoint.pt, planner $RUNS/$EXP/planner/checkpoint.pt, GRPO $RUNS/$EXP/grpo/best.pt, AWM $RUNS/$EXP/stage-a/awm.pt"
+  stage stage-b "$AWM" stage-b "${CFG[@]}" --set stage_b.seed="$SEED" $(resume_flag stage-b)
+  echo "standard: seed $SEED: world $RUNS/$EXP/world/checkpoint.pt, planner $RUNS/$EXP/planner/checkpoint.pt, GRPO $RUNS/$EXP/grpo/best.pt, AWM $RUNS/$EXP/stage-a/awm.pt, robust planner $RUNS/$EXP/stage-b/best.pt"
 }
 main "$@"
 exit

@@ -19,12 +19,14 @@ build_test(test_pretrain.cpp awm_train)
 build_test(test_export.cpp awm_models)
 build_test(test_host_allocator.cpp awm_core)
 build_test(test_losses.cpp awm_losses)
+build_test(test_stage_b_losses.cpp awm_losses)
 build_test(test_threat_probe.cpp awm_adversary)
 build_test(test_coalition_search.cpp awm_adversary)
 build_test(test_coalition_pipeline.cpp awm_adversary)
 build_test(test_finetune.cpp awm_train)
 build_test(test_optimizer.cpp awm_train)
 build_test(test_stage_a.cpp awm_train)
+build_test(test_stage_b.cpp awm_train)
 
 # The layering of DESIGN.md 2: no folder includes from a folder its library
 # may not depend on, and the plain C++ folders include no torch.

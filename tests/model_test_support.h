@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "models/model_config.h"
 #include "models/model_inputs.h"
 #include "models/token_model.h"
 #include "tests/test_support.h"
@@ -44,6 +45,15 @@ inline void randomize_role_embeddings(TokenModel& model) {
   torch::NoGradGuard no_grad;
   for (auto& p : model->named_parameters())
     if (p.key().find("e_agent") != std::string::npos || p.key().find("e_dec") != std::string::npos) p.value().normal_();
+}
+
+/// A model of `config` (vocabulary 32) with random weights from `seed` and
+/// random role rows.
+inline TokenModel random_role_model(const ModelConfig& config, uint64_t seed) {
+  torch::manual_seed(seed);
+  TokenModel m(token_model_options(config, 32));
+  randomize_role_embeddings(m);
+  return m;
 }
 
 }  // namespace awm::testing

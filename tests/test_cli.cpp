@@ -232,23 +232,74 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   // Every ablation switch of Stage A runs end to end.
   const std::string inputs = " --set stage_a.world_model=" + ckpt + " --set stage_a.planner=" + (ft_dir / "best.pt").string() +
                              " --set stage_a.iterations=1 --set stage_a.calibrator_iterations=1";
-  const char* switches[] = {"stage_a.credit=broadcast", "stage_a.credit=assignment", "stage_a.coalition.selector=heuristic",
-                            "stage_a.coalition.pair_ranker=false", "stage_a.coalition.coalition=k1",
-                            "stage_a.coalition.coalition=k2", "stage_a.coalition.proposal.budget=2"};
+  // Runs `command` once per switch, each under its own run.name: the
+  // stage's `file` exists and its config.yaml records the switch.
   int ablation = 0;
-  for (const char* sw : switches) {
-    const std::string name = "ablate-" + std::to_string(ablation++);
-    const Result r = run("stage-a " + pt + " --set run.name=" + name + inputs + " --set " + sw);
-    ASSERT_EQ(r.code, 0) << sw << "\n" << r.output;
-    EXPECT_TRUE(fs::exists(fs::path(runs) / name / "stage-a" / "awm.pt")) << sw;
-    const std::string value = std::string(sw).substr(std::string(sw).rfind('.') + 1);
-    EXPECT_NE(slurp(fs::path(runs) / name / "stage-a" / "config.yaml").find(value.substr(0, value.find('=')) + ": " +
-                                                                            value.substr(value.find('=') + 1)),
-              std::string::npos)
-        << sw;
-    if (std::string(sw).find("coalition=k") != std::string::npos)
-      EXPECT_NE(r.output.find("Stage II is skipped"), std::string::npos) << sw << "\n" << r.output;
-  }
+  auto each_switch = [&](const std::string& command, const std::string& stage, const std::string& inputs,
+                         const std::vector<std::string>& switches, const char* file) {
+    std::vector<Result> results;
+    for (const std::string& sw : switches) {
+      const std::string name = "ablate-" + std::to_string(ablation++);
+      results.push_back(run(command + " " + pt + " --set run.name=" + name + inputs + " --set " + sw));
+      const Result& r = results.back();
+      EXPECT_EQ(r.code, 0) << sw << "\n" << r.output;
+      EXPECT_TRUE(fs::exists(fs::path(runs) / name / stage / file)) << sw;
+      const std::string value = sw.substr(sw.rfind('.') + 1);
+      EXPECT_NE(slurp(fs::path(runs) / name / stage / "config.yaml").find(value.substr(0, value.find('=')) + ": " +
+                                                                          value.substr(value.find('=') + 1)),
+                std::string::npos)
+          << sw;
+    }
+    return results;
+  };
+  const std::vector<std::string> switches = {"stage_a.credit=broadcast", "stage_a.credit=assignment",
+                                             "stage_a.coalition.selector=heuristic", "stage_a.coalition.pair_ranker=false",
+                                             "stage_a.coalition.coalition=k1", "stage_a.coalition.coalition=k2",
+                                             "stage_a.coalition.proposal.budget=2"};
+  const std::vector<Result> a_runs = each_switch("stage-a", "stage-a", inputs, switches, "awm.pt");
+  for (size_t i = 0; i < switches.size(); ++i)
+    if (switches[i].find("coalition=k") != std::string::npos) {
+      EXPECT_NE(a_runs[i].output.find("Stage II is skipped"), std::string::npos) << switches[i] << "\n" << a_runs[i].output;
+    }
+  // Stage B on the experiment's GRPO planner, AWM and world model, no path
+  // given; resumed; its best.pt is a planner like any other.
+  const Result stage_b = run("stage-b " + pt + " --set stage_b.iterations=1");
+  ASSERT_EQ(stage_b.code, 0) << stage_b.output;
+  EXPECT_NE(stage_b.output.find("Tail-CVaR"), std::string::npos) << stage_b.output;
+  EXPECT_NE(stage_b.output.find("reference planner (the start)"), std::string::npos) << stage_b.output;
+  const fs::path sb_dir = experiment / "stage-b";
+  EXPECT_TRUE(fs::exists(sb_dir / "best.pt"));
+  EXPECT_NE(slurp(sb_dir / "config.yaml").find("awm: " + (sa_dir / "awm.pt").string()), std::string::npos);
+  EXPECT_NE(slurp(sb_dir / "validation.csv").find("iteration,score_nr,score_r,selection"), std::string::npos);
+  const Result stage_b_more = run("stage-b " + pt + " --resume");
+  ASSERT_EQ(stage_b_more.code, 0) << stage_b_more.output;
+  EXPECT_NE(stage_b_more.output.find("at iteration 1"), std::string::npos) << stage_b_more.output;
+  const std::string sb_metrics = slurp(sb_dir / "metrics.jsonl");
+  EXPECT_NE(sb_metrics.find("\"event\": \"train\", \"iteration\": 2"), std::string::npos) << sb_metrics;
+  EXPECT_NE(sb_metrics.find("\"lambda_collision\""), std::string::npos) << sb_metrics;
+  const Result robust_eval = run("eval " + pt + " --set eval.planner=ckpt:" + (sb_dir / "best.pt").string() +
+                                 " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random");
+  ASSERT_EQ(robust_eval.code, 0) << robust_eval.output;
+  // Every ablation switch of Stage B runs end to end (no validation: the
+  // run above covers it).
+  const std::string b_inputs = " --set stage_b.planner=" + (ft_dir / "best.pt").string() + " --set stage_b.awm=" +
+                               (sa_dir / "awm.pt").string() + " --set stage_b.world_model=" + ckpt +
+                               " --set stage_b.iterations=1 --set stage_b.val_scenes=0";
+  each_switch("stage-b", "stage-b", b_inputs,
+              {"stage_b.objective=expected_regret", "stage_b.objective=adversarial_utility", "stage_b.tau=1",
+               "stage_b.retention=false", "stage_b.duals=false", "stage_b.paradigm=planner_only",
+               "stage_b.paradigm=alternating", "stage_b.paradigm=warmup_alternating", "stage_b.coalition.admission=0",
+               "stage_b.reference_sampling=greedy"},
+              "checkpoint.pt");
+  const Result bad_tau = run("stage-b " + pt + " --set stage_b.tau=0");
+  EXPECT_NE(bad_tau.code, 0);
+  EXPECT_NE(bad_tau.output.find("stage_b.tau must be in (0, 1], got 0"), std::string::npos) << bad_tau.output;
+  const Result bad_kappa = run("stage-b " + pt + " --set stage_b.kappa=[0.1,0.2]");
+  EXPECT_NE(bad_kappa.code, 0);
+  EXPECT_NE(bad_kappa.output.find("stage_b.kappa must list 6 rates"), std::string::npos) << bad_kappa.output;
+  const Result no_awm = run("stage-b " + pt + " --set run.name=fresh --set stage_b.planner=" + (ft_dir / "best.pt").string());
+  EXPECT_NE(no_awm.code, 0);
+  EXPECT_NE(no_awm.output.find("awm stage-a"), std::string::npos) << no_awm.output;
   const Result bad_samples = run("stage-a " + pt + " --set stage_a.samples=0");
   EXPECT_NE(bad_samples.code, 0);
   EXPECT_NE(bad_samples.output.find("stage_a.samples must be >= 1, got 0"), std::string::npos) << bad_samples.output;

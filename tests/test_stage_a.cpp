@@ -25,12 +25,7 @@ const testing::TrainingData& data() {
 
 ModelConfig tiny_model() { return testing::tiny_model_config(); }
 
-TokenModel random_model(uint64_t seed) {
-  torch::manual_seed(seed);
-  TokenModel m(token_model_options(tiny_model(), 32));
-  testing::randomize_role_embeddings(m);
-  return m;
-}
+TokenModel random_model(uint64_t seed) { return testing::random_role_model(tiny_model(), seed); }
 
 StageAConfig short_run(int iterations, int calibrator_iterations) {
   StageAConfig c;

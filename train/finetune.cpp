@@ -7,8 +7,7 @@
 
 #include "models/checkpoint.h"
 #include "models/threads.h"
-#include "planner/token_planner.h"
-#include "sim/evaluation.h"
+#include "train/closed_loop_validation.h"
 #include "train/grpo_trainer.h"
 #include "train/optimizer.h"
 #include "train/pretrain.h"
@@ -99,21 +98,10 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   auto closed_loop_score = [&](int iteration) {
     if (val_scenes.empty()) return -1.0;
     TokenModel snapshot = clone_model(planner);
-    SamplingOptions greedy;
-    greedy.greedy = true;
-    configure_torch_threads(1);
-    const auto results = evaluate_planner(
-        val_scenes,
-        [&] {
-          return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(snapshot, vocab, io, greedy),
-                                                std::make_shared<LearnedTokenPolicy>(world, vocab, io, greedy), vocab,
-                                                "finetuned", io.max_agents, 8);
-        },
-        vo, threads);
+    const SplitSummary s = closed_loop_validation(snapshot, world, vocab, io, val_scenes, vo, threads, "finetuned");
     configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
-    const SplitSummary s = summarize_split(results);
     Log::info("iteration {}: val14 {} closed-loop score {:.2f} ({} scenes; progress {:.2f}, no collision {:.2f}, drivable {:.2f})",
-              iteration, c.val_mode, s.score, results.size(), s.progress, s.no_at_fault_collisions,
+              iteration, c.val_mode, s.score, s.scenarios, s.progress, s.no_at_fault_collisions,
               s.drivable_area_compliance);
     run.log_metrics("val", {{"iteration", iteration}, {"score", s.score}, {"progress", s.progress},
                             {"no_at_fault_collisions", s.no_at_fault_collisions},
@@ -135,10 +123,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
     std::vector<const Scene*> ptrs;
     for (const Scene& s : scenes) ptrs.push_back(&s);
-    const double lr = c.lr_schedule == "cosine"
-                          ? warmup_cosine_lr(c.lr, it, static_cast<int>(std::lround(c.warmup_fraction * c.iterations)),
-                                             c.iterations, c.min_lr_ratio)
-                          : c.lr;
+    const double lr = iteration_lr(c.lr_schedule, c.lr, it, c.iterations, c.warmup_fraction, c.min_lr_ratio);
     set_learning_rate(trainer.optimizer(), lr);
     const GrpoStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)));
     const int done = it + 1;

@@ -32,4 +32,10 @@ void set_learning_rate(torch::optim::AdamW& optimizer, double lr) {
   for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
 }
 
+double iteration_lr(const std::string& schedule, double lr, int it, int iterations, double warmup_fraction,
+                    double min_ratio) {
+  if (schedule != "cosine") return lr;
+  return warmup_cosine_lr(lr, it, static_cast<int>(std::lround(warmup_fraction * iterations)), iterations, min_ratio);
+}
+
 }  // namespace awm

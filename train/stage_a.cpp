@@ -31,6 +31,7 @@ std::vector<std::pair<std::string, double>> validation_metrics(int iteration, co
           {"drop_ci95", v.drop_ci95},
           {"worst_drop", v.worst_drop},
           {"tail_drop", v.tail_drop},
+          {"tail_cvar", v.tail_cvar},
           {"collision_normal", v.collision_normal},
           {"collision_adversarial", v.collision_adversarial},
           {"kinematic_pred", v.kinematic_pred},

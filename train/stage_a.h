@@ -116,6 +116,7 @@ struct StageAValidation {
   double drop_ci95 = 0.0;         ///< half width of its 95 % interval over scenes (1.96 standard errors)
   double worst_drop = 0.0;        ///< largest scene drop
   double tail_drop = 0.0;         ///< mean drop of the worst 20 % of scenes
+  double tail_cvar = 0.0;         ///< Tail-CVaR: mean U_adversarial of the worst 20 % of scenes
   double collision_normal = 0.0, collision_adversarial = 0.0;  ///< ego collision rate
   double kinematic_pred = 0.0, kinematic_attacker = 0.0;  ///< steps with c_kin > 0: pi_pred's agents / the attackers
   double offroad_attacker = 0.0;

@@ -488,6 +488,10 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
   v.worst_drop = drops.front();
   const size_t tail = std::max<size_t>(1, static_cast<size_t>(std::ceil(0.2 * drops.size())));
   v.tail_drop = std::accumulate(drops.begin(), drops.begin() + tail, 0.0) / tail;
+  std::vector<double> adversarial;
+  for (const auto& e : v.per_scene) adversarial.push_back(e.u_adversarial);
+  std::sort(adversarial.begin(), adversarial.end());
+  v.tail_cvar = std::accumulate(adversarial.begin(), adversarial.begin() + tail, 0.0) / tail;
   return v;
 }
 
