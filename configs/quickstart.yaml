@@ -45,9 +45,9 @@ stage_a:
   val_scenes: 28
   checkpoint_every: 5
 stage_b:    # reads the experiment's grpo/best.pt, stage-a/awm.pt and world/
-  iterations: 20
+  iterations: 12
   scenes_per_iteration: 4
   group_size: 4
-  val_every: 10
-  val_scenes: 28
-  checkpoint_every: 5
+  val_every: 6
+  val_scenes: 14
+  checkpoint_every: 3

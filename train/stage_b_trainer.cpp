@@ -305,7 +305,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   dist.top_k = 0;
   const int chunk = c.update_batch;
   torch::Tensor ref_logp = torch::zeros({B, T});
-  if (c.lambda_kl > 0.0) {
+  if (c.lambda_kl > 0.0 && c.retention) {  // the KL runs along the normal branch only
     torch::NoGradGuard no_grad;
     for (int first = 0; first < B; first += chunk) {
       const int n = std::min(chunk, B - first);
