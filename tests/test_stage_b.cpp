@@ -74,18 +74,14 @@ bool same_parameters(const TokenModel& a, const TokenModel& b) {
   return true;
 }
 
-TEST(StageBUtility, MultipliersProportionalToTheWeightsGiveTheUtilityBack) {
-  const UtilityConfig base;
-  const std::array<double, kNumSafetyCosts> w = base.cost_weights();
-  double total = base.progress_weight;
-  for (const double x : w) total += x;
-  std::vector<double> lambda = {base.progress_weight / total};
-  for (const double x : w) lambda.push_back(x / total);
+TEST(StageBUtility, TheMultipliersAreTheWeights) {
+  UtilityConfig base;
+  base.discount = 0.9;
+  const std::vector<double> lambda = {0.3, 0.2, 0.1, 0.1, 0.1, 0.15, 0.05};
   const UtilityConfig u = utility_with_multipliers(base, lambda);
-  EXPECT_NEAR(u.progress_weight, base.progress_weight, 1e-12);
-  for (int m = 0; m < kNumSafetyCosts; ++m) EXPECT_NEAR(u.cost_weights()[m], w[m], 1e-12) << safety_cost_name(m);
-  lambda[1] *= 2.0;  // lambda_collision doubled
-  EXPECT_NEAR(utility_with_multipliers(base, lambda).collision_weight, 2.0 * base.collision_weight, 1e-12);
+  EXPECT_EQ(u.progress_weight, 0.3);
+  for (int m = 0; m < kNumSafetyCosts; ++m) EXPECT_EQ(u.cost_weights()[m], lambda[1 + m]) << safety_cost_name(m);
+  EXPECT_EQ(u.discount, 0.9);
   EXPECT_THROW(utility_with_multipliers(base, {0.5, 0.5}), std::invalid_argument);
 }
 
@@ -206,7 +202,7 @@ TEST(StageBTrainer, TheDualStepFollowsTheViolationsAndShapesTheUtility) {
   c.kappa = {0.0, 1.0, 1.0, 1.0, 1.0, 0.0};
   StageBTrainer t = s.trainer(c);
   const UtilityConfig before = t.utility();
-  EXPECT_NEAR(before.collision_weight, c.utility.collision_weight, 1e-5);
+  EXPECT_NEAR(before.collision_weight, c.utility.collision_weight / 19.0, 1e-6);  // the default weights sum to 19
   const torch::Tensor zeta_before = t.duals()->zeta().clone();
   const StageBStats st = t.iterate(s.scenes, 7);
   const torch::Tensor dz = t.duals()->zeta() - zeta_before;
@@ -220,10 +216,9 @@ TEST(StageBTrainer, TheDualStepFollowsTheViolationsAndShapesTheUtility) {
   EXPECT_GT(rose, 0);
   EXPECT_GT(fell, 0);
   const UtilityConfig after = t.utility();
-  const double total = c.utility.progress_weight + 10.0 + 5.0 + 1.0 + 1.0 + 0.5 + 0.5;
-  EXPECT_NEAR(after.progress_weight, st.multipliers[0] * total, 1e-4);
+  EXPECT_NEAR(after.progress_weight, st.multipliers[0], 1e-6);
   for (int m = 0; m < kNumSafetyCosts; ++m)
-    EXPECT_NEAR(after.cost_weights()[m], st.multipliers[1 + m] * total, 1e-4) << safety_cost_name(m);
+    EXPECT_NEAR(after.cost_weights()[m], st.multipliers[1 + m], 1e-6) << safety_cost_name(m);
 }
 
 TEST(StageB, ResumingGivesTheParametersOfAnUninterruptedRun) {

@@ -50,7 +50,7 @@ struct StageBConfig {
   double lambda_pg = 1.0;
   double lambda_kl = 0.1;
   double lambda_margin = 10.0;     ///< progress-retention weight
-  double eps_norm = 0.5;           ///< tolerated drop of the normal utility, utility units
+  double eps_norm = 0.02;          ///< tolerated drop of the normal J (per-step utility, in [-1, 1])
   bool duals = true;
   double dual_lr = 1.0;
   double alpha_r = 0.0;            ///< fixed progress logit
@@ -60,7 +60,7 @@ struct StageBConfig {
   int epochs = 2;
   double clip = 0.2;
   std::string advantage = "constant";  ///< constant: / advantage_scale; group_std: / the group's std
-  double advantage_scale = 1.0;
+  double advantage_scale = 0.1;
   double lr = 1e-4;
   double weight_decay = 1e-4;
   std::string lr_schedule = "cosine";
@@ -75,7 +75,7 @@ struct StageBConfig {
   int threads = 0;
   uint64_t seed = 1;
   CoalitionOptions coalition;      ///< the frozen AWM's search (admission: the training-time pair threshold)
-  UtilityConfig utility;           ///< U (Sec. 2.2); its weights are the duals' starting multipliers
+  UtilityConfig utility;           ///< U (Sec. 2.2): its weights over their sum start the duals; the validation's utility
 
   StageBConfig() { coalition.admission = 0.45; }
 
@@ -105,7 +105,7 @@ struct StageBConfig {
     v("lambda_pg", lambda_pg, "weight of the normal branch's GRPO surrogate");
     v("lambda_kl", lambda_kl, "weight of KL(pi_theta || pi_ref) along the normal branch");
     v("lambda_margin", lambda_margin, "weight of the margin penalty [-eps_norm - m]_+^2 (progress retention)");
-    v("eps_norm", eps_norm, "drop of the normal utility J(pi_theta) - J(pi_ref) tolerated before the margin penalty acts");
+    v("eps_norm", eps_norm, "drop of the normal J(pi_theta) - J(pi_ref) (per-step utility in [-1, 1]) tolerated before the margin penalty acts");
     v("duals", duals, "softmax safety duals: the utility's multipliers follow gradient ascent on L_dual (false: fixed weights)");
     v("dual_lr", dual_lr, "step size of the dual ascent");
     v("alpha_r", alpha_r, "fixed logit of the progress multiplier lambda_R");
@@ -132,7 +132,7 @@ struct StageBConfig {
     v("threads", threads, "torch threads; 0 = one per core");
     v("seed", seed, "seed of the scene order and of the sampling");
     v("coalition", coalition, "the frozen AWM's coalition search (admission = the training-time pair threshold)");
-    v("utility", utility, "the scene utility U (Sec. 2.2); its weights start the safety duals");
+    v("utility", utility, "the scene utility U (Sec. 2.2): its weights over their sum start the safety duals; the robust validation reports U itself");
   }
 };
 
@@ -142,7 +142,7 @@ void validate(const StageBConfig& config);
 /// One Stage B iteration's figures.
 struct StageBStats {
   int scenes = 0, attacked = 0, paired = 0, rollouts = 0;
-  double j_normal = 0.0, j_top1 = 0.0, j_pair = 0.0;        ///< pi_theta's mean J per branch
+  double j_normal = 0.0, j_top1 = 0.0, j_pair = 0.0;        ///< pi_theta's mean J per branch (per-step utility under the multipliers)
   double regret_top1 = 0.0, regret_pair = 0.0;              ///< mean Delta over attacked / paired scenes
   double margin = 0.0, margin_active = 0.0;                 ///< mean m over scenes; share with the penalty on
   double w_pair = 0.0;                                      ///< mean CVaR weight of the pair branch over paired scenes

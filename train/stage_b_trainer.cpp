@@ -67,6 +67,9 @@ GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampl
   r.terms = step_terms(r.batch, r.record);
   r.step_utility = step_utility(r.terms, utility);
   r.utility = scene_utility(r.terms, utility);
+  double norm = 0.0;  // J per step: U / sum_t gamma^t
+  for (int t = 0; t < c.horizon_tokens; ++t) norm += std::pow(utility.discount, t);
+  for (float& j : r.utility) j = static_cast<float>(j / norm);
   const int B = r.batch.B, N = r.batch.N, T = r.record.T;
   r.mask.assign(size_t(B) * T, 0.f);
   for (int b = 0; b < B; ++b)
@@ -79,13 +82,11 @@ GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampl
 UtilityConfig utility_with_multipliers(const UtilityConfig& base, const std::vector<double>& lambda) {
   if (lambda.size() != size_t(kNumSafetyCosts) + 1)
     throw std::invalid_argument("utility_with_multipliers: expected " + std::to_string(kNumSafetyCosts + 1) + " multipliers");
-  const std::array<double, kNumSafetyCosts> w = base.cost_weights();
-  const double total = base.progress_weight + std::accumulate(w.begin(), w.end(), 0.0);
   UtilityConfig u = base;
-  u.progress_weight = lambda[0] * total;
+  u.progress_weight = lambda[0];
   double* costs[] = {&u.collision_weight, &u.offroad_weight, &u.ttc_weight,
                      &u.direction_weight, &u.speed_weight,   &u.comfort_weight};
-  for (int m = 0; m < kNumSafetyCosts; ++m) *costs[m] = lambda[1 + m] * total;
+  for (int m = 0; m < kNumSafetyCosts; ++m) *costs[m] = lambda[1 + m];
   return u;
 }
 
@@ -121,8 +122,7 @@ StageBTrainer::StageBTrainer(TokenModel planner, TokenModel reference, TokenMode
 }
 
 UtilityConfig StageBTrainer::utility() const {
-  if (!config_.duals) return config_.utility;
-  const torch::Tensor lambda = duals_->multipliers().to(torch::kDouble);
+  const torch::Tensor lambda = duals_->multipliers().to(torch::kDouble);  // fixed at the start without duals
   return utility_with_multipliers(config_.utility, std::vector<double>(lambda.data_ptr<double>(),
                                                                        lambda.data_ptr<double>() + lambda.numel()));
 }
@@ -265,13 +265,17 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
     advantage.index_copy_(0, idx, a.squeeze(0));
     for (const int k : pool) divisor[k] = d.flatten()[0].item<double>();
   }
+  // The margin's gradient through l_norm (docs/stage_b.md): l_norm's
+  // gradient is -(1 / sigma) that of sum_t u_t, J's is 1 / Z of it.
+  double Z = 0.0;
+  for (int t = 0; t < T; ++t) Z += std::pow(u.discount, t);
   std::vector<double> group_weight(K, 0.0);
   std::vector<bool> is_normal(K, false);
   for (int s = 0; s < S; ++s) {
     if (normal_of[s] >= 0 && c.retention) {
       const int k = normal_of[s];
       is_normal[k] = true;
-      group_weight[k] += c.lambda_pg + c.lambda_margin * margin_w[s].item<double>() * divisor[k];
+      group_weight[k] += c.lambda_pg + c.lambda_margin * margin_w[s].item<double>() * divisor[k] / Z;
     }
     if (!robust) continue;
     const bool pooled = c.objective == "adversarial_utility";

@@ -27,9 +27,9 @@ struct SceneAttack {
 /// Which of a scene's three branches a group of rollouts is.
 enum class StageBBranch { kNormal = 0, kTop1 = 1, kPair = 2 };
 
-/// The utility weights of `multipliers` [lambda_R, lambda_1..M]: lambda times
-/// the sum of `base`'s weights, so that multipliers proportional to `base`
-/// give `base` back (U keeps the scale of Sec. 2.2's utility).
+/// The utility of `multipliers` [lambda_R, lambda_1..M] (summing to 1):
+/// `base` with its weights replaced by them, so that u_t = lambda_R r_t -
+/// sum_m lambda_m c_t^m lies in [-1, 1] (rewards and costs are in [0, 1]).
 UtilityConfig utility_with_multipliers(const UtilityConfig& base, const std::vector<double>& multipliers);
 
 /// The Stage A config whose sampling, coalition search and utility are Stage
@@ -56,7 +56,8 @@ class StageBTrainer {
   /// false: the AWM may move (no cache). A change clears the cache.
   void set_awm_fixed(bool fixed);
 
-  /// The current utility (the duals' multipliers, or the config's weights without duals).
+  /// The current training utility: the duals' multipliers (the starting
+  /// ones, config.utility's weights over their sum, without duals).
   UtilityConfig utility() const;
   torch::optim::AdamW& optimizer() { return *optimizer_; }
   SafetyDuals duals() const { return duals_; }
