@@ -221,6 +221,29 @@ TEST(StageBTrainer, TheDualStepFollowsTheViolationsAndShapesTheUtility) {
     EXPECT_NEAR(after.cost_weights()[m], st.multipliers[1 + m], 1e-6) << safety_cost_name(m);
 }
 
+TEST(StageBTrainer, ReferenceThresholdsAreMetAtTheStart) {
+  // kappa_mode reference with no tolerance: pi_theta = pi_ref with paired
+  // samples violates exactly as often as pi_ref, so g_m = 0 for every
+  // channel, L_dual = 0 and the step leaves zeta where it was.
+  StageBSetup s;
+  StageBConfig c = short_run();
+  c.reference_samples = c.group_size;
+  c.kappa_mode = "reference";
+  c.kappa = std::vector<double>(kNumSafetyCosts, 0.0);
+  StageBTrainer t = s.trainer(c);
+  const torch::Tensor zeta_before = t.duals()->zeta().clone();
+  const StageBStats st = t.iterate(s.scenes, 7);
+  ASSERT_EQ(st.reference_violation.size(), size_t(kNumSafetyCosts));
+  double any = 0.0;
+  for (int m = 0; m < kNumSafetyCosts; ++m) {
+    EXPECT_FLOAT_EQ(st.violation[m], st.reference_violation[m]) << safety_cost_name(m);
+    any += st.violation[m];
+  }
+  EXPECT_GT(any, 0.0) << "no violation at all: the test compares nothing";
+  EXPECT_EQ(st.dual_objective, 0.0);
+  EXPECT_TRUE(torch::allclose(t.duals()->zeta(), zeta_before, 0.0, 1e-7));
+}
+
 TEST(StageB, ResumingGivesTheParametersOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_b_resume";

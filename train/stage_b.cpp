@@ -235,6 +235,8 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     for (int k = 0; k < kNumSafetyCosts; ++k) {
       metrics.push_back({std::string("lambda_") + safety_cost_name(k), st.multipliers[1 + k]});
       metrics.push_back({std::string("violation_") + safety_cost_name(k), st.violation[k]});
+      if (!st.reference_violation.empty())
+        metrics.push_back({std::string("reference_violation_") + safety_cost_name(k), st.reference_violation[k]});
     }
     run.log_metrics("train", metrics);
     bar.update(done);

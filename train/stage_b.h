@@ -55,6 +55,7 @@ struct StageBConfig {
   double dual_lr = 1.0;
   double alpha_r = 0.0;            ///< fixed progress logit
   std::vector<double> kappa = {0.05, 0.05, 0.2, 0.05, 0.2, 0.5};  ///< admissible violation rates per safety channel
+  std::string kappa_mode = "fixed";  ///< fixed: kappa are the rates; reference: pi_ref's rates on the same branches + kappa
   std::string paradigm = "decoupled";  ///< decoupled | planner_only | alternating | warmup_alternating
   int alternating_warmup = 10;     ///< warmup_alternating: iterations with AWM updates, then the AWM is fixed
   int epochs = 2;
@@ -109,7 +110,11 @@ struct StageBConfig {
     v("duals", duals, "softmax safety duals: the utility's multipliers follow gradient ascent on L_dual (false: fixed weights)");
     v("dual_lr", dual_lr, "step size of the dual ascent");
     v("alpha_r", alpha_r, "fixed logit of the progress multiplier lambda_R");
-    v("kappa", kappa, "admissible violation rates of the safety channels: collision, off-road, ttc, direction, speed, comfort");
+    v("kappa", kappa, "admissible violation rates of the safety channels: collision, off-road, ttc, direction, speed, comfort "
+      "(kappa_mode reference: the excess over the reference's rates tolerated)");
+    v.choice("kappa_mode", kappa_mode, {"fixed", "reference"},
+             "fixed: kappa are the thresholds (the paper's); reference: each iteration's thresholds are pi_ref's own violation "
+             "rates on the same branches plus kappa, a constraint pi_ref meets by construction");
     v.choice("paradigm", paradigm, {"decoupled", "planner_only", "alternating", "warmup_alternating"},
              "decoupled: the frozen AWM (ours); planner_only: normal branch only; alternating: a Stage A update before "
              "each planner update; warmup_alternating: alternating for alternating_warmup iterations, then the AWM fixed");
@@ -151,6 +156,7 @@ struct StageBStats {
   double dual_objective = 0.0;
   std::vector<double> multipliers;  ///< [lambda_R, lambda_1..M] after the dual step
   std::vector<double> violation;    ///< E_s vbar_m
+  std::vector<double> reference_violation;  ///< pi_ref's E_s vbar_m (kappa_mode reference)
   double awm_seconds = 0.0;         ///< alternating paradigms: the Stage A update
   double seconds = 0.0;
 };

@@ -355,25 +355,36 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   }
   planner_->eval();
 
-  // Dual ascent on the branch-mixed violation rates of this iteration's rollouts.
-  torch::Tensor violation = torch::zeros({K, kNumSafetyCosts});
-  for (int k = 0; k < K; ++k)
-    for (int g = 0; g < G; ++g) {
-      const int b = k * G + g;
-      for (int m = 0; m < kNumSafetyCosts; ++m) {
-        float peak = 0.f;
-        for (int t = 0; t < T; ++t) peak = std::max(peak, mine.terms.at(mine.terms.cost[m], b, t));
-        violation[k][m] += peak / G;
+  // Dual ascent on the branch-mixed violation rates of this iteration's
+  // rollouts; under kappa_mode reference the thresholds are pi_ref's own
+  // rates on the same branches plus kappa.
+  auto branch_mixed_violation = [&](const GroupRollouts& r) {
+    const int n = r.samples;
+    torch::Tensor violation = torch::zeros({K, kNumSafetyCosts});
+    for (int k = 0; k < K; ++k)
+      for (int g = 0; g < n; ++g) {
+        const int b = k * n + g;
+        for (int m = 0; m < kNumSafetyCosts; ++m) {
+          float peak = 0.f;
+          for (int t = 0; t < T; ++t) peak = std::max(peak, r.terms.at(r.terms.cost[m], b, t));
+          violation[k][m] += peak / n;
+        }
       }
+    torch::Tensor v1 = torch::zeros({S, kNumSafetyCosts}), v2 = torch::zeros({S, kNumSafetyCosts});
+    for (int s = 0; s < S; ++s) {
+      const int k1 = top1_of[s] >= 0 ? top1_of[s] : normal_of[s];
+      v1[s] = violation[k1];
+      v2[s] = pair_of[s] >= 0 ? violation[pair_of[s]] : violation[k1];
     }
-  torch::Tensor v1 = torch::zeros({S, kNumSafetyCosts}), v2 = torch::zeros({S, kNumSafetyCosts});
-  for (int s = 0; s < S; ++s) {
-    const int k1 = top1_of[s] >= 0 ? top1_of[s] : normal_of[s];
-    v1[s] = violation[k1];
-    v2[s] = pair_of[s] >= 0 ? violation[pair_of[s]] : violation[k1];
+    return mixed_violation(v1, v2, torch::tensor(pf)).mean(0);
+  };
+  const torch::Tensor mean_violation = branch_mixed_violation(mine);
+  torch::Tensor kappa = torch::tensor(std::vector<float>(c.kappa.begin(), c.kappa.end()));
+  if (c.kappa_mode == "reference") {
+    const torch::Tensor reference_violation = branch_mixed_violation(ref);
+    for (int m = 0; m < kNumSafetyCosts; ++m) st.reference_violation.push_back(reference_violation[m].item<double>());
+    kappa = (reference_violation + kappa).clamp_max(1.0);
   }
-  const torch::Tensor mean_violation = mixed_violation(v1, v2, torch::tensor(pf)).mean(0);
-  const torch::Tensor kappa = torch::tensor(std::vector<float>(c.kappa.begin(), c.kappa.end()));
   st.dual_objective = dual_objective(c.alpha_r, duals_->zeta(), mean_violation, kappa).item<double>();
   if (c.duals) duals_->ascend(mean_violation, kappa, c.dual_lr);
   const torch::Tensor lambda = duals_->multipliers();
