@@ -244,6 +244,68 @@ TEST(StageBTrainer, ReferenceThresholdsAreMetAtTheStart) {
   EXPECT_TRUE(torch::allclose(t.duals()->zeta(), zeta_before, 0.0, 1e-7));
 }
 
+TEST(StageBTrainer, PoolingTheAdversarialBranchesChangesTheUpdate) {
+  // adversarial_utility centres top-1 and pair on one baseline; the
+  // expected regret, with the same weights, centres each branch on its own.
+  std::vector<TokenModel> after;
+  for (const char* objective : {"expected_regret", "adversarial_utility"}) {
+    StageBSetup s;
+    StageBConfig c = short_run();
+    c.objective = objective;
+    c.lambda_pg = c.lambda_margin = c.lambda_kl = 0.0;  // the robust part alone
+    StageBTrainer t = s.trainer(c);
+    const StageBStats st = t.iterate(s.scenes, 7);
+    ASSERT_GT(st.paired, 0) << objective;
+    after.push_back(s.planner);
+  }
+  EXPECT_FALSE(same_parameters(after[0], after[1]));
+}
+
+TEST(StageB, TheAlternatingParadigmMovesTheAwmAndTheDecoupledOneDoesNot) {
+  const testing::TrainingData& d = data();
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_b_paradigm";
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  StageBSetup s;
+  StageBConfig c = short_run();
+  c.planner = (root / "planner.pt").string();
+  c.world_model = (root / "world.pt").string();
+  c.awm = (root / "awm.pt").string();
+  save_checkpoint(c.planner, s.planner, nullptr, 0);
+  save_checkpoint(c.world_model, s.awm, nullptr, 0);
+  save_awm_bundle(c.awm, s.awm, *s.search, 8, "cfg", 0);
+  StageAConfig awm_training;
+  awm_training.scenes_per_iteration = 3;
+  awm_training.samples = 2;
+  awm_training.lr_host = 0.1;
+  awm_training.threads = 1;
+  awm_training.search_hidden = 8;
+  for (const char* paradigm : {"decoupled", "alternating"}) {
+    StageBConfig pc = c;
+    pc.paradigm = paradigm;
+    RunDirectory run(root.string(), paradigm, "");
+    run_stage_b(pc, awm_training, tiny_model(), d.vocab, d.train, {}, {}, run, false);
+    const std::string ckpt = (root / paradigm / "checkpoint.pt").string();
+    if (std::string(paradigm) == "decoupled") {
+      TokenModel host = random_model(99);
+      CheckpointExtras e;
+      e.modules = {{"awm_host", host.get()}};
+      EXPECT_THROW(load_checkpoint_extras(ckpt, &e), CheckpointError) << "a decoupled run saves no AWM state";
+      continue;
+    }
+    TokenModel host = random_model(99);
+    CheckpointExtras e;
+    e.modules = {{"awm_host", host.get()}};
+    load_checkpoint_extras(ckpt, &e);
+    const AwmBundle before = load_awm_bundle(c.awm);
+    const auto old = before.host->named_parameters();
+    bool moved = false;
+    for (const auto& p : host->named_parameters()) moved |= !torch::equal(p.value(), old[p.key()]);
+    EXPECT_TRUE(moved) << "the alternating paradigm did not update the AWM";
+  }
+  std::filesystem::remove_all(root);
+}
+
 TEST(StageB, ResumingGivesTheParametersOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_b_resume";
