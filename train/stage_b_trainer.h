@@ -45,9 +45,10 @@ class StageBTrainer {
                 const TokenVocabulary& vocab, const StageBConfig& config, const InputOptions& inputs);
 
   /// Coalitions, the branch rollouts of config.group_size planner samples
-  /// and config.reference_samples greedy reference rollouts each, regrets,
-  /// CVaR weights, margins, config.epochs updates of the planner and one
-  /// dual ascent step. `seed` drives the sampling.
+  /// and config.reference_samples reference samples each (the same random
+  /// numbers by sample index; one greedy rollout under reference_sampling
+  /// greedy), paired regrets, CVaR weights, margins, config.epochs updates
+  /// of the planner and one dual ascent step. `seed` drives the sampling.
   StageBStats iterate(const std::vector<const Scene*>& scenes, uint64_t seed);
 
   /// The frozen AWM's attacks on `scenes` against the reference planner;
