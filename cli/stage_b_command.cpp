@@ -49,7 +49,11 @@ int run_stage_b(const AwmConfig& given, bool resume) {
               "(penalty on in {:.0f}% of scenes); multipliers {}",
               s.regret_top1, s.regret_pair, s.w_pair, s.margin, 100 * s.margin_active, lambdas);
   }
-  Log::info("{:.0f} s; checkpoints: {} (latest), {} (best)", r.seconds, r.checkpoint, r.best_checkpoint);
+  if (r.best_iteration < 0) {
+    Log::info("no validation (stage_b.val_scenes = 0): no best.pt; {:.0f} s; checkpoint: {}", r.seconds, r.checkpoint);
+  } else {
+    Log::info("{:.0f} s; checkpoints: {} (latest), {} (best)", r.seconds, r.checkpoint, r.best_checkpoint);
+  }
   return 0;
 }
 

@@ -291,6 +291,10 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
                "stage_b.paradigm=alternating", "stage_b.paradigm=warmup_alternating", "stage_b.coalition.admission=0",
                "stage_b.reference_sampling=greedy"},
               "checkpoint.pt");
+  EXPECT_FALSE(fs::exists(fs::path(runs) / ("ablate-" + std::to_string(ablation - 1)) / "stage-b" / "best.pt"));
+  const Result unvalidated = run("stage-b " + pt + " --set run.name=ablate-" + std::to_string(ablation - 1) + b_inputs);
+  EXPECT_NE(unvalidated.output.find("no validation (stage_b.val_scenes = 0): no best.pt"), std::string::npos)
+      << unvalidated.output;
   const Result bad_tau = run("stage-b " + pt + " --set stage_b.tau=0");
   EXPECT_NE(bad_tau.code, 0);
   EXPECT_NE(bad_tau.output.find("stage_b.tau must be in (0, 1], got 0"), std::string::npos) << bad_tau.output;
