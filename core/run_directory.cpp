@@ -36,6 +36,31 @@ void write_file_atomic(const std::string& path, const std::string& content) {
   }
 }
 
+void check_stage_files(const std::string& section, const std::vector<std::pair<std::string, std::string>>& inputs,
+                       const std::vector<std::string>& outputs) {
+  for (const auto& [key, path] : inputs)
+    if (path.empty()) throw std::invalid_argument(section + "." + key + " is empty: name a checkpoint");
+  for (const auto& [key, path] : inputs)
+    for (const std::string& out : outputs)
+      if (std::filesystem::exists(path) && std::filesystem::exists(out) && std::filesystem::equivalent(path, out))
+        throw std::invalid_argument(section + "." + key + " '" + path +
+                                    "' is where this run writes its checkpoints: choose another run.name");
+}
+
+bool read_best_record(const std::string& path, int* iteration, double* value) {
+  std::ifstream in(path);
+  int it = 0;
+  double v = 0.0;
+  if (!(in >> it >> v)) return false;
+  *iteration = it;
+  *value = v;
+  return true;
+}
+
+void write_best_record(const std::string& path, int iteration, double value) {
+  write_file_atomic(path, std::to_string(iteration) + " " + std::to_string(value) + "\n");
+}
+
 RunDirectory::RunDirectory(const std::string& root, const std::string& name, const std::string& config_yaml)
     : path_((fs::path(root) / name).string()) {
   std::error_code ec;

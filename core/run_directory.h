@@ -12,6 +12,18 @@ namespace awm {
 /// parent directories; throws std::runtime_error naming the path on failure.
 void write_file_atomic(const std::string& path, const std::string& content);
 
+/// The inputs of a training stage against what it writes: throws
+/// std::invalid_argument naming `<section>.<key>` when an input path is
+/// empty, or when it is one of `outputs` (an existing file the run would
+/// overwrite).
+void check_stage_files(const std::string& section, const std::vector<std::pair<std::string, std::string>>& inputs,
+                       const std::vector<std::string>& outputs);
+
+/// A run's best validation so far, "<iteration> <value>" in `path` (best.txt):
+/// false, leaving the outputs untouched, when there is none.
+bool read_best_record(const std::string& path, int* iteration, double* value);
+void write_best_record(const std::string& path, int iteration, double value);
+
 class RunDirectory {
  public:
   /// Creates <root>/<name>/, writes config.yaml and opens log.txt as the log sink.

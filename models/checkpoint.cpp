@@ -174,12 +174,16 @@ TokenModel load_token_model(const std::string& path) {
 
 TokenModel clone_model(const TokenModel& model) {
   TokenModel copy(model->options());
-  torch::NoGradGuard no_grad;
-  const auto params = model->named_parameters();
-  for (auto& p : copy->named_parameters()) p.value().copy_(params[p.key()]);
-  const auto buffers = model->named_buffers();
-  for (auto& b : copy->named_buffers()) b.value().copy_(buffers[b.key()]);
+  copy_model_state(model, copy);
   return copy;
+}
+
+void copy_model_state(const TokenModel& from, TokenModel& to) {
+  torch::NoGradGuard no_grad;
+  const auto params = from->named_parameters();
+  for (auto& p : to->named_parameters()) p.value().copy_(params[p.key()]);
+  const auto buffers = from->named_buffers();
+  for (auto& b : to->named_buffers()) b.value().copy_(buffers[b.key()]);
 }
 
 }  // namespace awm

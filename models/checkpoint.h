@@ -56,4 +56,8 @@ TokenModel load_token_model(const std::string& path);
 /// buffers copied (a snapshot that later training does not touch).
 TokenModel clone_model(const TokenModel& model);
 
+/// Copies `from`'s parameters and buffers into `to`, by name (the same
+/// architecture): refreshes a snapshot.
+void copy_model_state(const TokenModel& from, TokenModel& to);
+
 }  // namespace awm

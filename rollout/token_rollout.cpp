@@ -318,6 +318,13 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   return rec;
 }
 
+std::vector<int64_t> RolloutRecord::ego_tokens() const {
+  std::vector<int64_t> out(size_t(B) * T);
+  for (int b = 0; b < B; ++b)
+    for (int t = 0; t < T; ++t) out[size_t(b) * T + t] = tokens[size_t(b) * N * T + t];
+  return out;
+}
+
 Scene record_scene(const RolloutBatch& batch, const RolloutRecord& record, int b) {
   Scene out = *batch.scenes.at(b);
   const int start = out.history_steps, K = 5 * record.T;

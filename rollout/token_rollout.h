@@ -140,6 +140,8 @@ struct RolloutRecord {
   std::vector<float> ego_progress;     ///< [B, T] ego displacement along its heading, m
 
   const AgentState& state(int b, int i, int k) const { return states[(size_t(b) * N + i) * (5 * T + 1) + k]; }
+  /// The ego's (slot 0) tokens, [B, T] (-1 where it had none).
+  std::vector<int64_t> ego_tokens() const;
 };
 
 /// Rollout b of `record` as a scene (for scene files and scripts/render.py):

@@ -90,6 +90,7 @@ TEST(StageBTrainer, RollsNormalTopOneAndPairBranchesOfPlannerAndReference) {
   StageBConfig c = short_run();
   c.reference_samples = 1;
   StageBTrainer t = s.trainer(c);
+  const TokenModel reference_before = clone_model(s.reference);
   const StageBStats st = t.iterate(s.scenes, 7);
   ASSERT_GT(st.attacked, 0) << "no scene was attacked: the test exercises nothing";
   ASSERT_GT(st.paired, 0);
@@ -97,7 +98,7 @@ TEST(StageBTrainer, RollsNormalTopOneAndPairBranchesOfPlannerAndReference) {
   EXPECT_EQ(st.rollouts, groups * (c.group_size + c.reference_samples));
   EXPECT_TRUE(std::isfinite(st.loss) && std::isfinite(st.robust_loss) && std::isfinite(st.normal_loss));
   EXPECT_FALSE(same_parameters(s.planner, s.reference)) << "the planner did not move";
-  EXPECT_TRUE(same_parameters(s.reference, clone_model(s.reference)));
+  EXPECT_TRUE(same_parameters(s.reference, reference_before)) << "the reference is frozen";
   ASSERT_EQ(st.multipliers.size(), size_t(kNumSafetyCosts) + 1);
   double sum = 0.0;
   for (const double l : st.multipliers) sum += l;

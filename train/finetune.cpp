@@ -18,16 +18,6 @@
 
 namespace awm {
 
-namespace {
-
-// The best validation so far: "<iteration> <score>" in <run>/best.txt.
-void read_best(const std::string& path, int* iteration, double* score) {
-  std::ifstream in(path);
-  if (!(in >> *iteration >> *score)) *iteration = -1, *score = -1.0;
-}
-
-}  // namespace
-
 std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents) {
   Rng rng(derive_seed(seed, static_cast<uint64_t>(it)));
   std::vector<Scene> out;
@@ -60,14 +50,8 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   FinetuneResult result;
   result.checkpoint = run.file("checkpoint.pt");
   result.best_checkpoint = run.file("best.pt");
-  const std::pair<const char*, const std::string&> inputs[] = {{"planner", c.planner}, {"world_model", c.world_model}};
-  for (const auto& [key, path] : inputs)
-    if (path.empty()) throw std::invalid_argument(std::string("finetune.") + key + " is empty: name a checkpoint");
-  for (const auto& [key, path] : inputs)
-    for (const std::string& out : {result.checkpoint, result.best_checkpoint})
-      if (std::filesystem::exists(path) && std::filesystem::exists(out) && std::filesystem::equivalent(path, out))
-        throw std::invalid_argument(std::string("finetune.") + key + " '" + path +
-                                    "' is where this run writes its checkpoints: choose another run.name");
+  check_stage_files("finetune", {{"planner", c.planner}, {"world_model", c.world_model}},
+                    {result.checkpoint, result.best_checkpoint});
   TokenModel planner = load_token_model(c.planner);
   TokenModel reference = clone_model(planner);  // the frozen KL anchor
   TokenModel world = load_token_model(c.world_model);
@@ -83,7 +67,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   int it = 0;
   if (resume) {
     it = static_cast<int>(load_checkpoint(result.checkpoint, planner, &trainer.optimizer()));
-    read_best(best_file, &result.best_iteration, &result.best_score);
+    read_best_record(best_file, &result.best_iteration, &result.best_score);
     Log::info("resumed {} at iteration {} (best validation {:.2f} at {})", result.checkpoint, it, result.best_score,
               result.best_iteration);
   }
@@ -111,7 +95,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
       result.best_score = s.score;
       result.best_iteration = iteration;
       save_checkpoint(result.best_checkpoint, snapshot, nullptr, iteration);
-      write_file_atomic(best_file, std::to_string(iteration) + " " + std::to_string(s.score) + "\n");
+      write_best_record(best_file, iteration, s.score);
     }
     return s.score;
   };

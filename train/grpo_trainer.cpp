@@ -67,12 +67,11 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   const StepTerms terms = step_terms(batch, rec);
   std::vector<float> reward, mask;
   planr1_reward(terms, &reward, &mask, c.collision == "at_fault");
-  std::vector<int64_t> tokens(size_t(batch.B) * T);
+  const std::vector<int64_t> tokens = rec.ego_tokens();
   for (int b = 0; b < batch.B; ++b) {
     bool collided = false, offroad = false;
     for (int t = 0; t < T; ++t) {
       const size_t i = size_t(b) * T + t;
-      tokens[i] = rec.tokens[size_t(b) * batch.N * T + t];  // slot 0 = the ego
       if (tokens[i] < 0) mask[i] = 0.f;
       collided |= terms.cost[kCostCollision][i] > 0.f;
       offroad |= terms.cost[kCostOffroad][i] > 0.f;

@@ -51,10 +51,6 @@ bool realistic(const StageAValidation& v) {
   return std::isfinite(v.tail_drop) && v.kinematic_attacker <= 1.5 * v.kinematic_pred + 1e-9;
 }
 
-void read_best(const std::string& path, int* iteration, double* tail_drop) {
-  std::ifstream in(path);
-  if (!(in >> *iteration >> *tail_drop)) *iteration = -1, *tail_drop = 0.0;
-}
 
 }  // namespace
 
@@ -101,16 +97,12 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
                          bool resume, const std::string& config_yaml) {
   validate(c);
   if (train.empty()) throw std::invalid_argument("stage_a: the training split has no scenes");
-  for (const auto& [key, path] : {std::pair<const char*, const std::string&>{"world_model", c.world_model}, {"planner", c.planner}})
-    if (path.empty()) throw std::invalid_argument(std::string("stage_a.") + key + " is empty: name a checkpoint");
   StageAResult result;
   result.checkpoint = run.file("checkpoint.pt");
   result.best_checkpoint = run.file("best.pt");
   result.awm_checkpoint = run.file("awm.pt");
-  for (const std::string& in : {c.world_model, c.planner})
-    for (const std::string& out : {result.checkpoint, result.best_checkpoint, result.awm_checkpoint})
-      if (std::filesystem::exists(in) && std::filesystem::exists(out) && std::filesystem::equivalent(in, out))
-        throw std::invalid_argument("stage_a: input '" + in + "' is where this run writes its checkpoints: choose another run.name");
+  check_stage_files("stage_a", {{"world_model", c.world_model}, {"planner", c.planner}},
+                    {result.checkpoint, result.best_checkpoint, result.awm_checkpoint});
 
   TokenModel awm = load_token_model(c.world_model);
   if (!awm->options().role_embeddings)
@@ -130,7 +122,7 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
     step = static_cast<int>(load_checkpoint(result.checkpoint, awm));
     CheckpointExtras state = trainer.training_state();
     load_checkpoint_extras(result.checkpoint, &state);
-    read_best(best_file, &result.best_iteration, &best_tail);
+    read_best_record(best_file, &result.best_iteration, &best_tail);
     Log::info("resumed {} at step {} of {} (best tail drop {:.3f} at iteration {})", result.checkpoint, step, total,
               best_tail, result.best_iteration);
   }
@@ -161,7 +153,7 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
       result.best_iteration = iteration;
       result.best = v;
       save(result.best_checkpoint, iteration, false);
-      write_file_atomic(best_file, std::to_string(iteration) + " " + std::to_string(v.tail_drop) + "\n");
+      write_best_record(best_file, iteration, v.tail_drop);
     }
     return v;
   };

@@ -150,6 +150,16 @@ std::vector<Coalition> AwmActors::coalitions(const std::vector<const Scene*>& sc
   return find_coalitions(scenes, host, ego, *search, vocab, inputs, co, seed);
 }
 
+RolloutRecord roll_with_awm(const RolloutBatch& batch, TokenModel ego, const SamplingOptions& ego_sampling, TokenModel awm,
+                            const SamplingOptions& attack, const SamplingOptions& background, const TokenVocabulary& vocab,
+                            const InputOptions& inputs, int horizon, uint64_t seed) {
+  torch::NoGradGuard no_grad;
+  LearnedTokenPolicy world(awm, vocab, inputs, background);
+  world.set_role_sampling(Role::kAttacker, attack);
+  LearnedTokenPolicy planner(ego, vocab, planner_view(inputs), ego_sampling);
+  return rollout(batch, vocab, planner, world, horizon, seed);
+}
+
 BranchRollouts AwmActors::roll(const std::vector<const Scene*>& scenes,
                                std::vector<std::vector<std::vector<int>>> coalitions, uint64_t seed) const {
   torch::NoGradGuard no_grad;
@@ -172,10 +182,8 @@ BranchRollouts AwmActors::roll(const std::vector<const Scene*>& scenes,
   SamplingOptions background = attack, greedy;
   background.greedy = config.background_greedy;
   greedy.greedy = true;
-  LearnedTokenPolicy world(awm, vocab, inputs, background);
-  world.set_role_sampling(Role::kAttacker, attack);
-  LearnedTokenPolicy ego(planner, vocab, planner_view(inputs), greedy);
-  r.record = rollout(r.batch, vocab, ego, world, config.coalition.horizon_tokens, seed);
+  r.record = roll_with_awm(r.batch, planner, greedy, awm, attack, background, vocab, inputs,
+                           config.coalition.horizon_tokens, seed);
   r.utility = scene_utility(step_terms(r.batch, r.record), config.utility);
   return r;
 }

@@ -50,6 +50,14 @@ AttackerCredit attacker_credit(const BranchRollouts& br, const CreditWeights& we
 /// branch (its own baseline), 0 where `active` is 0; unchanged for one sample.
 torch::Tensor centre_over_samples(const torch::Tensor& reward, const torch::Tensor& active, int samples);
 
+/// Rolls `batch` (its branches' role tables) for `horizon` tokens: `ego`
+/// (through the planner's role view) drives the ego with `ego_sampling`, the
+/// AWM `awm` the other agents, attackers with `attack` and background agents
+/// with `background` (Stage A's branches and Stage B's).
+RolloutRecord roll_with_awm(const RolloutBatch& batch, TokenModel ego, const SamplingOptions& ego_sampling, TokenModel awm,
+                            const SamplingOptions& attack, const SamplingOptions& background, const TokenVocabulary& vocab,
+                            const InputOptions& inputs, int horizon, uint64_t seed);
+
 /// The AWM, the frozen reference planner and the coalition search at work
 /// on scenes: coalitions, branch rollouts and the validation figures (what
 /// Stage A's validation and `awm probe` report).

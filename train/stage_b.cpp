@@ -21,22 +21,6 @@
 
 namespace awm {
 
-namespace {
-
-void read_best(const std::string& path, int* iteration, double* score) {
-  std::ifstream in(path);
-  if (!(in >> *iteration >> *score)) *iteration = -1, *score = -1.0;
-}
-
-// Copies `from`'s parameters into `to` (the same architecture).
-void copy_parameters(TokenModel& from, TokenModel& to) {
-  torch::NoGradGuard no_grad;
-  const auto src = from->parameters(), dst = to->parameters();
-  for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
-}
-
-}  // namespace
-
 void validate(const StageBConfig& c) {
   auto fail = [](const std::string& what) { throw std::invalid_argument("stage_b." + what); };
   if (c.iterations < 1 || c.scenes_per_iteration < 1 || c.epochs < 1)
@@ -82,16 +66,11 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
                          const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume) {
   validate(c);
   if (train.empty()) throw std::invalid_argument("stage_b: the training split has no scenes");
-  for (const auto& [key, path] : {std::pair<const char*, const std::string&>{"planner", c.planner}, {"awm", c.awm},
-                                  {"world_model", c.world_model}})
-    if (path.empty()) throw std::invalid_argument(std::string("stage_b.") + key + " is empty: name a checkpoint");
   StageBResult result;
   result.checkpoint = run.file("checkpoint.pt");
   result.best_checkpoint = run.file("best.pt");
-  for (const std::string& in : {c.planner, c.awm, c.world_model})
-    for (const std::string& out : {result.checkpoint, result.best_checkpoint})
-      if (std::filesystem::exists(in) && std::filesystem::exists(out) && std::filesystem::equivalent(in, out))
-        throw std::invalid_argument("stage_b: input '" + in + "' is where this run writes its checkpoints: choose another run.name");
+  check_stage_files("stage_b", {{"planner", c.planner}, {"awm", c.awm}, {"world_model", c.world_model}},
+                    {result.checkpoint, result.best_checkpoint});
 
   TokenModel planner = load_token_model(c.planner);
   TokenModel reference = clone_model(planner);
@@ -124,7 +103,7 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
   }
   StageBTrainer trainer(planner, reference, bundle.host, search, vocab, c, io);
   auto awm_moves = [&](int it) { return c.paradigm == "alternating" || (c.paradigm == "warmup_alternating" && it < c.alternating_warmup); };
-  auto state = [&](bool with_optimizers) {
+  auto state = [&] {
     CheckpointExtras e = trainer.training_state();
     if (alternating) {
       CheckpointExtras a = awm_trainer->training_state();
@@ -132,7 +111,6 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
       e.modules.push_back({"awm_host", bundle.host.get()});
       for (auto& o : a.optimizers) e.optimizers.push_back({"awm_" + o.first, o.second});
     }
-    if (!with_optimizers) e.optimizers.clear();
     return e;
   };
 
@@ -140,9 +118,9 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
   int it = 0;
   if (resume) {
     it = static_cast<int>(load_checkpoint(result.checkpoint, planner));
-    CheckpointExtras e = state(true);
+    CheckpointExtras e = state();
     load_checkpoint_extras(result.checkpoint, &e);
-    read_best(best_file, &result.best_iteration, &result.best.selection);
+    read_best_record(best_file, &result.best_iteration, &result.best.selection);
     Log::info("resumed {} at iteration {} (best selection score {:.2f} at {})", result.checkpoint, it,
               result.best.selection, result.best_iteration);
   }
@@ -196,7 +174,7 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
       result.best = v;
       result.best_iteration = iteration;
       save_checkpoint(result.best_checkpoint, snap, nullptr, iteration);
-      write_file_atomic(best_file, std::to_string(iteration) + " " + std::to_string(v.selection) + "\n");
+      write_best_record(best_file, iteration, v.selection);
     }
     return v;
   };
@@ -212,7 +190,7 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     double awm_seconds = 0.0;
     if (awm_moves(it)) {
       const Stopwatch w;
-      copy_parameters(planner, snapshot);
+      copy_model_state(planner, snapshot);
       awm_trainer->iterate(ptrs, derive_seed(seed, 0xa1ULL), c.coalition.selector == "learned");
       awm_seconds = w.seconds();
     }
@@ -241,7 +219,7 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     run.log_metrics("train", metrics);
     bar.update(done);
     if (done % c.checkpoint_every == 0 || done == c.iterations) {
-      CheckpointExtras e = state(true);
+      CheckpointExtras e = state();
       save_checkpoint(result.checkpoint, planner, nullptr, done, &e);
     }
     if (done % c.val_every == 0 || done == c.iterations) result.final = validate_at(done);

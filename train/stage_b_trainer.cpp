@@ -32,7 +32,8 @@ struct GroupRollouts {
   RolloutBatch batch;
   RolloutRecord record;
   StepTerms terms;
-  std::vector<float> step_utility, mask, utility;
+  std::vector<float> step_utility, mask, utility;  ///< [B, T], [B, T] (1 where the ego has a token), [B]
+  std::vector<int64_t> ego_tokens;                  ///< [B, T]
 
   double mean_utility(int k) const { return mean_utility(k, samples); }
   /// Mean J over the first `count` samples of group k.
@@ -42,6 +43,13 @@ struct GroupRollouts {
     return sum / count;
   }
 };
+
+// sum_{t < T} gamma^t: J is U over it, the utility per step.
+double discount_sum(double gamma, int T) {
+  double z = 0.0;
+  for (int t = 0; t < T; ++t) z += std::pow(gamma, t);
+  return z;
+}
 
 GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampling, TokenModel awm,
                           const std::vector<const Scene*>& scenes, const std::vector<Group>& groups, int samples,
@@ -60,20 +68,15 @@ GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampl
   attack.temperature = c.attacker_temperature;
   attack.top_k = c.attacker_top_k;
   background.greedy = true;
-  LearnedTokenPolicy world(awm, vocab, inputs, background);
-  world.set_role_sampling(Role::kAttacker, attack);
-  LearnedTokenPolicy ego(ego_model, vocab, planner_view(inputs), ego_sampling);
-  r.record = rollout(r.batch, vocab, ego, world, c.horizon_tokens, seed);
+  r.record = roll_with_awm(r.batch, ego_model, ego_sampling, awm, attack, background, vocab, inputs, c.horizon_tokens, seed);
   r.terms = step_terms(r.batch, r.record);
   r.step_utility = step_utility(r.terms, utility);
   r.utility = scene_utility(r.terms, utility);
-  double norm = 0.0;  // J per step: U / sum_t gamma^t
-  for (int t = 0; t < c.horizon_tokens; ++t) norm += std::pow(utility.discount, t);
+  const double norm = discount_sum(utility.discount, c.horizon_tokens);  // J per step: U / sum_t gamma^t
   for (float& j : r.utility) j = static_cast<float>(j / norm);
-  const int B = r.batch.B, N = r.batch.N, T = r.record.T;
-  r.mask.assign(size_t(B) * T, 0.f);
-  for (int b = 0; b < B; ++b)
-    for (int t = 0; t < T; ++t) r.mask[size_t(b) * T + t] = r.record.tokens[size_t(b) * N * T + t] >= 0 ? 1.f : 0.f;
+  r.ego_tokens = r.record.ego_tokens();
+  r.mask.resize(r.ego_tokens.size());
+  for (size_t i = 0; i < r.mask.size(); ++i) r.mask[i] = r.ego_tokens[i] >= 0 ? 1.f : 0.f;
   return r;
 }
 
@@ -267,8 +270,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   }
   // The margin's gradient through l_norm (docs/stage_b.md): l_norm's
   // gradient is -(1 / sigma) that of sum_t u_t, J's is 1 / Z of it.
-  double Z = 0.0;
-  for (int t = 0; t < T; ++t) Z += std::pow(u.discount, t);
+  const double Z = discount_sum(u.discount, T);
   std::vector<double> group_weight(K, 0.0);
   std::vector<bool> is_normal(K, false);
   for (int s = 0; s < S; ++s) {
@@ -299,11 +301,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   const RolloutInputs feed(mine.batch, vocab_, planner_view(inputs_));
   int H = 0;
   const ModelInputs in = feed.record(mine.record, temporal_reach(planner_->options()), &H);
-  const int N = mine.batch.N;
-  std::vector<int64_t> tokens(size_t(B) * T);
-  for (int b = 0; b < B; ++b)
-    for (int t = 0; t < T; ++t) tokens[size_t(b) * T + t] = mine.record.tokens[size_t(b) * N * T + t];
-  const torch::Tensor token_t = torch::tensor(tokens).reshape({B, T});
+  const torch::Tensor token_t = torch::tensor(mine.ego_tokens).reshape({B, T});
   SamplingOptions full = ps;  // top-k shapes the sampling only (see GrpoTrainer)
   TokenDistribution dist = sampled_distribution(vocab_, full);
   dist.top_k = 0;
