@@ -62,6 +62,20 @@ struct StageBSetup {
     for (const Scene& s : data().train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
     for (const Scene& s : cut) scenes.push_back(&s);
   }
+  /// A fresh directory `name` under the temp directory holding the three
+  /// inputs of run_stage_b, named in `c`.
+  std::filesystem::path write_inputs(const std::string& name, StageBConfig* c) {
+    const auto root = std::filesystem::temp_directory_path() / name;
+    std::filesystem::remove_all(root);
+    std::filesystem::create_directories(root);
+    c->planner = (root / "planner.pt").string();
+    c->world_model = (root / "world.pt").string();
+    c->awm = (root / "awm.pt").string();
+    save_checkpoint(c->planner, planner, nullptr, 0);
+    save_checkpoint(c->world_model, awm, nullptr, 0);
+    save_awm_bundle(c->awm, awm, *search, 8, "cfg", 0);
+    return root;
+  }
   StageBTrainer trainer(const StageBConfig& c) {
     return StageBTrainer(planner, reference, awm, search.get(), data().vocab, c, input_options(tiny_model()));
   }
@@ -264,17 +278,9 @@ TEST(StageBTrainer, PoolingTheAdversarialBranchesChangesTheUpdate) {
 
 TEST(StageB, TheAlternatingParadigmMovesTheAwmAndTheDecoupledOneDoesNot) {
   const testing::TrainingData& d = data();
-  const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_b_paradigm";
-  std::filesystem::remove_all(root);
-  std::filesystem::create_directories(root);
   StageBSetup s;
   StageBConfig c = short_run();
-  c.planner = (root / "planner.pt").string();
-  c.world_model = (root / "world.pt").string();
-  c.awm = (root / "awm.pt").string();
-  save_checkpoint(c.planner, s.planner, nullptr, 0);
-  save_checkpoint(c.world_model, s.awm, nullptr, 0);
-  save_awm_bundle(c.awm, s.awm, *s.search, 8, "cfg", 0);
+  const auto root = s.write_inputs("awm_test_stage_b_paradigm", &c);
   StageAConfig awm_training;
   awm_training.scenes_per_iteration = 3;
   awm_training.samples = 2;
@@ -309,18 +315,10 @@ TEST(StageB, TheAlternatingParadigmMovesTheAwmAndTheDecoupledOneDoesNot) {
 
 TEST(StageB, ResumingGivesTheParametersOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
-  const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_b_resume";
-  std::filesystem::remove_all(root);
-  std::filesystem::create_directories(root);
   StageBSetup s;
   StageBConfig c = short_run();
   c.iterations = 2;
-  c.planner = (root / "planner.pt").string();
-  c.world_model = (root / "world.pt").string();
-  c.awm = (root / "awm.pt").string();
-  save_checkpoint(c.planner, s.planner, nullptr, 0);
-  save_checkpoint(c.world_model, s.awm, nullptr, 0);
-  save_awm_bundle(c.awm, s.awm, *s.search, 8, "cfg", 0);
+  const auto root = s.write_inputs("awm_test_stage_b_resume", &c);
   const StageAConfig awm_training;
   StageBResult straight, resumed;
   {
