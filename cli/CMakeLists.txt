@@ -7,9 +7,14 @@ foreach(cfg quickstart smoke standard paper)
 endforeach()
 configure_file(embedded_configs.h.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_configs.h @ONLY)
 
+# The resolved config (sections, embedded configs, validation): the `awm`
+# executable's and the config fuzz target's.
+add_library(awm_cli_config STATIC awm_config.cpp)
+target_include_directories(awm_cli_config PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(awm_cli_config PUBLIC awm_train)
+
 add_executable(awm
   main.cpp
-  awm_config.cpp
   bench_command.cpp
   dataset_command.cpp
   eval_command.cpp
@@ -24,4 +29,4 @@ add_executable(awm
   stage_b_command.cpp
   tokenize_command.cpp)
 target_include_directories(awm PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(awm PRIVATE awm_train)
+target_link_libraries(awm PRIVATE awm_cli_config)

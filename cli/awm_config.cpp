@@ -2,6 +2,8 @@
 
 #include "embedded_configs.h"
 #include "core/config.h"
+#include "core/config_checks.h"
+#include "scenario/suite_manifest.h"
 
 namespace awm {
 
@@ -14,13 +16,52 @@ const char* embedded_config(const std::string& name) {
 }
 
 std::string data_file(const AwmConfig& cfg, const std::string& name, const std::string& explicit_path) {
+  if (explicit_path.empty() && cfg.generate.output_dir.empty())
+    throw config::ConfigError("generate.output_dir is empty: name the directory of the scenario suite");
   return explicit_path.empty() ? cfg.generate.output_dir + "/" + name + ".h5" : explicit_path;
+}
+
+void validate(const AwmConfig& cfg) {
+  try {
+    SectionChecks("run").non_empty("name", cfg.run.name, "the experiment");
+    SectionChecks("run").non_empty("root", cfg.run.root, "the directory of run directories");
+    validate(cfg.generate);
+    cfg.tokens.validate();
+    const SectionChecks eval("eval");
+    eval.at_least("max_scenes", cfg.eval.max_scenes, 0);
+    eval.at_least("per_type", cfg.eval.per_type, 0);
+    eval.in_range("replan_interval", cfg.eval.replan_interval, 1, 1000);
+    eval.at_least("threads", cfg.eval.threads, 0);
+    eval.in_range("batch_scenes", cfg.eval.batch_scenes, 1, 4096);
+    SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);
+    validate(cfg.model);
+    validate(cfg.pretrain, cfg.model);
+    validate(cfg.finetune);
+    const SectionChecks probe("probe");
+    probe.at_least("max_scenes", cfg.probe.max_scenes, 0);
+    probe.in_range("batch_scenes", cfg.probe.batch_scenes, 1, 4096);
+    probe.at_least("samples", cfg.probe.samples, 0);
+    probe.at_least("save_worst", cfg.probe.save_worst, 0);
+    validate(cfg.stage_a);
+    validate(cfg.stage_b);
+  } catch (const std::invalid_argument& e) {
+    throw config::ConfigError(e.what());
+  }
+}
+
+std::string suite_file(const AwmConfig& cfg, const std::string& split, const std::string& explicit_path) {
+  const std::string path = data_file(cfg, split, explicit_path);
+  if (explicit_path.empty()) check_suite_file(cfg.generate.output_dir, split + ".h5");
+  return path;
 }
 
 AwmConfig load_config(const std::string& file, const std::vector<std::string>& overrides) {
   AwmConfig cfg;
-  if (file.empty() || file[0] == '@') {
-    const std::string name = file.empty() ? "quickstart" : file.substr(1);
+  if (file.empty())
+    throw config::ConfigError("--config is empty: name a YAML file or an embedded config (@quickstart, @smoke, "
+                              "@standard, @paper)");
+  if (file[0] == '@') {
+    const std::string name = file.substr(1);
     const char* text = embedded_config(name);
     if (!text)
       throw config::ConfigError("unknown embedded config '" + file +
@@ -30,6 +71,12 @@ AwmConfig load_config(const std::string& file, const std::vector<std::string>& o
     config::overlay_yaml_file(cfg, file);
   }
   config::apply_overrides(cfg, overrides);
+  try {
+    validate(cfg);
+  } catch (const config::ConfigError& e) {
+    const std::string source = file[0] == '@' ? "embedded config '" + file.substr(1) + "'" : "config '" + file + "'";
+    throw config::ConfigError(source + (overrides.empty() ? "" : " with --set overrides") + ": " + e.what());
+  }
   return cfg;
 }
 

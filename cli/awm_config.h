@@ -157,8 +157,18 @@ const char* embedded_config(const std::string& name);
 /// <generate.output_dir>/<name>.h5 (a split, "tokens", ...).
 std::string data_file(const AwmConfig& cfg, const std::string& name, const std::string& explicit_path = "");
 
-/// Defaults, then the YAML file (or `@name` for an embedded config; empty
-/// means the embedded quickstart), then `--set` overrides.
+/// A split file of the suite to read: data_file, and when it is the suite's
+/// own file (no explicit path) checked against the suite's manifest (throws
+/// DatasetError "incomplete: re-run awm generate" without one).
+std::string suite_file(const AwmConfig& cfg, const std::string& split, const std::string& explicit_path = "");
+
+/// Every section's ranges (each library's validate(), and the eval / probe /
+/// select_hard / run keys here); throws config::ConfigError naming the key.
+void validate(const AwmConfig& cfg);
+
+/// Defaults, then the YAML file (or `@name` for an embedded config; the
+/// CLI's default is @quickstart, an empty name is an error), then `--set`
+/// overrides; validated.
 AwmConfig load_config(const std::string& file, const std::vector<std::string>& overrides);
 
 }  // namespace awm

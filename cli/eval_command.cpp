@@ -25,7 +25,7 @@ ClosedLoopOptions closed_loop_options(const EvalConfig& ec) {
 
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
-  const std::string file = data_file(cfg, ec.split, ec.file);
+  const std::string file = suite_file(cfg, ec.split, ec.file);
   if (ec.max_scenes < 0) throw config::ConfigError("eval.max_scenes must be >= 0, got " + std::to_string(ec.max_scenes));
   if (ec.replan_interval < 1) throw config::ConfigError("eval.replan_interval must be >= 1");
   const bool learned = is_model_spec(ec.planner);
@@ -56,6 +56,10 @@ int run_eval(const AwmConfig& cfg) {
   const std::vector<size_t> indices =
       scene_indices(reader, ec.max_scenes > 0 ? size_t(ec.max_scenes) : reader.size(), ec.per_type);
   const size_t n = indices.size();
+  if (n == 0)
+    throw config::ConfigError(reader.size() == 0 ? "eval: '" + file + "' holds no scenes: there is nothing to score"
+                                                 : "eval: eval.max_scenes / eval.per_type select no scene of '" +
+                                                       file + "'");
   RunDirectory run = open_stage(cfg, "eval");
   Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
 

@@ -1,3 +1,5 @@
+#include <filesystem>
+
 #include "awm/awm_checkpoint.h"
 #include "cli/commands.h"
 #include "models/checkpoint.h"
@@ -7,6 +9,10 @@
 namespace awm {
 
 int run_export(const std::string& checkpoint, const std::string& out) {
+  std::error_code ec;
+  if (out.empty()) throw config::ConfigError("export --out is empty: name the TorchScript file to write");
+  if (std::filesystem::exists(out, ec) && std::filesystem::equivalent(checkpoint, out, ec))
+    throw config::ConfigError("export --out '" + out + "' is the checkpoint being exported: choose another file");
   TokenModel model(read_checkpoint_options(checkpoint));
   const int64_t step = load_checkpoint(checkpoint, model);
   model->eval();

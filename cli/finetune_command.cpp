@@ -14,8 +14,8 @@ int run_finetune(const AwmConfig& given, bool resume) {
                            "awm pretrain --set pretrain.target=planner");
   fc.world_model = stage_input(cfg.run, "finetune.world_model", fc.world_model, "world", "checkpoint.pt", "awm pretrain");
   check_config([&] { validate(fc); });  // before the data is read
-  const std::string train_file = data_file(cfg, "train", "");
-  const std::string val_file = data_file(cfg, "val14", "");
+  const std::string train_file = suite_file(cfg, "train");
+  const std::string val_file = suite_file(cfg, "val14");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader train_reader(train_file), val_reader(val_file);
   const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());

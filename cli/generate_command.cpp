@@ -1,9 +1,11 @@
 #include <algorithm>
+#include <filesystem>
 #include <map>
 
 #include "cli/commands.h"
 #include "core/config.h"
 #include "scenario/dataset.h"
+#include "scenario/suite_manifest.h"
 #include "core/progress.h"
 #include "cli/experiment.h"
 #include "core/run_directory.h"
@@ -16,6 +18,9 @@ int run_generate(const AwmConfig& cfg) {
   validate(g);
   RunDirectory run = open_stage(cfg, "generate");
   Log::info("awm generate: {} splits -> {}/ (run directory {})", g.splits.size(), g.output_dir, run.path());
+  // Incomplete from here until the manifest is written last.
+  remove_manifest(g.output_dir);
+  SuiteManifest manifest;
 
   struct SplitReport {
     std::string name, file;
@@ -41,6 +46,7 @@ int run_generate(const AwmConfig& cfg) {
     const double seconds = watch.seconds();
     const std::string file = data_file(cfg, name);
     write_dataset(file, scenes);
+    manifest.files.push_back({name + ".h5", std::filesystem::file_size(file), static_cast<int64_t>(scenes.size())});
     SplitReport r{name, file, seconds, stats, split_statistics(scenes, g.agent_radius)};
     run.log_metrics("generate_split",
                     {{"scenes", double(r.content.scenes)},
@@ -57,6 +63,8 @@ int run_generate(const AwmConfig& cfg) {
                     {{"split", name}, {"file", file}});
     reports.push_back(r);
   }
+
+  write_manifest(g.output_dir, manifest);
 
   Log::info("");
   Log::info("{:<17} {:>7} {:>8} {:>9} {:>9} {:>11} {:>13}  {}", "split", "scenes", "seconds", "scenes/s",

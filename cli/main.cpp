@@ -14,7 +14,7 @@
 namespace {
 
 struct ConfigArgs {
-  std::string file;
+  std::string file = "@quickstart";
   std::vector<std::string> overrides;
 };
 

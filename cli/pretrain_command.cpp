@@ -14,8 +14,8 @@ int run_pretrain(const AwmConfig& given, bool resume) {
   if (pc.target == "planner" && !resume)
     pc.init = pc.init == "none" ? "" : stage_input(cfg.run, "pretrain.init", pc.init, "world", "checkpoint.pt", "awm pretrain");
   check_config([&] { validate(pc, cfg.model); });  // before the data is read
-  const std::string train_file = data_file(cfg, "train", "");
-  const std::string val_file = data_file(cfg, "val14", "");
+  const std::string train_file = suite_file(cfg, "train");
+  const std::string val_file = suite_file(cfg, "val14");
   const std::string vocab_file = data_file(cfg, "tokens", cfg.tokens.output);
   const TokenVocabulary vocab = load_vocabulary(vocab_file);
   const DatasetReader train_reader(train_file), val_reader(val_file);

@@ -119,7 +119,7 @@ int run_probe(const AwmConfig& given) {
         pc.world_model + "' is a bare world model; run awm stage-a (it writes stage-a/awm.pt) or probe with selector "
         "heuristic, pair_ranker false and coalition k1 or k2");
   pc.planner = stage_input(cfg.run, "probe.planner", pc.planner, "grpo", "best.pt", "awm finetune");
-  const std::string file = data_file(cfg, pc.split, "");
+  const std::string file = suite_file(cfg, pc.split);
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader reader(file);
   const size_t n = pc.max_scenes > 0 ? std::min<size_t>(reader.size(), pc.max_scenes) : reader.size();

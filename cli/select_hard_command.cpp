@@ -1,6 +1,7 @@
 #include <chrono>
 
 #include "cli/commands.h"
+#include "scenario/suite_manifest.h"
 #include "core/config.h"
 #include "core/progress.h"
 #include "cli/experiment.h"
@@ -12,8 +13,7 @@ namespace awm {
 
 int run_select_hard(const AwmConfig& cfg) {
   const SelectHardConfig& sc = cfg.select_hard;
-  if (sc.per_type < 1) throw config::ConfigError("select_hard.per_type must be >= 1, got " + std::to_string(sc.per_type));
-  const std::string pool_file = data_file(cfg, "test14-hard-pool");
+  const std::string pool_file = suite_file(cfg, "test14-hard-pool");
   const std::string out_file = data_file(cfg, "test14-hard");
   const DatasetReader pool(pool_file);
   RunDirectory run = open_stage(cfg, "select-hard");
@@ -37,6 +37,7 @@ int run_select_hard(const AwmConfig& cfg) {
     picked_results.push_back(results[i]);
   }
   write_dataset(out_file, scenes);
+  add_to_manifest(cfg.generate.output_dir, "test14-hard.h5", static_cast<int64_t>(scenes.size()));
   const SplitSummary all = summarize_split(results), hard = summarize_split(picked_results);
   Log::info("");
   Log::info("{:<55} {:>10} {:>10}", "scenario type", "pool", "selected");

@@ -13,7 +13,7 @@ int run_stage_a(const AwmConfig& given, bool resume) {
   sc.world_model = stage_input(cfg.run, "stage_a.world_model", sc.world_model, "world", "checkpoint.pt", "awm pretrain");
   sc.planner = stage_input(cfg.run, "stage_a.planner", sc.planner, "grpo", "best.pt", "awm finetune");
   check_config([&] { validate(sc); });
-  const std::string train_file = data_file(cfg, "train", ""), val_file = data_file(cfg, "val14", "");
+  const std::string train_file = suite_file(cfg, "train"), val_file = suite_file(cfg, "val14");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader train_reader(train_file), val_reader(val_file);
   const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());

@@ -15,7 +15,7 @@ int run_stage_b(const AwmConfig& given, bool resume) {
   bc.world_model = stage_input(cfg.run, "stage_b.world_model", bc.world_model, "world", "checkpoint.pt", "awm pretrain");
   check_config([&] { validate(bc); });
   if (bc.paradigm == "alternating" || bc.paradigm == "warmup_alternating") check_config([&] { validate(cfg.stage_a); });
-  const std::string train_file = data_file(cfg, "train", ""), val_file = data_file(cfg, "val14", "");
+  const std::string train_file = suite_file(cfg, "train"), val_file = suite_file(cfg, "val14");
   const TokenVocabulary vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
   const DatasetReader train_reader(train_file), val_reader(val_file);
   const std::vector<Scene> train = train_reader.read_range(0, train_reader.size());

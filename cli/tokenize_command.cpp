@@ -1,3 +1,4 @@
+#include <filesystem>
 
 #include "cli/commands.h"
 #include "core/config.h"
@@ -9,12 +10,33 @@
 
 namespace awm {
 
+namespace {
+
+bool opens_as_scene_file(const std::string& path) {
+  try {
+    DatasetReader reader(path);
+    return true;
+  } catch (const DatasetError&) {
+    return false;
+  }
+}
+
+}  // namespace
+
 int run_tokenize(const AwmConfig& cfg) {
   const TokenizerConfig& tc = cfg.tokens;
   check_config([&] { tc.validate(); });
-  const std::string train = data_file(cfg, "train", tc.train_file);
-  const std::string eval = data_file(cfg, "val14", tc.eval_file);
+  const std::string train = suite_file(cfg, "train", tc.train_file);
+  const std::string eval = suite_file(cfg, "val14", tc.eval_file);
   const std::string output = data_file(cfg, "tokens", tc.output);
+  std::error_code ec;
+  for (const auto& [key, input] : {std::pair<const char*, std::string>{"train_file", train}, {"eval_file", eval}})
+    if (std::filesystem::exists(output, ec) && std::filesystem::equivalent(output, input, ec))
+      throw config::ConfigError("tokens.output '" + output + "' is the scene file tokens." + key +
+                                " reads: choose another output");
+  if (std::filesystem::exists(output, ec) && opens_as_scene_file(output))
+    throw config::ConfigError("tokens.output '" + output + "' is a scene file: writing the vocabulary would "
+                              "overwrite it; choose another output");
   const DatasetReader train_reader(train);
   const DatasetReader eval_reader(eval);
   RunDirectory run = open_stage(cfg, "tokenize");

@@ -8,13 +8,15 @@
 #include <fstream>
 #include <limits>
 #include <optional>
-#include <sstream>
+#include <iterator>
 #include <string_view>
 
 #include <fmt/format.h>
 
 namespace awm::config::detail {
 namespace {
+
+constexpr std::uintmax_t kMaxConfigBytes = std::uintmax_t(1) << 20;
 
 std::string render(const YAML::Node& node) {
   if (node.IsScalar() || node.IsNull()) return node.Scalar();
@@ -41,7 +43,7 @@ template <class T> std::string name_of() {
   else if constexpr (std::is_same_v<T, int>) return "int";
   else if constexpr (std::is_same_v<T, std::int64_t>) return "int64";
   else if constexpr (std::is_same_v<T, std::uint64_t>) return "uint64";
-  else if constexpr (std::is_floating_point_v<T>) return "float";
+  else if constexpr (std::is_floating_point_v<T>) return "finite float";
   else if constexpr (std::is_same_v<T, std::string>) return "string";
   else return "list of " + name_of<typename T::value_type>();
 }
@@ -59,6 +61,15 @@ template <class T> std::optional<T> read_number(std::string_view s) {
   const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), value);
   if (ec != std::errc() || end != s.data() + s.size()) return std::nullopt;
   return value;
+}
+
+// Floats are finite: no key means anything by NaN or an infinity, and a
+// non-finite rate or size would only surface later as a NaN loss or a hang.
+template <class T> std::optional<T> read_finite(std::string_view s) {
+  const std::optional<T> v = read_number<T>(s);
+  if constexpr (std::is_floating_point_v<T>)
+    if (v && !std::isfinite(*v)) return std::nullopt;
+  return v;
 }
 
 template <class T> std::optional<T> read(const YAML::Node& node) {
@@ -83,7 +94,7 @@ template <class T> std::optional<T> read(const YAML::Node& node) {
       if (s == "false") return false;
       return std::nullopt;
     } else {
-      return read_number<T>(s);
+      return read_finite<T>(s);
     }
   }
 }
@@ -236,7 +247,11 @@ void check_known_keys(const YAML::Node& node, const std::vector<std::string>& kn
 
 YAML::Node parse_yaml(const std::string& text, const std::string& source) {
   try {
-    return YAML::Load(text);
+    std::vector<YAML::Node> documents = YAML::LoadAll(text);
+    if (documents.size() > 1)
+      throw ConfigError(fmt::format("{}: holds {} YAML documents (separated by '---'); a config is one document",
+                                    source, documents.size()));
+    return documents.empty() ? YAML::Node() : documents.front();
   } catch (const YAML::Exception& e) {
     if (e.mark.is_null()) throw ConfigError(fmt::format("{}: malformed YAML: {}", source, e.msg));
     throw ConfigError(fmt::format("{}:{}:{}: malformed YAML: {}", source, e.mark.line + 1,
@@ -250,11 +265,19 @@ YAML::Node read_yaml_file(const std::string& path) {
     throw ConfigError(fmt::format("config file '{}' not found", path));
   if (std::filesystem::is_directory(path, ec))
     throw ConfigError(fmt::format("config file '{}' is a directory", path));
+  // A device, FIFO or socket could block or never end.
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw ConfigError(fmt::format("config file '{}' is not a regular file", path));
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec) throw ConfigError(fmt::format("config file '{}' cannot be read: {}", path, ec.message()));
+  if (size > kMaxConfigBytes)
+    throw ConfigError(fmt::format("config file '{}' is {} bytes; a config is at most {} bytes", path, size,
+                                  kMaxConfigBytes));
   std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  if (!in || !(text << in.rdbuf()) || in.bad())
-    throw ConfigError(fmt::format("config file '{}' cannot be read", path));
-  return parse_yaml(text.str(), path);
+  if (!in) throw ConfigError(fmt::format("config file '{}' cannot be read", path));
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  if (in.bad()) throw ConfigError(fmt::format("config file '{}' cannot be read", path));
+  return parse_yaml(text, path);
 }
 
 YAML::Node parse_override(const std::string& assignment) {

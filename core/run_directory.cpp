@@ -1,6 +1,10 @@
 #include "core/run_directory.h"
 
+#include <fcntl.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <cmath>
 #include <filesystem>
@@ -16,24 +20,41 @@ namespace awm {
 namespace fs = std::filesystem;
 
 void write_file_atomic(const std::string& path, const std::string& content) {
+  if (path.empty()) throw std::runtime_error("cannot write a file with an empty path");
   const fs::path target(path);
   std::error_code ec;
-  if (target.has_parent_path()) fs::create_directories(target.parent_path(), ec);
+  if (target.has_parent_path()) {
+    fs::create_directories(target.parent_path(), ec);
+    if (ec) throw std::runtime_error("cannot write '" + path + "': cannot create its directory: " + ec.message());
+  }
   const std::string tmp = path + ".tmp." + std::to_string(getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << content;
-    out.flush();
-    if (!out) {
-      fs::remove(tmp, ec);
-      throw std::runtime_error("cannot write '" + path + "'");
+  auto fail = [&](const std::string& what, int err) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw std::runtime_error("cannot write '" + path + "': " + what + ": " + std::strerror(err) +
+                             " (the previous file, if any, is untouched)");
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail("cannot create " + tmp, errno);
+  for (size_t done = 0; done < content.size();) {
+    const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = n < 0 ? errno : EIO;
+      ::close(fd);
+      fail(fmt::format("write failed after {} of {} bytes", done, content.size()), err);
     }
+    done += static_cast<size_t>(n);
   }
-  fs::rename(tmp, target, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw std::runtime_error("cannot write '" + path + "': " + ec.message());
+  // Data on disk before the rename: a crash leaves the old file or the new
+  // one, never a truncated one.
+  if (::fsync(fd) != 0) {
+    const int err = errno;
+    ::close(fd);
+    fail("fsync failed", err);
   }
+  if (::close(fd) != 0) fail("close failed", errno);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) fail("rename failed", errno);
 }
 
 void check_stage_files(const std::string& section, const std::vector<std::pair<std::string, std::string>>& inputs,

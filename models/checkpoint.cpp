@@ -1,10 +1,18 @@
 #include "models/checkpoint.h"
 
+#include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
 
+#include <fmt/format.h>
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
 #include <torch/utils.h>
+
+#include "core/run_directory.h"
 
 namespace awm {
 
@@ -32,17 +40,99 @@ const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
 // 4 = each step embeds the signal ahead (signal_embedding, a fourth motion input).
 constexpr int64_t kParameterLayout = 4;
 
-torch::serialize::InputArchive open(const std::string& path) {
-  if (!std::filesystem::exists(path)) throw CheckpointError("checkpoint '" + path + "' does not exist");
-  torch::serialize::InputArchive archive;
-  try {
-    archive.load_from(path);
-  } catch (const std::exception& e) {
-    throw CheckpointError("checkpoint '" + path + "' is not readable: " + std::string(e.what()).substr(0, 200));
+// The file is the torch archive (a zip) followed by a footer: magic,
+// archive length, FNV-1a 64 of the archive bytes. torch's reader does not
+// verify its records' CRCs, so the footer is what catches a flipped byte, a
+// truncation or an emptied record before torch parses anything.
+constexpr char kFooterMagic[8] = {'A', 'W', 'M', 'C', 'K', 'P', 'T', '1'};
+constexpr size_t kFooterBytes = 24;
+constexpr std::uintmax_t kMaxCheckpointBytes = std::uintmax_t(16) << 30;
+
+uint64_t fnv1a64(const char* data, size_t n) {
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i < n; ++i) {
+    h ^= static_cast<unsigned char>(data[i]);
+    h *= 1099511628211ull;
   }
+  return h;
+}
+
+void put_u64(std::string* out, uint64_t v) {
+  for (int i = 0; i < 8; ++i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+uint64_t get_u64(const char* p) {
+  uint64_t v = 0;
+  for (int i = 7; i >= 0; --i) v = (v << 8) | static_cast<unsigned char>(p[i]);
+  return v;
+}
+
+[[noreturn]] void fail(const std::string& path, const std::string& what) {
+  throw CheckpointError("checkpoint '" + path + "' " + what);
+}
+
+// The archive bytes of `path`, its footer verified.
+std::string read_verified(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) fail(path, "does not exist");
+  if (!std::filesystem::is_regular_file(path, ec)) fail(path, "is not a regular file");
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec) fail(path, "is not readable: " + ec.message());
+  if (size > kMaxCheckpointBytes) fail(path, fmt::format("is {} bytes, more than a checkpoint can be", size));
+  std::string bytes(static_cast<size_t>(size), '\0');
+  std::ifstream in(path, std::ios::binary);
+  if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) fail(path, "is not readable");
+  if (size < kFooterBytes || std::memcmp(bytes.data() + size - kFooterBytes, kFooterMagic, 8) != 0)
+    fail(path, "has no awm integrity footer: it is truncated, or not an awm checkpoint (or one written before "
+               "checkpoints carried checksums: re-train it)");
+  const char* footer = bytes.data() + size - kFooterBytes;
+  const uint64_t length = get_u64(footer + 8), stored = get_u64(footer + 16);
+  if (length != size - kFooterBytes)
+    fail(path, fmt::format("is damaged: its footer declares {} archive bytes, the file holds {}", length,
+                           size - kFooterBytes));
+  bytes.resize(static_cast<size_t>(length));
+  const uint64_t computed = fnv1a64(bytes.data(), bytes.size());
+  if (computed != stored)
+    fail(path, fmt::format("fails its checksum (stored {:016x}, computed {:016x}): the file is corrupt", stored,
+                           computed));
+  return bytes;
+}
+
+// A tensor whose shape and strides reach past its storage would be read out
+// of bounds by the first copy.
+void check_tensor_storage(const std::string& path, const std::string& key, const torch::Tensor& t) {
+  if (!t.defined()) return;
+  if (t.layout() != torch::kStrided) fail(path, "entry '" + key + "' is not a dense tensor");
+  int64_t last = t.storage_offset();
+  bool bad = last < 0;
+  if (t.numel() > 0)
+    for (int64_t d = 0; d < t.dim(); ++d) {
+      bad = bad || t.stride(d) < 0;
+      last += (t.size(d) - 1) * t.stride(d);
+    }
+  const int64_t need = t.numel() > 0 ? (last + 1) * static_cast<int64_t>(t.element_size()) : 0;
+  if (bad || (need > 0 && (!t.storage().data() || static_cast<int64_t>(t.storage().nbytes()) < need)))
+    fail(path, fmt::format("entry '{}' is damaged: shape {} with offset {} needs {} bytes, its storage has {}", key,
+                           shape_of(t), t.storage_offset(), need, t.storage().nbytes()));
+}
+
+void check_archive(torch::serialize::InputArchive& archive, const std::string& path, const std::string& prefix) {
+  for (const std::string& key : archive.keys()) {
+    c10::IValue value;
+    if (!archive.try_read(key, value)) continue;
+    if (value.isTensor()) {
+      check_tensor_storage(path, prefix + key, value.toTensor());
+    } else if (value.isModule()) {
+      torch::serialize::InputArchive sub;
+      if (archive.try_read(key, sub)) check_archive(sub, path, prefix + key + "/");
+    }
+  }
+}
+
+torch::serialize::InputArchive open(const std::string& path) {
+  torch::serialize::InputArchive archive = load_archive(path);
   // Checkpoints without meta/layout: layout 1 if they hold the per-block MLPs.
   torch::Tensor layout;
-  const int64_t found = archive.try_read("meta/layout", layout)                                   ? layout.item<int64_t>()
+  const int64_t found = archive.try_read("meta/layout", layout) && layout.numel() == 1 ? layout.item<int64_t>()
                         : archive.try_read("param/backbone.blocks.0.temporal.rel.0.weight", layout) ? 1
                                                                                                       : kParameterLayout;
   if (found != kParameterLayout)
@@ -50,6 +140,30 @@ torch::serialize::InputArchive open(const std::string& path) {
                           (found == 1 ? " (per-block relative-pose MLPs, written before the shared pair embeddings)" : "") +
                           "; this awm reads layout " + std::to_string(kParameterLayout) + ": re-train it");
   return archive;
+}
+
+// Architecture limits: a checkpoint beyond them is damaged (and would make
+// the model's constructor allocate without bound).
+void check_options(const std::string& path, const TokenModelOptions& o) {
+  auto bad = [&](const char* key, double value, const char* range) {
+    fail(path, fmt::format("has meta/{} = {}, outside {}", key, value, range));
+  };
+  if (o.hidden < 1 || o.hidden > 4096) bad("hidden", o.hidden, "[1, 4096]");
+  if (o.heads < 1 || o.heads > 64 || o.hidden % o.heads != 0) bad("heads", o.heads, "[1, 64] dividing hidden");
+  if (o.blocks < 1 || o.blocks > 64) bad("blocks", o.blocks, "[1, 64]");
+  if (o.vocab_size < 2 || o.vocab_size > 65536) bad("vocab_size", o.vocab_size, "[2, 65536]");
+  if (o.map_neighbours < 1 || o.map_neighbours > 1024) bad("map_neighbours", o.map_neighbours, "[1, 1024]");
+  if (o.agent_neighbours < 1 || o.agent_neighbours > 1024) bad("agent_neighbours", o.agent_neighbours, "[1, 1024]");
+  if (o.temporal_window < 1 || o.temporal_window > 1024) bad("temporal_window", o.temporal_window, "[1, 1024]");
+  if (!(o.map_radius > 0.0 && o.map_radius <= 1000.0)) bad("map_radius", o.map_radius, "(0, 1000]");
+  if (!(o.agent_radius > 0.0 && o.agent_radius <= 1000.0)) bad("agent_radius", o.agent_radius, "(0, 1000]");
+}
+
+// A scalar meta entry; anything else is damage.
+int64_t meta_int(const std::string& path, const std::string& key, const torch::Tensor& t) {
+  if (t.numel() != 1 || t.is_floating_point() || t.is_complex())
+    fail(path, "entry '" + key + "' must be one integer, found shape " + shape_of(t));
+  return t.item<int64_t>();
 }
 
 // Copies the stored tensors `prefix` + name into `module`'s parameters and
@@ -64,6 +178,11 @@ void load_module(torch::serialize::InputArchive& archive, const std::string& pat
       problems += "\n  " + prefix + key + ": missing from the checkpoint";
     } else if (stored.sizes() != dst.sizes()) {
       problems += "\n  " + prefix + key + ": checkpoint " + shape_of(stored) + ", model " + shape_of(dst);
+    } else if (stored.scalar_type() != dst.scalar_type()) {
+      problems += "\n  " + prefix + key + ": checkpoint dtype " + std::string(c10::toString(stored.scalar_type())) +
+                  ", model " + c10::toString(dst.scalar_type());
+    } else if (stored.is_floating_point() && !torch::isfinite(stored).all().item<bool>()) {
+      problems += "\n  " + prefix + key + ": holds NaN or infinite values";
     } else {
       copies.push_back({dst, stored});
     }
@@ -71,7 +190,7 @@ void load_module(torch::serialize::InputArchive& archive, const std::string& pat
   for (const auto& p : module.named_parameters()) take("param/" + p.key(), p.value(), false);
   for (const auto& b : module.named_buffers()) take("buffer/" + b.key(), b.value(), true);
   if (!problems.empty())
-    throw CheckpointError("checkpoint '" + path + "' does not fit this model (another size or vocabulary?):" + problems);
+    throw CheckpointError("checkpoint '" + path + "' does not fit this model (another size or vocabulary?) or is damaged:" + problems);
   torch::NoGradGuard no_grad;
   for (auto& [dst, src] : copies) dst.copy_(src);
 }
@@ -112,28 +231,66 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
     for (const auto& [name, text] : extras->text)
       archive.write("text/" + name, torch::from_blob(const_cast<char*>(text.data()), {int64_t(text.size())}, torch::kUInt8).clone());
   }
-  std::filesystem::create_directories(std::filesystem::path(path).parent_path().empty()
-                                          ? std::filesystem::path(".")
-                                          : std::filesystem::path(path).parent_path());
-  const std::string tmp = path + ".tmp";
-  archive.save_to(tmp);
-  std::filesystem::rename(tmp, path);
+  save_archive(path, archive);
+}
+
+void save_archive(const std::string& path, torch::serialize::OutputArchive& archive) {
+  // Serialised in memory, so that an I/O error is ours to report (torch's
+  // file writer can throw from its destructor, which terminates).
+  std::ostringstream stream;
+  archive.save_to(stream);
+  std::string bytes = std::move(stream).str();
+  const uint64_t hash = fnv1a64(bytes.data(), bytes.size());
+  const uint64_t length = bytes.size();
+  bytes.append(kFooterMagic, 8);
+  put_u64(&bytes, length);
+  put_u64(&bytes, hash);
+  try {
+    write_file_atomic(path, bytes);
+  } catch (const std::runtime_error& e) {
+    throw CheckpointError(std::string("checkpoint: ") + e.what());
+  }
+}
+
+torch::serialize::InputArchive load_archive(const std::string& path) {
+  const std::string bytes = read_verified(path);
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(bytes.data(), bytes.size());
+    check_archive(archive, path, "");
+  } catch (const CheckpointError&) {
+    throw;
+  } catch (const std::exception& e) {
+    fail(path, "is not readable: " + std::string(e.what()).substr(0, 200));
+  }
+  return archive;
 }
 
 TokenModelOptions read_checkpoint_options(const std::string& path) {
   torch::serialize::InputArchive archive = open(path);
   TokenModelOptions o;
-  torch::Tensor t;
   for (const auto& [name, member] : kIntOptions) {
-    if (!archive.try_read(std::string("meta/") + name, t))
-      throw CheckpointError("checkpoint '" + path + "' has no 'meta/" + name + "': not an awm token-model checkpoint");
-    o.*member = static_cast<int>(t.item<int64_t>());
+    const std::string key = std::string("meta/") + name;
+    torch::Tensor t;
+    if (!archive.try_read(key, t))
+      throw CheckpointError("checkpoint '" + path + "' has no '" + key + "': not an awm token-model checkpoint");
+    const int64_t v = meta_int(path, key, t);
+    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max())
+      fail(path, fmt::format("has {} = {}, not an int", key, v));
+    o.*member = static_cast<int>(v);
   }
-  if (archive.try_read("meta/map_radius", t)) o.map_radius = t.item<double>();
-  if (archive.try_read("meta/agent_radius", t)) o.agent_radius = t.item<double>();
-  if (archive.try_read("meta/role_embeddings", t)) o.role_embeddings = t.item<int64_t>() != 0;
-  if (archive.try_read("meta/ego_history", t)) o.ego_history = t.item<int64_t>() != 0;
-  if (archive.try_read("meta/ego_tokens", t)) o.ego_tokens = t.item<int64_t>() != 0;
+  auto real = [&](const char* key, double* out) {
+    torch::Tensor t;
+    if (!archive.try_read(key, t)) return;
+    if (t.numel() != 1 || !t.is_floating_point()) fail(path, std::string("entry '") + key + "' must be one float");
+    *out = t.item<double>();
+  };
+  real("meta/map_radius", &o.map_radius);
+  real("meta/agent_radius", &o.agent_radius);
+  for (auto [key, flag] : {std::pair{"meta/role_embeddings", &o.role_embeddings}, std::pair{"meta/ego_history", &o.ego_history},
+                           std::pair{"meta/ego_tokens", &o.ego_tokens}})
+    if (torch::Tensor f; archive.try_read(key, f)) *flag = meta_int(path, key, f) != 0;
+  check_options(path, o);
   return o;
 }
 
@@ -146,7 +303,7 @@ int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim
     optimizer->load(opt);
   }
   torch::Tensor step;
-  return archive.try_read("meta/step", step) ? step.item<int64_t>() : 0;
+  return archive.try_read("meta/step", step) ? meta_int(path, "meta/step", step) : 0;
 }
 
 void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras) {
@@ -161,7 +318,9 @@ void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras) {
   for (auto& [name, text] : extras->text) {
     torch::Tensor t;
     if (!archive.try_read("text/" + name, t)) throw CheckpointError("checkpoint '" + path + "' has no 'text/" + name + "'");
-    t = t.to(torch::kUInt8).contiguous();
+    if (t.dim() != 1 || t.scalar_type() != torch::kUInt8)
+      fail(path, "entry 'text/" + name + "' must be a byte vector, found shape " + shape_of(t));
+    t = t.contiguous();
     text.assign(reinterpret_cast<const char*>(t.data_ptr<uint8_t>()), size_t(t.numel()));
   }
 }

@@ -10,6 +10,8 @@
 #include <vector>
 
 #include <torch/optim/optimizer.h>
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
 
 #include "models/token_model.h"
 
@@ -30,8 +32,17 @@ struct CheckpointExtras {
   std::vector<std::pair<std::string, std::string>> text;
 };
 
-/// Writes `path` (via a temporary file and a rename). `optimizer` and
-/// `extras` may be null.
+/// Any torch archive as an awm checkpoint file: the archive's bytes and a
+/// footer (magic, length, FNV-1a 64 checksum), written via a temporary file
+/// and a rename; an I/O error throws CheckpointError naming the path and
+/// leaves the previous file untouched.
+void save_archive(const std::string& path, torch::serialize::OutputArchive& archive);
+/// The archive of `path` after its footer's checksum and every tensor's
+/// storage bounds are verified; throws CheckpointError naming the path (a
+/// flipped byte, a truncation or a foreign file never reaches torch's parser).
+torch::serialize::InputArchive load_archive(const std::string& path);
+
+/// Writes `path` with save_archive. `optimizer` and `extras` may be null.
 void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::Optimizer* optimizer, int64_t step,
                      const CheckpointExtras* extras = nullptr);
 

@@ -1,8 +1,11 @@
 #include "models/export.h"
 
 #include <filesystem>
+#include <sstream>
 
 #include <fmt/format.h>
+
+#include "core/run_directory.h"
 
 namespace awm {
 
@@ -211,9 +214,11 @@ torch::jit::Module export_torchscript(TokenModel& model) {
 
 void save_torchscript(TokenModel& model, const std::string& path) {
   torch::jit::Module m = export_torchscript(model);
-  const std::string tmp = path + ".tmp";
-  m.save(tmp);
-  std::filesystem::rename(tmp, path);
+  // In memory first: an I/O error is reported with the path and leaves any
+  // previous file untouched (torch's file writer can throw from a destructor).
+  std::ostringstream stream;
+  m.save(stream);
+  write_file_atomic(path, std::move(stream).str());
 }
 
 torch::Tensor run_torchscript(torch::jit::Module& module, const ModelInputs& in) {

@@ -1,8 +1,25 @@
 #include "models/model_config.h"
 
+#include "core/config_checks.h"
 #include "models/token_model.h"
 
 namespace awm {
+
+void validate(const ModelConfig& m) {
+  const SectionChecks check("model");
+  check.in_range("hidden", m.hidden, 1, 4096);
+  check.in_range("heads", m.heads, 1, 64);
+  if (m.hidden % m.heads != 0)
+    throw std::invalid_argument(fmt::format("model.hidden ({}) must be a multiple of model.heads ({})", m.hidden, m.heads));
+  check.in_range("blocks", m.blocks, 1, 64);
+  check.in_range("max_agents", m.max_agents, 1, 4096);
+  check.in_range("max_polygons", m.max_polygons, 1, 100000);
+  check.in_range("map_neighbours", m.map_neighbours, 1, 1024);
+  check.in_range("agent_neighbours", m.agent_neighbours, 1, 1024);
+  check.in_range("temporal_window", m.temporal_window, 1, 1024);
+  check.in_range("map_radius", m.map_radius, 1e-3, 1000.0);
+  check.in_range("agent_radius", m.agent_radius, 1e-3, 1000.0);
+}
 
 TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   TokenModelOptions o;

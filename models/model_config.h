@@ -38,6 +38,10 @@ struct ModelConfig {
   }
 };
 
+/// Throws std::invalid_argument naming the first `model.` key out of range
+/// (the same architecture limits a checkpoint is read against).
+void validate(const ModelConfig& model);
+
 struct TokenModelOptions;
 /// The TokenModel architecture `model` describes, over `vocab_size` tokens per type.
 TokenModelOptions token_model_options(const ModelConfig& model, int vocab_size);

@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <unordered_map>
 
+#include <fmt/format.h>
+
 #include "core/hdf5_handles.h"
 
 namespace awm {
@@ -236,6 +238,7 @@ ReconstructionError reconstruction_error(const TokenVocabulary& vocab, const std
 void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
   using namespace h5;
   init_hdf5();
+  validate_vocabulary(vocab, "cannot write token vocabulary '" + path + "'");
   namespace fs = std::filesystem;
   std::error_code ec;
   if (fs::path(path).has_parent_path()) fs::create_directories(fs::path(path).parent_path(), ec);
@@ -290,13 +293,85 @@ void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
   if (ec) fail(ec.message());
 }
 
+namespace {
+
+// Sane limits of a vocabulary file; anything beyond is corruption.
+constexpr hsize_t kMaxTokensPerType = 65536;
+constexpr double kMaxTokenDisplacement = 60.0;  // metres in 0.5 s (120 m/s)
+constexpr double kMaxTokenHeading = 2.0 * M_PI;
+constexpr double kMaxBoxSide = 40.0;
+
+// Reads attribute `name` of `obj` as exactly `n` numbers of class `cls`
+// into `out` (as `mem_type`); the shape is checked before anything is read.
+void read_numeric_attr(hid_t obj, const char* name, H5T_class_t cls, hid_t mem_type, hssize_t n, void* out,
+                       const std::function<TokenError(const std::string&)>& fail) {
+  using namespace h5;
+  h5::AttrH a(H5Aopen(obj, name, H5P_DEFAULT));
+  if (!a.valid()) throw fail(std::string("cannot open attribute '") + name + "'");
+  h5::TypeH type(H5Aget_type(a.get()));
+  h5::SpaceH space(H5Aget_space(a.get()));
+  const hssize_t count = H5Sget_simple_extent_npoints(space.get());
+  if (H5Tget_class(type.get()) != cls || count != n)
+    throw fail(std::string("attribute '") + name + "' must hold " + std::to_string(n) + " " +
+               (cls == H5T_INTEGER ? "integer" : "float") + (n == 1 ? "" : "s") + ", found " +
+               std::to_string(count) + " of another kind or count");
+  if (H5Aread(a.get(), mem_type, out) < 0) throw fail(std::string("cannot read attribute '") + name + "'");
+}
+
+}  // namespace
+
+void validate_vocabulary(const TokenVocabulary& vocab, const std::string& where) {
+  auto fail = [&](const std::string& what) { throw TokenError(where + ": " + what); };
+  for (int t = 0; t < kNumTokenTypes; ++t) {
+    const auto& tokens = vocab.tokens[t];
+    const std::string name = token_type_name(t);
+    // The ego is a vehicle: its vocabulary must offer a choice. Other
+    // types may have few tokens (or none: no logged motion).
+    if (t == 0 && tokens.size() < 2)
+      fail(fmt::format("the {} vocabulary has {} token{}; it needs at least 2", name, tokens.size(),
+                       tokens.size() == 1 ? "" : "s"));
+    if (tokens.size() > kMaxTokensPerType)
+      fail(fmt::format("the {} vocabulary has {} tokens, more than {}", name, tokens.size(), kMaxTokensPerType));
+    for (size_t k = 0; k < tokens.size(); ++k)
+      for (int j = 0; j < kStepsPerToken; ++j) {
+        const Pose2& p = tokens[k].poses[j];
+        if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.heading) ||
+            std::hypot(p.x, p.y) > kMaxTokenDisplacement || std::abs(p.heading) > kMaxTokenHeading)
+          fail(fmt::format("{} token {}, pose {}: ({}, {}, {}) is not a finite motion within {} m / {:.2f} rad",
+                           name, k, j, p.x, p.y, p.heading, kMaxTokenDisplacement, kMaxTokenHeading));
+      }
+    std::vector<size_t> order(tokens.size());
+    for (size_t k = 0; k < order.size(); ++k) order[k] = k;
+    auto key = [&](size_t k) {
+      std::array<double, 3 * kStepsPerToken> v;
+      for (int j = 0; j < kStepsPerToken; ++j) {
+        v[3 * j] = tokens[k].poses[j].x;
+        v[3 * j + 1] = tokens[k].poses[j].y;
+        v[3 * j + 2] = tokens[k].poses[j].heading;
+      }
+      return v;
+    };
+    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return key(a) < key(b); });
+    for (size_t i = 1; i < order.size(); ++i)
+      if (key(order[i]) == key(order[i - 1]))
+        fail(fmt::format("{} tokens {} and {} are identical", name, std::min(order[i], order[i - 1]),
+                         std::max(order[i], order[i - 1])));
+    for (int d = 0; d < 2; ++d)
+      if (!std::isfinite(vocab.box[t][d]) || vocab.box[t][d] <= 0.0 || vocab.box[t][d] > kMaxBoxSide)
+        fail(fmt::format("the {} reference box {} x {} is not a positive size up to {} m", name, vocab.box[t][0],
+                         vocab.box[t][1], kMaxBoxSide));
+  }
+}
+
 TokenVocabulary load_vocabulary(const std::string& path) {
   using namespace h5;
   init_hdf5();
-  auto fail = [&](const std::string& what) -> TokenError {
+  const std::function<TokenError(const std::string&)> fail = [&](const std::string& what) -> TokenError {
     return TokenError("token vocabulary '" + path + "': " + what + hdf5_detail());
   };
-  if (!std::filesystem::exists(path)) throw fail("not found (run `awm tokenize` first)");
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw fail("not found (run `awm tokenize` first)");
+  if (!std::filesystem::is_regular_file(path, ec)) throw fail("not a regular file");
   if (H5Fis_hdf5(path.c_str()) <= 0) throw fail("not an HDF5 file");
   FileH file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
   if (!file.valid()) throw fail("cannot open");
@@ -304,52 +379,68 @@ TokenVocabulary load_vocabulary(const std::string& path) {
     if (H5Aexists(file.get(), "format") <= 0) throw fail("no 'format' attribute: not a token vocabulary");
     AttrH a(H5Aopen(file.get(), "format", H5P_DEFAULT));
     TypeH ft(H5Aget_type(a.get()));
+    SpaceH fs_(H5Aget_space(a.get()));
+    if (!a.valid() || H5Tget_class(ft.get()) != H5T_STRING || H5Tis_variable_str(ft.get()) != 0 ||
+        H5Sget_simple_extent_npoints(fs_.get()) != 1)
+      throw fail("attribute 'format' must be one fixed-length string");
     const size_t len = H5Tget_size(ft.get());
+    if (len == 0 || len > 256) throw fail("attribute 'format' has length " + std::to_string(len));
     std::string value(len, '\0');
     TypeH mt(H5Tcopy(H5T_C_S1));
     H5Tset_size(mt.get(), len);
-    if (H5Tget_class(ft.get()) != H5T_STRING || H5Aread(a.get(), mt.get(), value.data()) < 0) throw fail("unreadable 'format'");
+    if (H5Aread(a.get(), mt.get(), value.data()) < 0) throw fail("unreadable 'format'");
     value.erase(std::find(value.begin(), value.end(), '\0'), value.end());
     if (value != kFormat) throw fail("format is '" + value + "', expected '" + kFormat + "'");
   }
   int32_t version = -1;
-  if (H5Aexists(file.get(), "format_version") > 0) {
-    AttrH a(H5Aopen(file.get(), "format_version", H5P_DEFAULT));
-    H5Aread(a.get(), H5T_NATIVE_INT32, &version);
-  }
+  if (H5Aexists(file.get(), "format_version") > 0)
+    read_numeric_attr(file.get(), "format_version", H5T_INTEGER, H5T_NATIVE_INT32, 1, &version, fail);
   if (version != kVersion)
     throw fail("format version " + std::to_string(version) + " is not supported (supported: " + std::to_string(kVersion) + ")");
   TokenVocabulary vocab;
   for (int t = 0; t < kNumTokenTypes; ++t) {
-    if (H5Lexists(file.get(), token_type_name(t), H5P_DEFAULT) <= 0) throw fail(std::string("missing dataset /") + token_type_name(t));
+    const std::string name = std::string("/") + token_type_name(t);
+    if (H5Lexists(file.get(), token_type_name(t), H5P_DEFAULT) <= 0) throw fail("missing dataset " + name);
     DatasetH ds(H5Dopen2(file.get(), token_type_name(t), H5P_DEFAULT));
+    if (!ds.valid()) throw fail(name + " is not a dataset");
+    TypeH dt(H5Dget_type(ds.get()));
+    if (H5Tget_class(dt.get()) != H5T_FLOAT || (H5Tget_size(dt.get()) != 4 && H5Tget_size(dt.get()) != 8))
+      throw fail(name + " must hold 4- or 8-byte floats");
     SpaceH sp(H5Dget_space(ds.get()));
     hsize_t dims[3] = {0, 0, 0};
     if (H5Sget_simple_extent_ndims(sp.get()) != 3 || H5Sget_simple_extent_dims(sp.get(), dims, nullptr) < 0 ||
         dims[1] != kStepsPerToken || dims[2] != 3)
-      throw fail(std::string("/") + token_type_name(t) + " must have shape [K, 5, 3]");
+      throw fail(name + " must have shape [K, 5, 3]");
+    if (dims[0] > kMaxTokensPerType)
+      throw fail(name + " declares " + std::to_string(dims[0]) + " tokens, more than " +
+                 std::to_string(kMaxTokensPerType));
     std::vector<float> data(dims[0] * dims[1] * dims[2]);
+    {
+      PlistH dcpl(H5Dget_create_plist(ds.get()));
+      const hsize_t declared = data.size() * H5Tget_size(dt.get()), stored = H5Dget_storage_size(ds.get());
+      if (dcpl.valid() && H5Pget_nfilters(dcpl.get()) == 0 && stored < declared)
+        throw fail(name + " declares " + std::to_string(declared) + " bytes but stores " + std::to_string(stored) +
+                   ": the file is damaged");
+    }
     if (!data.empty() && H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
-      throw fail(std::string("cannot read /") + token_type_name(t));
-    for (float v : data)
-      if (!std::isfinite(v)) throw fail(std::string("non-finite value in /") + token_type_name(t));
+      throw fail("cannot read " + name);
     vocab.tokens[t].resize(dims[0]);
     for (hsize_t k = 0; k < dims[0]; ++k)
       for (int j = 0; j < kStepsPerToken; ++j) {
         const float* p = &data[(k * kStepsPerToken + j) * 3];
         vocab.tokens[t][k].poses[j] = Pose2(p[0], p[1], p[2]);
       }
-    if (H5Aexists(ds.get(), "box_length_width") > 0) {
-      AttrH a(H5Aopen(ds.get(), "box_length_width", H5P_DEFAULT));
-      H5Aread(a.get(), H5T_NATIVE_DOUBLE, vocab.box[t].data());
-    }
+    if (H5Aexists(ds.get(), "box_length_width") > 0)
+      read_numeric_attr(ds.get(), "box_length_width", H5T_FLOAT, H5T_NATIVE_DOUBLE, 2, vocab.box[t].data(),
+                        [&](const std::string& what) { return fail(name + ": " + what); });
   }
+  validate_vocabulary(vocab, "token vocabulary '" + path + "'");
   vocab.finalize();
   return vocab;
 }
 
 void TokenizerConfig::validate() const {
-  if (vocab_size < 1) throw std::invalid_argument("tokens.vocab_size must be >= 1, got " + std::to_string(vocab_size));
+  if (vocab_size < 2) throw std::invalid_argument("tokens.vocab_size must be >= 2, got " + std::to_string(vocab_size));
   if (max_samples < vocab_size)
     throw std::invalid_argument("tokens.max_samples (" + std::to_string(max_samples) +
                                 ") must be >= tokens.vocab_size (" + std::to_string(vocab_size) + ")");

@@ -93,6 +93,12 @@ struct TokenizerConfig {
   }
 };
 
+/// Throws TokenError("where: ...") unless the vehicle table holds at least 2
+/// tokens, every table at most 65536 distinct finite tokens within physical
+/// reach (120 m/s), and every reference box is a positive size.
+/// save_vocabulary and load_vocabulary apply it.
+void validate_vocabulary(const TokenVocabulary& vocab, const std::string& where);
+
 /// Candidate 0.5 s segments of the valid logged motion of every agent, in
 /// the start pose's frame, per type (aligned to steps 0, 5, 10, ...): a
 /// uniform reservoir of at most max_samples per type, fed scene by scene.

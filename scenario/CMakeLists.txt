@@ -15,6 +15,7 @@ awm_add_library(awm_scenario
     scenario_generator.cpp
     scene.cpp
     signal_ahead.cpp
+    suite_manifest.cpp
     synthetic_scenes.cpp
     traffic_sim.cpp
   DEPS

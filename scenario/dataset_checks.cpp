@@ -5,15 +5,20 @@
 
 namespace awm::dataset_detail {
 
-bool floats_finite(const void* p, size_t n) {
-  const auto* bytes = static_cast<const unsigned char*>(p);
-  uint32_t bad = 0;
+bool states_plausible(const AgentState* p, size_t n) {
+  bool ok = true;
   for (size_t i = 0; i < n; ++i) {
-    uint32_t w;
-    std::memcpy(&w, bytes + 4 * i, 4);
-    bad |= static_cast<uint32_t>((w & 0x7f800000u) == 0x7f800000u);
+    const AgentState& x = p[i];
+    ok &= std::fabs(x.x) <= kMaxCoordinate && std::fabs(x.y) <= kMaxCoordinate &&
+          std::fabs(x.heading) <= kMaxHeading && x.vx * x.vx + x.vy * x.vy <= kMaxSpeed * kMaxSpeed;
   }
-  return bad == 0;
+  return ok;
+}
+
+bool points_plausible(const Vec2f* p, size_t n) {
+  bool ok = true;
+  for (size_t i = 0; i < n; ++i) ok &= std::fabs(p[i].x) <= kMaxCoordinate && std::fabs(p[i].y) <= kMaxCoordinate;
+  return ok;
 }
 
 bool flags_binary(const uint8_t* v, size_t n) {
@@ -28,18 +33,13 @@ bool flags_binary(const uint8_t* v, size_t n) {
 
 namespace {
 
-bool state_finite(const AgentState& x) {
-  return std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.heading) && std::isfinite(x.vx) &&
-         std::isfinite(x.vy);
-}
-
 void check_points(const std::vector<Vec2f>& pts, const std::string& where, const char* kind, size_t index,
                   const char* part = "") {
-  if (floats_finite(pts.data(), 2 * pts.size())) return;
+  if (points_plausible(pts.data(), pts.size())) return;
   for (size_t i = 0; i < pts.size(); ++i)
-    if (!std::isfinite(pts[i].x) || !std::isfinite(pts[i].y))
-      fail(where,
-           fmt::format("{} {}: {}point {} is not finite ({}, {})", kind, index, part, i, pts[i].x, pts[i].y));
+    if (!points_plausible(&pts[i], 1))
+      fail(where, fmt::format("{} {}: {}point {} is not finite within {} m ({}, {})", kind, index, part, i,
+                              kMaxCoordinate, pts[i].x, pts[i].y));
 }
 
 }  // namespace
@@ -52,10 +52,9 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
   if (s.num_steps != T) fail(where, fmt::format("num_steps {} differs from the file's {}", s.num_steps, T));
   if (s.history_steps < 0 || s.history_steps > s.num_steps)
     fail(where, fmt::format("history_steps {} outside [0, num_steps = {}]", s.history_steps, s.num_steps));
-  if (!std::isfinite(s.dt) || s.dt <= 0.f)
-    fail(where, fmt::format("dt {} is not a positive finite number", s.dt));
-  if (!std::isfinite(s.goal.x) || !std::isfinite(s.goal.y))
-    fail(where, fmt::format("goal ({}, {}) is not finite", s.goal.x, s.goal.y));
+  if (!(s.dt > 0.f && s.dt <= kMaxDt)) fail(where, fmt::format("dt {} is outside (0, {}] s", s.dt, kMaxDt));
+  if (!points_plausible(&s.goal, 1))
+    fail(where, fmt::format("goal ({}, {}) is not finite within {} m", s.goal.x, s.goal.y, kMaxCoordinate));
   if (s.agents.empty()) fail(where, "has no agents (agent 0 must be the ego)");
 
   for (size_t a = 0; a < s.agents.size(); ++a) {
@@ -63,23 +62,23 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
     const int code = static_cast<int>(ag.type);
     if (code >= kNumAgentTypes)
       fail(where, fmt::format("agent {}: type code {} out of range [0, {})", a, code, kNumAgentTypes));
-    if (!std::isfinite(ag.length) || !std::isfinite(ag.width) || ag.length < 0.f || ag.width < 0.f)
-      fail(where,
-           fmt::format("agent {}: box {} x {} is not a finite non-negative size", a, ag.length, ag.width));
+    if (!(ag.length >= 0.f && ag.length <= kMaxBoxSide && ag.width >= 0.f && ag.width <= kMaxBoxSide))
+      fail(where, fmt::format("agent {}: box {} x {} is not a size in [0, {}] m", a, ag.length, ag.width, kMaxBoxSide));
     if (ag.states.size() != static_cast<size_t>(T) || ag.valid.size() != static_cast<size_t>(T))
       fail(where, fmt::format("agent {}: has {} states and {} valid flags, expected num_steps = {}", a,
                               ag.states.size(), ag.valid.size(), T));
-    if (states_checked || (floats_finite(ag.states.data(), 5 * ag.states.size()) &&
-                           flags_binary(ag.valid.data(), ag.valid.size())))
+    if (states_checked ||
+        (states_plausible(ag.states.data(), ag.states.size()) && flags_binary(ag.valid.data(), ag.valid.size())))
       continue;
     for (int t = 0; t < T; ++t) {
       const AgentState& x = ag.states[t];
       if (ag.valid[t] > 1)
         fail(where, fmt::format("agent {}: valid flag {} at step {} (must be 0 or 1)", a, ag.valid[t], t));
-      if (ag.valid[t] && !state_finite(x))
+      if (ag.valid[t] && !states_plausible(&x, 1))
         fail(where,
-             fmt::format("agent {}: state at step {} is not finite (x={}, y={}, heading={}, vx={}, vy={})", a,
-                         t, x.x, x.y, x.heading, x.vx, x.vy));
+             fmt::format("agent {}: state at step {} is not finite within {} m, {} rad, {} m/s (x={}, y={}, "
+                         "heading={}, vx={}, vy={})",
+                         a, t, kMaxCoordinate, kMaxHeading, kMaxSpeed, x.x, x.y, x.heading, x.vx, x.vy));
     }
   }
 
@@ -96,9 +95,10 @@ void validate_scene(const Scene& s, int T, const std::string& where, bool states
       check_points(lane.left_boundary, where, "lane", l, "left boundary ");
       check_points(lane.right_boundary, where, "lane", l, "right boundary ");
     }
-    if (!std::isfinite(lane.width) || !std::isfinite(lane.speed_limit))
-      fail(where,
-           fmt::format("lane {}: width {} / speed limit {} not finite", l, lane.width, lane.speed_limit));
+    if (!(lane.width >= 0.f && lane.width <= kMaxLaneWidth && lane.speed_limit >= 0.f &&
+          lane.speed_limit <= kMaxSpeed))
+      fail(where, fmt::format("lane {}: width {} m / speed limit {} m/s outside [0, {}] / [0, {}]", l, lane.width,
+                              lane.speed_limit, kMaxLaneWidth, kMaxSpeed));
     check_link(lane.left, -1, l, "left neighbour");
     check_link(lane.right, -1, l, "right neighbour");
     if (lane.lane_group < -1) fail(where, fmt::format("lane {}: lane_group {} < -1", l, lane.lane_group));

@@ -40,9 +40,19 @@ inline std::string shape_str(const std::vector<hsize_t>& dims) { return "[" + jo
 
 inline std::string scene_label(size_t index, uint64_t seed) { return fmt::format("scene {} (seed {})", index, seed); }
 
-/// True when none of the n floats at p is NaN or +-inf; a flat, branch-free
-/// scan over the bit patterns so that it vectorises.
-bool floats_finite(const void* p, size_t n);
+/// Physical ranges of scene values (the generator's scenes are far inside).
+constexpr float kMaxCoordinate = 1e6f;    ///< |x|, |y| of states, map points, goals (m)
+constexpr float kMaxHeading = 1e3f;       ///< |heading| (rad; headings need not be wrapped)
+constexpr float kMaxSpeed = 100.f;        ///< m/s
+constexpr float kMaxBoxSide = 50.f;       ///< agent length / width (m)
+constexpr float kMaxLaneWidth = 50.f;     ///< m
+constexpr float kMaxDt = 1.f;             ///< s per step
+
+/// True when each of the n states has |x|, |y| <= kMaxCoordinate, |heading|
+/// <= kMaxHeading and speed <= kMaxSpeed (so none is NaN); branch-free.
+bool states_plausible(const AgentState* p, size_t n);
+/// True when each of the n points has |x|, |y| <= kMaxCoordinate.
+bool points_plausible(const Vec2f* p, size_t n);
 /// True when every flag is 0 or 1.
 bool flags_binary(const uint8_t* v, size_t n);
 

@@ -194,6 +194,12 @@ struct Scratch {
   }
 };
 constexpr size_t kKeepScratchBytes = size_t(64) << 20;
+
+// What one scene may hold (the generator's scenes are far below).
+constexpr int64_t kMaxAgentsPerScene = 4096;
+constexpr int64_t kMaxLanesPerScene = 100000;
+constexpr int64_t kMaxPolygonsPerScene = 100000;
+constexpr int kMaxStepsPerScene = 100000;
 constexpr size_t kStateBlockBytes = size_t(4) << 20;
 
 }  // namespace
@@ -354,7 +360,50 @@ struct DatasetReader::Impl {
       if (rank != sp.rank)
         error(fmt::format("dataset '{}' has rank {} (shape {}), expected rank {}", sp.path, rank,
                           shape_str(dims[d]), sp.rank));
+      check_storage(d, type.get());
     }
+  }
+
+  // An unfiltered dataset must store every element it declares: a declared
+  // shape beyond the stored bytes is a damaged (or forged) file, whose reads
+  // would allocate for and return data that is not there.
+  void check_storage(int d, hid_t type) const {
+    const Spec& sp = kSpecs[d];
+    hsize_t elements = 1;
+    for (hsize_t n : dims[d]) {
+      if (n > 0 && elements > (hsize_t(1) << 62) / n)
+        error(fmt::format("dataset '{}' declares shape {}, too large for any file", sp.path, shape_str(dims[d])));
+      elements *= n;
+    }
+    const size_t elem = H5Tget_size(type);
+    if (elem == 0 || elem > 8)
+      error(fmt::format("dataset '{}' has {}-byte elements, expected 1 to 8", sp.path, elem));
+    PlistH dcpl(H5Dget_create_plist(ds[d].get()));
+    const int filters = dcpl.valid() ? H5Pget_nfilters(dcpl.get()) : 0;
+    const hsize_t declared = elements * elem, stored = H5Dget_storage_size(ds[d].get());
+    if (filters == 0 && stored < declared)
+      error(fmt::format("dataset '{}' declares shape {} ({} bytes) but stores {} bytes: the file is damaged",
+                        sp.path, shape_str(dims[d]), declared, stored));
+  }
+
+  // Per-scene sizes within reason, before anything is allocated for them.
+  void check_scene_sizes() const {
+    struct Limit {
+      size_t offsets;
+      const char* what;
+      int64_t max;
+    };
+    const Limit limits[] = {{0, "agents", kMaxAgentsPerScene},      {1, "lanes", kMaxLanesPerScene},
+                            {2, "crosswalks", kMaxPolygonsPerScene}, {3, "drivable polygons", kMaxPolygonsPerScene},
+                            {4, "route lanes", kMaxLanesPerScene},   {5, "traffic lights", kMaxLanesPerScene}};
+    for (const Limit& l : limits)
+      for (size_t i = 0; i < S; ++i) {
+        const int64_t n = offsets[l.offsets][i + 1] - offsets[l.offsets][i];
+        if (n > l.max)
+          throw DatasetError(scene_where(i) + fmt::format(": declares {} {}, more than the {} a scene may have", n,
+                                                          l.what, l.max));
+      }
+    if (T > kMaxStepsPerScene) error(fmt::format("num_steps {} is more than {}", T, kMaxStepsPerScene));
   }
 
   void check_shapes() {
@@ -456,6 +505,7 @@ struct DatasetReader::Impl {
       check_offsets(offsets[k], kSceneOffsets[k].offsets, kSceneOffsets[k].child,
                     kSceneOffsets[k].child_is_offsets);
     }
+    check_scene_sizes();
     // Lower-level offsets: both ends here, monotonicity per range on access
     // (reading them all would cost O(file) at open).
     for (const SceneOffsets& co : kChildOffsets) {
@@ -531,7 +581,7 @@ struct DatasetReader::Impl {
       blk_end = std::min(na, a + block_rows);
       states = read_points(kAgStates, a0 + blk_begin, a0 + blk_end, scratch.states);
       valid = read_into(kAgValid, H5T_NATIVE_UINT8, 1, a0 + blk_begin, a0 + blk_end, scratch.valid);
-      blk_ok = floats_finite(states.data(), 5 * states.size()) && flags_binary(valid.data(), valid.size());
+      blk_ok = states_plausible(states.data(), states.size()) && flags_binary(valid.data(), valid.size());
     };
 
     const int64_t l0 = lane_off()[b], l1 = lane_off()[e];
@@ -569,10 +619,11 @@ struct DatasetReader::Impl {
 
     // Flat pre-scans; on any hit, each affected scene is checked in detail
     // (non-finite values are allowed in invalid states).
-    const bool points_checked =
-        floats_finite(center.data(), 2 * center.size()) && floats_finite(left_b.data(), 2 * left_b.size()) &&
-        floats_finite(right_b.data(), 2 * right_b.size()) &&
-        floats_finite(cw_pts.data(), 2 * cw_pts.size()) && floats_finite(dv_pts.data(), 2 * dv_pts.size());
+    const bool points_checked = points_plausible(center.data(), center.size()) &&
+                                points_plausible(left_b.data(), left_b.size()) &&
+                                points_plausible(right_b.data(), right_b.size()) &&
+                                points_plausible(cw_pts.data(), cw_pts.size()) &&
+                                points_plausible(dv_pts.data(), dv_pts.size());
 
     // Decode (only the state blocks still touch libhdf5 below).
     auto slice = [](const auto& v, int64_t from, int64_t to, auto& dst) {

@@ -984,6 +984,8 @@ void validate(const GeneratorConfig& cfg) {
   if (cfg.lane_point_spacing <= 0.1) fail("lane_point_spacing", "must be > 0.1");
   if (cfg.max_attempts < 1) fail("max_attempts", "must be >= 1");
   if (cfg.threads < 0) fail("threads", "must be >= 0");
+  if (cfg.output_dir.empty()) fail("output_dir", "is empty: name the directory the split files go to");
+  if (cfg.duration_s > 3600.0) fail("duration_s", "must be at most 3600 s");
   for (const std::string& s : cfg.splits) {
     try {
       const Split sp = split_from_name(s);

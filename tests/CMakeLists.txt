@@ -28,6 +28,16 @@ build_test(test_optimizer.cpp awm_train)
 build_test(test_stage_a.cpp awm_train)
 build_test(test_stage_b.cpp awm_train)
 
+# Seeded mutation fuzzing of every reader (tests/fuzz/fuzz_readers.cpp): a
+# bounded, deterministic pass per target; scripts/fuzz.sh runs longer ones
+# under ASan + UBSan.
+add_executable(awm_fuzz fuzz/fuzz_readers.cpp)
+target_link_libraries(awm_fuzz PRIVATE awm_cli_config)
+foreach(target scenes tokens checkpoint config)
+  add_test(NAME fuzz_${target} COMMAND awm_fuzz --target ${target} --inputs 500 --seed 1)
+  set_tests_properties(fuzz_${target} PROPERTIES TIMEOUT 300)
+endforeach()
+
 # The layering of DESIGN.md 2: no folder includes from a folder its library
 # may not depend on, and the plain C++ folders include no torch.
 find_package(Python3 COMPONENTS Interpreter REQUIRED)

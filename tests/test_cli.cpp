@@ -1,6 +1,7 @@
 // End-to-end tests of the `awm` executable on the smoke config.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 #include <cstdio>
@@ -316,7 +317,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(missing.output.find("nothing.pt' does not exist"), std::string::npos) << missing.output;
   const Result bad_model = run("pretrain " + pt + " --set model.heads=3");
   EXPECT_NE(bad_model.code, 0);
-  EXPECT_NE(bad_model.output.find("model.hidden must be a positive multiple of model.heads"), std::string::npos)
+  EXPECT_NE(bad_model.output.find("model.hidden (32) must be a multiple of model.heads (3)"), std::string::npos)
       << bad_model.output;
 
   // Same config, same seed: byte-identical files.
@@ -371,6 +372,73 @@ TEST_F(Cli, ConfigErrorsNameTheProblem) {
   r = run("generate " + smoke() + " --set generate.min_agents=0 --set run.root=" + (dir_ / "runs").string());
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.output.find("generate.min_agents"), std::string::npos) << r.output;
+}
+
+// The inputs issue 16 found crashing, hanging or silently wrong: each is now
+// a clear error naming the file, key or value.
+TEST_F(Cli, BadConfigInputsAreRefusedWithTheirKey) {
+  auto refused = [&](const std::string& args, const std::string& part) {
+    const Result r = run(args);
+    EXPECT_NE(r.code, 0) << args << "\n" << r.output;
+    EXPECT_NE(r.output.find(part), std::string::npos) << args << "\n" << r.output;
+  };
+  refused("config --config \"\"", "--config is empty");
+  refused("config --config /dev/zero", "config file '/dev/zero' is not a regular file");
+  const fs::path fifo = dir_ / "fifo.yaml";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  refused("config --config " + fifo.string(), "is not a regular file");
+  const fs::path two = dir_ / "two.yaml";
+  std::ofstream(two) << "run:\n  name: a\n---\nrun:\n  name: b\n";
+  refused("config --config " + two.string(), "holds 2 YAML documents");
+  refused("config " + smoke() + " --set generate.duration_s=nan",
+          "key 'generate.duration_s' has value 'nan', expected finite float");
+  refused("config " + smoke() + " --set pretrain.lr=.inf", "key 'pretrain.lr' has value '.inf', expected finite float");
+  refused("config " + smoke() + " --set pretrain.warmup_steps=-1", "pretrain.warmup_steps must be >= 0, got -1");
+  refused("config " + smoke() + " --set pretrain.threads=-2", "pretrain.threads must be >= 0, got -2");
+  refused("config " + smoke() + " --set model.max_agents=0", "model.max_agents must be in [1, 4096], got 0");
+  refused("config " + smoke() + " --set generate.output_dir=", "generate.output_dir: is empty");
+  refused("config " + smoke() + " --set eval.batch_scenes=0", "eval.batch_scenes must be in [1, 4096], got 0");
+}
+
+// A suite without its manifest (a killed `awm generate`) is incomplete to
+// every reader; outputs that would overwrite an input are refused.
+TEST_F(Cli, IncompleteSuitesAndOverwritingOutputsAreRefused) {
+  const std::string out = (dir_ / "data").string(), runs = (dir_ / "runs").string();
+  const std::string cfg = smoke() + " --set generate.output_dir=" + out + " --set run.root=" + runs;
+  Result r = run("generate " + cfg + " --set generate.splits=[train,val14]");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(fs::path(out) / "manifest.yaml"));
+  r = run("eval " + cfg + " --set eval.planner=idm --set eval.split=test14-random");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("test14-random.h5 is not in its manifest"), std::string::npos) << r.output;
+  r = run("tokenize " + cfg + " --set tokens.vocab_size=64 --set tokens.output=" + out + "/train.h5");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("tokens.output '" + out + "/train.h5' is the scene file tokens.train_file reads"),
+            std::string::npos)
+      << r.output;
+  r = run("tokenize " + cfg + " --set tokens.vocab_size=64");
+  ASSERT_EQ(r.code, 0) << r.output;
+  // An edited split no longer matches its manifest.
+  fs::copy_file(fs::path(out) / "val14.h5", dir_ / "copy.h5");
+  std::ofstream(fs::path(out) / "val14.h5", std::ios::app) << "x";
+  r = run("eval " + cfg + " --set eval.planner=idm");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("val14.h5 has"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("re-run awm generate"), std::string::npos) << r.output;
+  fs::remove(fs::path(out) / "manifest.yaml");
+  r = run("pretrain " + cfg + " --set pretrain.steps=1");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("incomplete: it has no manifest.yaml"), std::string::npos) << r.output;
+  // A file named explicitly is read as it is.
+  r = run("eval " + cfg + " --set eval.planner=idm --set eval.max_scenes=2 --set eval.file=" + (dir_ / "copy.h5").string());
+  EXPECT_EQ(r.code, 0) << "an explicit file is read without the manifest: " << r.output;
+  // export onto its own checkpoint.
+  const fs::path ckpt = dir_ / "model.pt";
+  std::ofstream(ckpt) << "x";
+  r = run("export --checkpoint " + ckpt.string() + " --out " + ckpt.string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("is the checkpoint being exported"), std::string::npos) << r.output;
+  EXPECT_EQ(slurp(ckpt), "x");
 }
 
 TEST_F(Cli, DatasetInfoOnBadFiles) {

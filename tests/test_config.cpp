@@ -216,8 +216,13 @@ TEST(Config, WrongTypes) {
   EXPECT_CONTAINS(override_error("run.deterministic=yes"),
                   "key 'run.deterministic' has value 'yes', expected bool");
   EXPECT_CONTAINS(override_error("run.deterministic=1"), "expected bool");
-  EXPECT_CONTAINS(override_error("generate.min_speed=fast"), "has value 'fast', expected float");
-  EXPECT_CONTAINS(override_error("generate.min_speed=1e999"), "expected float");
+  EXPECT_CONTAINS(override_error("generate.min_speed=fast"), "has value 'fast', expected finite float");
+  EXPECT_CONTAINS(override_error("generate.min_speed=1e999"), "expected finite float");
+  // No key means anything by NaN or an infinity.
+  for (const char* v : {"nan", ".nan", "inf", ".inf", "-.inf", "-inf"})
+    EXPECT_CONTAINS(override_error(std::string("generate.min_speed=") + v),
+                    std::string("key 'generate.min_speed' has value '") + v + "', expected finite float");
+  EXPECT_CONTAINS(override_error("generate.weights=[1.5, .nan]"), "expected list of finite float");
   EXPECT_CONTAINS(override_error("generate.sizes=[1, x]"),
                   "key 'generate.sizes' has value '[1, x]', expected list of int");
   EXPECT_CONTAINS(override_error("generate.sizes=4"), "expected list of int");
@@ -263,6 +268,20 @@ TEST(Config, MalformedYamlNamesFile) {
   EXPECT_CONTAINS(override_error("generate.sizes=[1,"), "--set: cannot parse the value of 'generate.sizes'");
 }
 
+TEST(Config, OneRegularFileOfOneDocument) {
+  TestConfig c;
+  const std::string two = write_temp("two.yaml", "generate:\n  num_train: 1\n---\ngenerate:\n  num_train: 2\n");
+  EXPECT_CONTAINS(error_of([&] { awm::config::overlay_yaml_file(c, two); }),
+                  two + ": holds 2 YAML documents (separated by '---'); a config is one document");
+  EXPECT_CONTAINS(error_of([&] { awm::config::overlay_yaml_file(c, "/dev/zero"); }),
+                  "config file '/dev/zero' is not a regular file");
+  const std::string big = write_temp("big.yaml", "# " + std::string(size_t(1) << 21, 'x') + "\n");
+  EXPECT_CONTAINS(error_of([&] { awm::config::overlay_yaml_file(c, big); }), "a config is at most 1048576 bytes");
+  const std::string empty = write_temp("empty.yaml", "");
+  awm::config::overlay_yaml_file(c, empty);  // an empty file is an empty overlay
+  EXPECT_EQ(c.generate.num_train, TestConfig().generate.num_train);
+}
+
 TEST(Config, OverrideWithoutEquals) {
   EXPECT_EQ(override_error("generate.num_train"),
             "override 'generate.num_train' must look like key=value");
@@ -288,9 +307,9 @@ TEST(Config, DescribeListsEveryLeaf) {
   EXPECT_EQ(keys[4].default_value, "nr");
   EXPECT_EQ(keys[2].type, "uint64");
   EXPECT_EQ(keys[3].default_value, "true");
-  EXPECT_EQ(keys[8].type, "float");
+  EXPECT_EQ(keys[8].type, "finite float");
   EXPECT_EQ(keys[8].default_value, "0.0");
-  EXPECT_EQ(keys[10].type, "list of float");
+  EXPECT_EQ(keys[10].type, "list of finite float");
   EXPECT_EQ(keys[10].default_value, "[0.5]");
   EXPECT_EQ(keys[11].type, "list of string");
   EXPECT_EQ(keys[11].default_value, "[]");

@@ -70,7 +70,7 @@ Scene make_scene(uint64_t seed, int num_agents, int num_lanes, int num_crosswalk
     ag.length = 4.5f + 0.25f * (a % 10);
     ag.width = 1.9f - 0.1f * (a % 10);
     for (int t = 0; t < T; ++t) {
-      ag.states.push_back({0.5f * t + 7.f * a, 0.1f * a * t, 0.01f * t - 0.3f * a, 5.f + a, 0.2f * a});
+      ag.states.push_back({0.5f * t + 7.f * a, 0.1f * a * t, 0.01f * t - 0.3f * a, 5.f + a % 50, 0.2f * (a % 50)});
       ag.valid.push_back(a == 2 && t < 3 ? 0 : 1);
     }
     s.agents.push_back(ag);
@@ -391,6 +391,58 @@ TEST_F(DatasetTest, NanInValidState) {
   EXPECT_HAS(msg, "step 6");
   msg = error_of([&] { reader.read_range(0, 3); });
   EXPECT_HAS(msg, "scene 1 (seed 22)");
+}
+
+// Values outside physical ranges (a dt of 1e30 s would stall the simulator's
+// clock; a speed of 1e4 m/s or a 1 km box is no vehicle) are refused.
+TEST_F(DatasetTest, ValuesOutsidePhysicalRanges) {
+  std::string path = written();
+  write_element<float>(path, "/scenes/dt", {2}, 1e30f, H5T_NATIVE_FLOAT);
+  EXPECT_HAS(error_of([&] { DatasetReader(path).read(2); }), "scene 2 (seed 33): dt 1e+30 is outside (0, 1] s");
+  path = written("speed.h5");
+  write_element<float>(path, "/agents/states", {4, 6, 3}, 1e4f, H5T_NATIVE_FLOAT);
+  std::string msg = error_of([&] { DatasetReader(path).read(1); });
+  EXPECT_HAS(msg, "scene 1 (seed 22): agent 1: state at step 6");
+  EXPECT_HAS(msg, "100 m/s");
+  path = written("box.h5");
+  write_element<float>(path, "/agents/length", {0}, 1000.f, H5T_NATIVE_FLOAT);
+  EXPECT_HAS(error_of([&] { DatasetReader(path).read(0); }), "agent 0: box 1000 x");
+  path = written("far.h5");
+  write_element<float>(path, "/lanes/centerline", {0, 0}, 3e7f, H5T_NATIVE_FLOAT);
+  EXPECT_HAS(error_of([&] { DatasetReader(path).read(0); }), "lane 0: centerline point 0 is not finite within");
+}
+
+// A dataset whose declared shape exceeds what the file stores (2^31 agents
+// in an unallocated chunked table) is refused at open, before any read
+// allocates for it; so is a scene declaring more agents than a scene may have.
+TEST_F(DatasetTest, DeclaredSizesBeyondStorageOrLimits) {
+  const std::string path = written();
+  {
+    const hid_t f = open_rw(path);
+    ASSERT_GE(H5Ldelete(f, "/agents/type", H5P_DEFAULT), 0);
+    const hsize_t n = hsize_t(1) << 31, chunk = 1024;
+    const hid_t space = H5Screate_simple(1, &n, nullptr);
+    const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_chunk(dcpl, 1, &chunk);
+    const hid_t ds = H5Dcreate2(f, "/agents/type", H5T_STD_U8LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    ASSERT_GE(ds, 0);
+    H5Dclose(ds);
+    H5Pclose(dcpl);
+    H5Sclose(space);
+    H5Fclose(f);
+  }
+  const std::string msg = error_of([&] { DatasetReader reader(path); });
+  EXPECT_HAS(msg, path);
+  EXPECT_HAS(msg, "dataset '/agents/type' declares shape [2147483648]");
+  EXPECT_HAS(msg, "but stores 0 bytes");
+
+  std::vector<Scene> crowded = {make_scene(44, 1, 0, 0, false)};
+  const Agent ego = crowded[0].agents[0];
+  crowded[0].agents.assign(4097, ego);
+  const std::string many = file("many.h5");
+  write_dataset(many, crowded);
+  EXPECT_HAS(error_of([&] { DatasetReader reader(many); }),
+             "scene 0 (seed 44): declares 4097 agents, more than the 4096 a scene may have");
 }
 
 TEST_F(DatasetTest, NanInMapPoint) {

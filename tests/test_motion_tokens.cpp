@@ -144,6 +144,76 @@ TEST(Vocabulary, SaveLoadRoundTripAndErrors) {
   std::remove(junk.c_str());
 }
 
+// Corrupted and degenerate vocabulary files get an error naming the file and
+// the object, before anything is copied into a fixed-size buffer.
+TEST(Vocabulary, CorruptOrDegenerateFilesAreRefused) {
+  TokenVocabulary vocab;
+  vocab.tokens[0] = {straight_token(1.0), straight_token(3.5)};
+  vocab.finalize();
+  const std::string path = ::testing::TempDir() + "/awm_tokens_corrupt.h5";
+  auto message = [&]() {
+    try {
+      load_vocabulary(path);
+    } catch (const TokenError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  auto rewrite_attr = [&](const char* object, const char* name, hid_t type, hsize_t n, const void* data) {
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    hid_t obj = H5Oopen(f, object, H5P_DEFAULT);
+    H5Adelete(obj, name);
+    hid_t sp = H5Screate_simple(1, &n, nullptr);
+    hid_t a = H5Acreate2(obj, name, type, sp, H5P_DEFAULT, H5P_DEFAULT);
+    H5Awrite(a, type, data);
+    H5Aclose(a);
+    H5Sclose(sp);
+    H5Oclose(obj);
+    H5Fclose(f);
+  };
+  const double box[8] = {4.8, 2.0, 1, 1, 1, 1, 1, 1};
+  save_vocabulary(path, vocab);
+  rewrite_attr("/vehicle", "box_length_width", H5T_NATIVE_DOUBLE, 8, box);
+  EXPECT_NE(message().find("/vehicle: attribute 'box_length_width' must hold 2 floats, found 8"), std::string::npos)
+      << message();
+  const int32_t versions[4] = {1, 1, 1, 1};
+  save_vocabulary(path, vocab);
+  rewrite_attr("/", "format_version", H5T_NATIVE_INT32, 4, versions);
+  EXPECT_NE(message().find("attribute 'format_version' must hold 1 integer, found 4"), std::string::npos) << message();
+  EXPECT_NE(message().find(path), std::string::npos);
+
+  TokenVocabulary one = vocab;
+  one.tokens[0].pop_back();
+  EXPECT_THROW(save_vocabulary(path, one), TokenError);
+  TokenVocabulary same = vocab;
+  same.tokens[0][1] = same.tokens[0][0];
+  try {
+    save_vocabulary(path, same);
+    ADD_FAILURE() << "identical tokens were written";
+  } catch (const TokenError& e) {
+    EXPECT_NE(std::string(e.what()).find("vehicle tokens 0 and 1 are identical"), std::string::npos) << e.what();
+  }
+  TokenVocabulary far = vocab;
+  far.tokens[0][1] = straight_token(1e6);
+  EXPECT_THROW(save_vocabulary(path, far), TokenError);
+
+  // An empty vehicle table, written behind the writer's back.
+  save_vocabulary(path, vocab);
+  {
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    H5Ldelete(f, "vehicle", H5P_DEFAULT);
+    const hsize_t dims[3] = {0, 5, 3};
+    hid_t sp = H5Screate_simple(3, dims, nullptr);
+    hid_t d = H5Dcreate2(f, "vehicle", H5T_IEEE_F32LE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dclose(d);
+    H5Sclose(sp);
+    H5Fclose(f);
+  }
+  EXPECT_NE(message().find("the vehicle vocabulary has 0 tokens; it needs at least 2"), std::string::npos)
+      << message();
+  std::remove(path.c_str());
+}
+
 TEST(Tokenizer, ReconstructionOnGeneratedScenesIsAccurate) {
   const std::vector<Scene> scenes = testing::generated_scenes(27, 3);
   KDisksOptions opt;

@@ -1,9 +1,13 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
+#include <functional>
+#include <limits>
 
 #include "models/checkpoint.h"
 #include "models/model_inputs.h"
+#include "train/optimizer.h"
 #include "train/pretrain.h"
 #include "core/run_directory.h"
 #include "scenario/scenario_generator.h"
@@ -97,8 +101,7 @@ TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
   EXPECT_THROW(load_checkpoint(path + ".missing", other), CheckpointError);
 
   // A checkpoint of the first parameter layout (no meta/layout entry).
-  torch::serialize::InputArchive in;
-  in.load_from(path);
+  torch::serialize::InputArchive in = load_archive(path);
   torch::serialize::OutputArchive old;
   for (const std::string& key : in.keys())
     if (key != "meta/layout") {
@@ -108,7 +111,7 @@ TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
     }
   old.write("param/backbone.blocks.0.temporal.rel.0.weight", torch::zeros({16, 5}));
   const std::string old_path = path + ".layout1";
-  old.save_to(old_path);
+  save_archive(old_path, old);
   for (auto read : {+[](const std::string& p) { read_checkpoint_options(p); },
                     +[](const std::string& p) {
                       TokenModel m(options_of(tiny_model()));
@@ -122,6 +125,122 @@ TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
     }
   }
   std::filesystem::remove_all(std::filesystem::path(path).parent_path());
+}
+
+// A learning rate of 1e30 blows the parameters up after the first update:
+// the run stops at the first non-finite step with an error naming it, and
+// its checkpoint is the last good one; with nonfinite = skip it finishes,
+// counting the dropped steps.
+TEST(Pretrain, ANonFiniteStepStopsTheRunOrIsSkipped) {
+  const Data& d = data();
+  const std::string root = temp_root("nonfinite");
+  PretrainConfig c = short_run(6);
+  c.lr = 1e30;
+  c.warmup_steps = 0;
+  c.checkpoint_every = 1;
+  {
+    RunDirectory run(root, "stop", "");
+    try {
+      run_pretraining(c, tiny_model(), d.vocab, d.train, d.val, run, false);
+      FAIL() << "a run with lr 1e30 must hit a non-finite step";
+    } catch (const NonFiniteStep& e) {
+      const std::string msg = e.what();
+      const size_t at = msg.find("pretrain step ");
+      ASSERT_NE(at, std::string::npos) << msg;
+      const int step = std::stoi(msg.substr(at + 14));
+      EXPECT_GE(step, 2) << msg;
+      TokenModel m(options_of(tiny_model()));
+      EXPECT_EQ(load_checkpoint(run.file("checkpoint.pt"), m), step - 1);
+    }
+  }
+  {
+    RunDirectory run(root, "skip", "");
+    c.nonfinite = "skip";
+    const PretrainResult r = run_pretraining(c, tiny_model(), d.vocab, d.train, d.val, run, false);
+    EXPECT_EQ(r.steps_done, 6);
+    EXPECT_GE(r.skipped_steps, 1);
+    EXPECT_LE(r.skipped_steps, 5);
+  }
+  std::filesystem::remove_all(root);
+}
+
+std::string checkpoint_error(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const CheckpointError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+// The footer's checksum catches any changed byte before torch parses the
+// archive; meta entries beyond the architecture limits and non-finite
+// parameters are refused with the path; a failed write keeps the old file.
+TEST(Pretrain, CheckpointIntegrity) {
+  const std::string dir = temp_root("integrity");
+  const std::string path = dir + "/model.pt";
+  torch::manual_seed(3);
+  TokenModel model(options_of(tiny_model()));
+  save_checkpoint(path, model, nullptr, 7);
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto write = [&](const std::string& p, const std::string& b) { std::ofstream(p, std::ios::binary) << b; };
+  auto load = [&](const std::string& p) { return checkpoint_error([&] { load_token_model(p); }); };
+  EXPECT_EQ(load(path), "no error");
+
+  for (size_t at : {size_t(100), bytes.size() / 2, bytes.size() - 30}) {
+    std::string flipped = bytes;
+    flipped[at] = static_cast<char>(flipped[at] ^ 0x10);
+    write(dir + "/flipped.pt", flipped);
+    const std::string msg = load(dir + "/flipped.pt");
+    EXPECT_NE(msg.find(dir + "/flipped.pt' fails its checksum"), std::string::npos) << at << ": " << msg;
+  }
+  write(dir + "/truncated.pt", bytes.substr(0, bytes.size() / 3));
+  EXPECT_NE(load(dir + "/truncated.pt").find("has no awm integrity footer"), std::string::npos);
+  write(dir + "/empty.pt", "");
+  EXPECT_NE(load(dir + "/empty.pt").find("has no awm integrity footer"), std::string::npos);
+  std::string padded = bytes.substr(0, bytes.size() - 24) + "xx" + bytes.substr(bytes.size() - 24);
+  write(dir + "/padded.pt", padded);
+  EXPECT_NE(load(dir + "/padded.pt").find("is damaged: its footer declares"), std::string::npos);
+  EXPECT_NE(load(dir).find("is not a regular file"), std::string::npos);
+
+  // meta/blocks = 100000 would make the model allocate without bound.
+  auto rewrite_meta = [&](const std::string& key, const torch::Tensor& value) {
+    torch::serialize::InputArchive in = load_archive(path);
+    torch::serialize::OutputArchive out;
+    for (const std::string& k : in.keys()) {
+      torch::Tensor t;
+      in.read(k, t);
+      out.write(k, k == key ? value : t);
+    }
+    save_archive(dir + "/meta.pt", out);
+    return checkpoint_error([&] { read_checkpoint_options(dir + "/meta.pt"); });
+  };
+  EXPECT_NE(rewrite_meta("meta/blocks", torch::tensor(int64_t(100000))).find("meta/blocks = 100000, outside [1, 64]"),
+            std::string::npos);
+  EXPECT_NE(rewrite_meta("meta/temporal_window", torch::tensor(int64_t(1000000))).find("meta/temporal_window"),
+            std::string::npos);
+  EXPECT_NE(rewrite_meta("meta/hidden", torch::ones({3}, torch::kInt64)).find("must be one integer"),
+            std::string::npos);
+
+  // Every parameter NaN: refused, not evaluated.
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : model->parameters()) p.fill_(std::numeric_limits<float>::quiet_NaN());
+  }
+  save_checkpoint(dir + "/nan.pt", model, nullptr, 7);
+  const std::string nan_msg = load(dir + "/nan.pt");
+  EXPECT_NE(nan_msg.find(dir + "/nan.pt"), std::string::npos) << nan_msg;
+  EXPECT_NE(nan_msg.find("holds NaN or infinite values"), std::string::npos) << nan_msg;
+
+  // A write that fails (the parent is a file) names the path; the old file stays.
+  const std::string blocked = dir + "/model.pt/inside.pt";
+  EXPECT_NE(checkpoint_error([&] { save_checkpoint(blocked, model, nullptr, 1); }).find(blocked), std::string::npos);
+  EXPECT_EQ(load(path), "no error");
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "core/config_checks.h"
 #include "models/checkpoint.h"
 #include "models/threads.h"
 #include "train/closed_loop_validation.h"
@@ -40,6 +41,13 @@ void validate(const FinetuneConfig& c) {
     fail("warmup_fraction must be in [0, 1], got " + std::to_string(c.warmup_fraction));
   if (c.min_lr_ratio < 0.0 || c.min_lr_ratio > 1.0) fail("min_lr_ratio must be in [0, 1], got " + std::to_string(c.min_lr_ratio));
   if (c.weight_decay < 0.0) fail("weight_decay must be >= 0, got " + std::to_string(c.weight_decay));
+  const SectionChecks check("finetune");
+  check.positive("lr", c.lr);
+  check.positive("clip_norm", c.clip_norm);
+  check.at_least("kl_beta", c.kl_beta, 0.0);
+  check.at_least("top_k", c.top_k, 0);
+  check.at_least("val_scenes", c.val_scenes, 0);
+  check.at_least("threads", c.threads, 0);
 }
 
 FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
@@ -109,7 +117,8 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     for (const Scene& s : scenes) ptrs.push_back(&s);
     const double lr = iteration_lr(c.lr_schedule, c.lr, it, c.iterations, c.warmup_fraction, c.min_lr_ratio);
     set_learning_rate(trainer.optimizer(), lr);
-    const GrpoStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)));
+    const GrpoStats st =
+        trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, static_cast<uint64_t>(it)), it + 1);
     const int done = it + 1;
     GrpoStats sum = st;
     sum.add_work(result.totals);
@@ -120,13 +129,15 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
                               {"counted_steps", st.counted_steps}, {"loss", st.loss}, {"surrogate", st.surrogate},
                               {"kl", st.kl}, {"clip_fraction", st.clip_fraction}, {"entropy", st.entropy},
                               {"grad_norm", st.grad_norm}, {"rollout_s", st.rollout_s}, {"reward_s", st.reward_s},
-                              {"update_s", st.update_s}});
+                              {"update_s", st.update_s}, {"skipped_updates", double(st.skipped_updates)}});
     bar.update(done);
     if (done % c.checkpoint_every == 0 || done == c.iterations)
       save_checkpoint(result.checkpoint, planner, &trainer.optimizer(), done);
     if (done % c.val_every == 0 || done == c.iterations) result.final_score = closed_loop_score(done);
   }
   bar.finish();
+  if (result.totals.skipped_updates > 0)
+    Log::info("finetune: {} updates skipped (non-finite loss or gradient)", result.totals.skipped_updates);
   result.iterations_done = it;
   result.seconds = watch.seconds();
   return result;

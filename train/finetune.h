@@ -49,6 +49,7 @@ struct FinetuneConfig {
   int checkpoint_every = 25;
   int threads = 0;
   uint64_t seed = 1;
+  std::string nonfinite = "stop";  ///< an update with a non-finite loss or gradient: "stop" or "skip"
 
   template <class V>
   void visit(V& v) {
@@ -84,6 +85,9 @@ struct FinetuneConfig {
     v("checkpoint_every", checkpoint_every, "iterations between checkpoints (and at the end)");
     v("threads", threads, "torch threads; 0 = one per core");
     v("seed", seed, "seed of the scene order and of the sampling");
+    v.choice("nonfinite", nonfinite, {"stop", "skip"},
+             "an update whose loss or gradient is not finite: stop = end the run with an error naming the iteration "
+             "(the last checkpoint stays the last good one), skip = drop that iteration's update and count it");
   }
 };
 
@@ -105,6 +109,7 @@ struct GrpoStats {
   double loss = 0.0, surrogate = 0.0, kl = 0.0, clip_fraction = 0.0, entropy = 0.0, grad_norm = 0.0;  ///< last epoch
   double rollout_s = 0.0, reward_s = 0.0, update_s = 0.0;  ///< where the time went
   int rollouts = 0;
+  int skipped_updates = 0;  ///< epochs dropped under finetune.nonfinite = skip
 
   /// Adds `other`'s timings and rollouts (the other fields are per iteration).
   void add_work(const GrpoStats& other) {
@@ -112,6 +117,7 @@ struct GrpoStats {
     reward_s += other.reward_s;
     update_s += other.update_s;
     rollouts += other.rollouts;
+    skipped_updates += other.skipped_updates;
   }
   double seconds() const { return rollout_s + reward_s + update_s; }
 };

@@ -20,7 +20,8 @@ GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel wo
       world_(std::move(world)),
       vocab_(vocab),
       config_(config),
-      inputs_(inputs) {
+      inputs_(inputs),
+      guard_("finetune", config.nonfinite) {
   validate(config);
   reference_->eval();
   world_->eval();
@@ -29,7 +30,7 @@ GrpoTrainer::GrpoTrainer(TokenModel planner, TokenModel reference, TokenModel wo
   optimizer_ = make_adamw(*planner_, config.lr, config.weight_decay);
 }
 
-GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t seed) {
+GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t seed, int iteration) {
   const FinetuneConfig& c = config_;
   const int S = static_cast<int>(scenes.size()), G = c.group_size, T = c.horizon_tokens;
   GrpoStats st;
@@ -120,12 +121,13 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
     const SurrogateResult sur = clipped_surrogate(logp, old_logp, advantage, mask_t, c.clip);
     const torch::Tensor kl = masked_mean(kl_estimate(logp, ref_logp), mask_t);
     const torch::Tensor loss = sur.loss + c.kl_beta * kl;
-    if (!std::isfinite(loss.item<double>()))
-      throw std::runtime_error("GRPO update: the loss is not finite (surrogate " + std::to_string(sur.loss.item<double>()) +
-                               ", kl " + std::to_string(kl.item<double>()) + "); the parameters were left as they were");
     optimizer_->zero_grad();
     loss.backward();
     st.grad_norm = torch::nn::utils::clip_grad_norm_(planner_->parameters(), c.clip_norm);
+    if (!guard_.admit(iteration, loss.item<double>(), st.grad_norm, *optimizer_)) {
+      ++st.skipped_updates;
+      continue;
+    }
     optimizer_->step();
     st.loss = loss.item<double>();
     st.surrogate = sur.loss.item<double>();

@@ -11,6 +11,7 @@
 #include "losses/grpo.h"
 #include "models/learned_policy.h"
 #include "train/finetune.h"
+#include "train/optimizer.h"
 
 namespace awm {
 
@@ -24,7 +25,8 @@ class GrpoTrainer {
   /// Rolls out config.group_size samples of every scene (each scene already
   /// holds at most inputs.max_agents moving agents), scores them and updates
   /// the planner config.epochs times. `seed` drives the sampling.
-  GrpoStats iterate(const std::vector<const Scene*>& scenes, uint64_t seed);
+  /// `iteration` (1-based) names the update in a non-finite error.
+  GrpoStats iterate(const std::vector<const Scene*>& scenes, uint64_t seed, int iteration = 0);
 
   torch::optim::AdamW& optimizer() { return *optimizer_; }
   TokenModel planner() const { return planner_; }
@@ -35,6 +37,7 @@ class GrpoTrainer {
   FinetuneConfig config_;
   InputOptions inputs_;
   std::unique_ptr<torch::optim::AdamW> optimizer_;
+  NonFiniteGuard guard_;
 };
 
 }  // namespace awm

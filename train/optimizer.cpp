@@ -4,6 +4,7 @@
 #include <cmath>
 #include <unordered_set>
 
+#include <fmt/format.h>
 #include <torch/nn/modules/linear.h>
 
 namespace awm {
@@ -36,6 +37,29 @@ double iteration_lr(const std::string& schedule, double lr, int it, int iteratio
                     double min_ratio) {
   if (schedule != "cosine") return lr;
   return warmup_cosine_lr(lr, it, static_cast<int>(std::lround(warmup_fraction * iterations)), iterations, min_ratio);
+}
+
+NonFiniteGuard::NonFiniteGuard(std::string stage, std::string policy)
+    : stage_(std::move(stage)), policy_(std::move(policy)) {
+  if (policy_ != "stop" && policy_ != "skip")
+    throw std::invalid_argument(stage_ + ".nonfinite must be stop or skip, got '" + policy_ + "'");
+}
+
+bool NonFiniteGuard::admit(int step, double loss, double grad_norm, torch::optim::Optimizer& optimizer) {
+  if (std::isfinite(loss) && std::isfinite(grad_norm)) return true;
+  if (policy_ == "stop")
+    throw NonFiniteStep(fmt::format(
+        "{} step {}: the loss ({}) or the gradient norm ({}) is not finite; the update was not applied and the last "
+        "checkpoint is the last good one (lower the learning rate, or --set {}.nonfinite=skip to drop such steps)",
+        stage_, step, loss, grad_norm, stage_));
+  optimizer.zero_grad();
+  ++skipped_;
+  return false;
+}
+
+std::string NonFiniteGuard::summary(int steps) const {
+  if (skipped_ == 0) return "";
+  return fmt::format("{}: {} of {} steps skipped (non-finite loss or gradient)", stage_, skipped_, steps);
 }
 
 }  // namespace awm

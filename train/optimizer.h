@@ -6,6 +6,7 @@
 #include <string>
 
 #include <memory>
+#include <stdexcept>
 
 #include <torch/nn/module.h>
 #include <torch/optim/adamw.h>
@@ -27,6 +28,31 @@ double warmup_cosine_lr(double lr, int step, int warmup, int total, double min_r
 /// iterations when `schedule` is "cosine", else `lr`.
 double iteration_lr(const std::string& schedule, double lr, int it, int iterations, double warmup_fraction,
                     double min_ratio);
+
+/// The guard of a training step against a non-finite loss or gradient norm
+/// (checked after backward and clipping, before the optimiser step). Policy
+/// "stop": throws NonFiniteStep naming the stage, the step and the values,
+/// before the step touches the parameters, so the last checkpoint written
+/// is the last good one. Policy "skip": the caller drops the update (its
+/// gradients are zeroed here) and the guard counts it.
+class NonFiniteStep : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class NonFiniteGuard {
+ public:
+  NonFiniteGuard(std::string stage, std::string policy);
+  /// True when the update may be applied; false (policy skip) when it must be dropped.
+  bool admit(int step, double loss, double grad_norm, torch::optim::Optimizer& optimizer);
+  int skipped() const { return skipped_; }
+  /// "stage: N of M steps skipped (non-finite loss or gradient)" or "".
+  std::string summary(int steps) const;
+
+ private:
+  std::string stage_, policy_;
+  int skipped_ = 0;
+};
 
 /// Sets every parameter group's learning rate.
 void set_learning_rate(torch::optim::AdamW& optimizer, double lr);

@@ -8,6 +8,7 @@
 #include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 
+#include "core/config_checks.h"
 #include "models/checkpoint.h"
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
@@ -93,6 +94,17 @@ void drop_ego_state(ModelInputs* in, double p, uint64_t seed, int step) {
 }
 
 void validate(const PretrainConfig& c, const ModelConfig& m) {
+  const SectionChecks check("pretrain");
+  check.positive("lr", c.lr);
+  check.at_least("weight_decay", c.weight_decay, 0.0);
+  check.at_least("warmup_steps", c.warmup_steps, 0);
+  check.in_range("min_lr_ratio", c.min_lr_ratio, 0.0, 1.0);
+  check.positive("clip_norm", c.clip_norm);
+  check.in_range("label_smoothing", c.label_smoothing, 0.0, 0.99);
+  check.at_least("val_scenes", c.val_scenes, 0);
+  check.at_least("open_loop_scenes", c.open_loop_scenes, 0);
+  check.at_least("threads", c.threads, 0);
+  validate(m);
   if (c.steps < 1) throw std::invalid_argument("pretrain.steps must be >= 1, got " + std::to_string(c.steps));
   if (c.batch_scenes < 1) throw std::invalid_argument("pretrain.batch_scenes must be >= 1");
   if (c.open_loop_top_k < 0)
@@ -101,10 +113,6 @@ void validate(const PretrainConfig& c, const ModelConfig& m) {
     throw std::invalid_argument("pretrain.ego_state_dropout must be in [0, 1], got " + std::to_string(c.ego_state_dropout));
   if (c.val_every < 1 || c.checkpoint_every < 1)
     throw std::invalid_argument("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
-  if (m.hidden < 1 || m.heads < 1 || m.blocks < 1 || m.hidden % m.heads != 0)
-    throw std::invalid_argument("model.hidden must be a positive multiple of model.heads, and model.blocks >= 1 (got " +
-                                std::to_string(m.hidden) + " / " + std::to_string(m.heads) + " / " +
-                                std::to_string(m.blocks) + ")");
 }
 
 PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
@@ -143,7 +151,11 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   const Stopwatch watch;
   ProgressBar bar(std::string("pretrain ") + c.target, c.steps);
   model->train();
+  NonFiniteGuard guard("pretrain", c.nonfinite);
+  if (val_batches.empty())
+    Log::info("no validation: pretrain.val_scenes is {} and the validation split has {} scenes", c.val_scenes, val.size());
   auto report = [&](int done) {
+    if (val_batches.empty()) return;
     result.validation = validate(model, val_batches, planner, c.label_smoothing);
     const PretrainValidation& v = result.validation;
     Log::info("step {}: val loss {:.3f}, top-1 / top-5: vehicle {:.3f} / {:.3f}, pedestrian {:.3f} / {:.3f}, cyclist {:.3f} / {:.3f}",
@@ -164,15 +176,24 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     optimizer.zero_grad();
     loss.backward();
     const double grad_norm = torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip_norm);
-    optimizer.step();
-    result.final_loss = loss.item<double>();
+    const double loss_value = loss.item<double>();
     const int done = step + 1;
+    if (!guard.admit(done, loss_value, grad_norm, optimizer)) {
+      run.log_metrics("skipped", {{"step", done}, {"loss", loss_value}, {"grad_norm", grad_norm}});
+      bar.update(done);
+      if (done % c.checkpoint_every == 0 || done == c.steps) save_checkpoint(checkpoint, model, &optimizer, done);
+      continue;
+    }
+    optimizer.step();
+    result.final_loss = loss_value;
     run.log_metrics("train", {{"step", done}, {"loss", result.final_loss}, {"lr", lr}, {"grad_norm", grad_norm}});
     bar.update(done);
     if (done % c.checkpoint_every == 0 || done == c.steps) save_checkpoint(checkpoint, model, &optimizer, done);
     if (done % c.val_every == 0 || done == c.steps) report(done);
   }
   bar.finish();
+  result.skipped_steps = guard.skipped();
+  if (guard.skipped() > 0) Log::info("{}", guard.summary(c.steps));
   if (result.validation.counted[0] + result.validation.counted[1] + result.validation.counted[2] == 0 && !val_batches.empty())
     report(step);
   if (!planner && c.open_loop_scenes > 0 && !val.empty()) {

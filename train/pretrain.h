@@ -39,6 +39,7 @@ struct PretrainConfig {
   uint64_t seed = 1;
   bool map_along_ego_path = false;
   double ego_state_dropout = 0.0;  ///< planner: share of training scenes whose ego inputs lose tokens and speed
+  std::string nonfinite = "stop";  ///< a non-finite loss or gradient: "stop" the run or "skip" the step
 
   template <class V>
   void visit(V& v) {
@@ -61,6 +62,9 @@ struct PretrainConfig {
     v("checkpoint_every", checkpoint_every, "steps between checkpoints (and at the end)");
     v("threads", threads, "torch intra-op threads; 0 = one per core");
     v("seed", seed, "seed of the initialisation and of the batch order");
+    v.choice("nonfinite", nonfinite, {"stop", "skip"},
+             "a step whose loss or gradient is not finite: stop = end the run with an error naming the step (the last "
+             "checkpoint stays the last good one), skip = drop that update and report how many were dropped");
     v("map_along_ego_path", map_along_ego_path,
       "training batches hold the polygons nearest to the ego's whole logged path, not to its position at the history end");
     v("ego_state_dropout", ego_state_dropout,
@@ -90,6 +94,7 @@ struct PretrainValidation {
 struct PretrainResult {
   int steps_done = 0;
   double final_loss = 0.0;
+  int skipped_steps = 0;  ///< updates dropped under pretrain.nonfinite = skip
   PretrainValidation validation;
   /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
   /// constant velocity on the same scenes.

@@ -8,6 +8,7 @@
 
 #include <torch/utils.h>
 
+#include "core/config_checks.h"
 #include "awm/awm_checkpoint.h"
 #include "core/progress.h"
 #include "core/random.h"
@@ -15,6 +16,7 @@
 #include "core/stopwatch.h"
 #include "models/threads.h"
 #include "train/finetune.h"
+#include "train/optimizer.h"
 #include "train/stage_a_trainer.h"
 
 namespace awm {
@@ -90,6 +92,9 @@ void validate(const StageAConfig& c) {
   if (co.pair_budget < 1) fail("coalition.pair_budget must be >= 1, got " + std::to_string(co.pair_budget));
   if (co.proposal.budget < 1) fail("coalition.proposal.budget must be >= 1, got " + std::to_string(co.proposal.budget));
   if (!(co.tau_risk > 0.0)) fail("coalition.tau_risk must be > 0, got " + std::to_string(co.tau_risk));
+  const SectionChecks check("stage_a");
+  check.at_least("top_k", c.top_k, 0);
+  check.at_least("threads", c.threads, 0);
 }
 
 StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
@@ -165,8 +170,14 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, step, c.scenes_per_iteration, m.max_agents);
     std::vector<const Scene*> ptrs;
     for (const Scene& s : scenes) ptrs.push_back(&s);
-    const StageAStats st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, uint64_t(step)),
-                                           learned && step >= c.selector_warmup);
+    StageAStats st;
+    try {
+      st = trainer.iterate(ptrs, derive_seed(c.seed ^ 0x9e3779b97f4a7c15ULL, uint64_t(step)),
+                           learned && step >= c.selector_warmup);
+    } catch (const NonFiniteStep& e) {
+      throw NonFiniteStep("stage_a iteration " + std::to_string(step + 1) + ": " + e.what() +
+                          "; the last checkpoint is the last good one");
+    }
     result.last = st;
     const int done = step + 1;
     run.log_metrics("train", {{"iteration", done}, {"attacked", double(st.attacked) / std::max(1, st.scenes)},

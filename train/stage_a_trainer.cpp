@@ -13,6 +13,7 @@
 #include "losses/grpo.h"
 #include "models/token_log_probs.h"
 #include "rollout/agent_signals.h"
+#include "train/optimizer.h"
 
 namespace awm {
 
@@ -288,7 +289,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
     const torch::Tensor kl_bg = (kl * bm).sum() / n_bg, kl_atk = (kl * am).sum() / n_atk;
     const torch::Tensor loss = policy + c.stab_weight * kl_bg + c.attacker_kl * kl_atk;
     if (!std::isfinite(loss.item<double>()))
-      throw std::runtime_error("stage A update: the loss is not finite (policy " + std::to_string(policy.item<double>()) +
+      throw NonFiniteStep("stage A update: the loss is not finite (policy " + std::to_string(policy.item<double>()) +
                                ", kl bg " + std::to_string(kl_bg.item<double>()) + ", kl atk " +
                                std::to_string(kl_atk.item<double>()) + "); the parameters were left as they were");
     loss.backward();
@@ -332,7 +333,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
 
   const torch::Tensor search_loss = c.lambda_pri * selector_loss + c.lambda_pair * ranker_loss;
   if (!std::isfinite(search_loss.item<double>()))
-    throw std::runtime_error("stage A update: the selector / ranker loss is not finite (selector " +
+    throw NonFiniteStep("stage A update: the selector / ranker loss is not finite (selector " +
                              std::to_string(selector_loss.item<double>()) + ", ranker " +
                              std::to_string(ranker_loss.item<double>()) + "); the parameters were left as they were");
   search_loss.backward();
@@ -340,7 +341,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
                     static_cast<torch::optim::Optimizer*>(search_optimizer_.get())})
     for (auto& group : opt->param_groups())
       if (!std::isfinite(torch::nn::utils::clip_grad_norm_(group.params(), c.clip_norm)))
-        throw std::runtime_error("stage A update: a gradient is not finite; the parameters were left as they were");
+        throw NonFiniteStep("stage A update: a gradient is not finite; the parameters were left as they were");
   host_optimizer_->step();
   search_optimizer_->step();
   st.policy_loss = policy_sum;

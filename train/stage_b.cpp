@@ -8,6 +8,7 @@
 
 #include <torch/utils.h>
 
+#include "core/config_checks.h"
 #include "awm/awm_checkpoint.h"
 #include "core/progress.h"
 #include "core/random.h"
@@ -59,6 +60,10 @@ void validate(const StageBConfig& c) {
     fail("coalition.horizon_tokens must be in [1, 16], got " + std::to_string(co.horizon_tokens));
   if (!(co.tau_risk > 0.0)) fail("coalition.tau_risk must be > 0, got " + std::to_string(co.tau_risk));
   if (!(co.admission >= 0.0 && co.admission <= 1.0)) fail("coalition.admission must be in [0, 1], got " + std::to_string(co.admission));
+  const SectionChecks check("stage_b");
+  check.at_least("top_k", c.top_k, 0);
+  check.at_least("attacker_top_k", c.attacker_top_k, 0);
+  check.at_least("threads", c.threads, 0);
 }
 
 StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training, const ModelConfig& m,
@@ -197,7 +202,13 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     trainer.set_awm_fixed(!awm_moves(it));
     const double lr = iteration_lr(c.lr_schedule, c.lr, it, c.iterations, c.warmup_fraction, c.min_lr_ratio);
     set_learning_rate(trainer.optimizer(), lr);
-    StageBStats st = trainer.iterate(ptrs, seed);
+    StageBStats st;
+    try {
+      st = trainer.iterate(ptrs, seed);
+    } catch (const NonFiniteStep& e) {
+      throw NonFiniteStep("stage_b iteration " + std::to_string(it + 1) + ": " + e.what() +
+                          "; the last checkpoint is the last good one");
+    }
     st.awm_seconds = awm_seconds;
     result.last = st;
     const int done = it + 1;

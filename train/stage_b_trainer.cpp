@@ -331,7 +331,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
       const torch::Tensor kl = (kl_estimate(logp, ref_logp.narrow(0, first, n)) * weight_kl.narrow(0, first, n)).sum();
       const torch::Tensor loss = rob.loss + norm.loss + kl;
       if (!std::isfinite(loss.item<double>()))
-        throw std::runtime_error("stage B update: the loss is not finite (robust " + std::to_string(rob.loss.item<double>()) +
+        throw NonFiniteStep("stage B update: the loss is not finite (robust " + std::to_string(rob.loss.item<double>()) +
                                  ", normal " + std::to_string(norm.loss.item<double>()) + ", kl " +
                                  std::to_string(kl.item<double>()) + "); the parameters were left as they were");
       loss.backward();
@@ -343,7 +343,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
     }
     st.grad_norm = torch::nn::utils::clip_grad_norm_(planner_->parameters(), c.clip_norm);
     if (!std::isfinite(st.grad_norm))
-      throw std::runtime_error("stage B update: the gradient is not finite; the parameters were left as they were");
+      throw NonFiniteStep("stage B update: the gradient is not finite; the parameters were left as they were");
     optimizer_->step();
     st.loss = loss_sum;
     st.robust_loss = rob_sum;

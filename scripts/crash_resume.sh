@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# kill -9 at random points of pretrain, finetune, stage-a and stage-b (the
+# smoke config, lengthened so that a kill lands mid-run), then --resume, and
+# compare the final checkpoints byte for byte with an uninterrupted run.
+#   scripts/crash_resume.sh [TRIALS per stage, default 5] [SEED]
+# Needs a built build/cli/awm. Prints one line per trial and a summary;
+# exits 1 if any resumed run differs or fails.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+AWM="${AWM_BIN:-$ROOT/build/cli/awm}"
+TRIALS="${1:-5}"
+SEED="${2:-1}"
+WORK="$(mktemp -d /tmp/awm_crash_resume.XXXXXX)"
+trap 'rm -rf "$WORK"' EXIT
+RANDOM=$SEED
+BASE=(--config "$ROOT/configs/smoke.yaml" --set "generate.output_dir=$WORK/data" --set tokens.vocab_size=64
+      --set pretrain.steps=30 --set pretrain.checkpoint_every=3 --set pretrain.val_every=10
+      --set finetune.iterations=6 --set stage_a.iterations=5 --set stage_b.iterations=5)
+awm() { "$AWM" "$1" "${BASE[@]}" --set "run.root=$2" "${@:3}"; }
+
+echo "crash_resume: preparing the smoke suite and its upstream checkpoints in $WORK"
+awm generate "$WORK/runs" > /dev/null
+awm tokenize "$WORK/runs" > /dev/null
+# The stages' inputs, shared by every trial through explicit paths.
+UP="$WORK/runs/smoke"
+awm pretrain "$WORK/runs" > /dev/null
+awm pretrain "$WORK/runs" --set pretrain.target=planner > /dev/null
+awm finetune "$WORK/runs" > /dev/null
+awm stage-a "$WORK/runs" > /dev/null
+INPUTS=(--set "pretrain.init=$UP/world/checkpoint.pt"
+        --set "finetune.planner=$UP/planner/checkpoint.pt" --set "finetune.world_model=$UP/world/checkpoint.pt"
+        --set "stage_a.planner=$UP/grpo/best.pt" --set "stage_a.world_model=$UP/world/checkpoint.pt"
+        --set "stage_b.planner=$UP/grpo/best.pt" --set "stage_b.awm=$UP/stage-a/awm.pt"
+        --set "stage_b.world_model=$UP/world/checkpoint.pt")
+
+# stage name, command, extra --set, run subdirectory, files compared
+STAGES=("pretrain|pretrain|pretrain.target=world|world|checkpoint.pt"
+        "finetune|finetune|finetune.val_every=2|grpo|checkpoint.pt best.pt"
+        "stage-a|stage-a|stage_a.val_every=2|stage-a|checkpoint.pt best.pt awm.pt"
+        "stage-b|stage-b|stage_b.val_every=2|stage-b|checkpoint.pt best.pt")
+fail=0
+total=0
+for spec in "${STAGES[@]}"; do
+  IFS='|' read -r name cmd extra sub files <<< "$spec"
+  ref="$WORK/ref-$name"
+  start=$(date +%s.%N)
+  awm "$cmd" "$ref" "${INPUTS[@]}" --set "$extra" > /dev/null
+  span=$(python3 -c "print($(date +%s.%N) - $start)")
+  identical=0
+  for trial in $(seq 1 "$TRIALS"); do
+    root="$WORK/trial-$name-$trial"
+    delay=$(python3 -c "import random; random.seed($SEED * 1000 + $trial + len('$name')); print(round(random.uniform(0.05, 0.95) * $span, 2))")
+    awm "$cmd" "$root" "${INPUTS[@]}" --set "$extra" > /dev/null 2>&1 &
+    pid=$!
+    sleep "$delay"
+    kill -9 "$pid" 2> /dev/null || true
+    wait "$pid" 2> /dev/null || true
+    resumed="--resume"
+    [ -f "$root/smoke/$sub/checkpoint.pt" ] || resumed=""
+    if ! awm "$cmd" "$root" "${INPUTS[@]}" --set "$extra" $resumed > "$WORK/resume.log" 2>&1; then
+      echo "  $name trial $trial: killed after ${delay}s, ${resumed:-restarted}: the resumed run FAILED"
+      tail -3 "$WORK/resume.log"
+      fail=1
+      continue
+    fi
+    same=1
+    for f in $files; do cmp -s "$ref/smoke/$sub/$f" "$root/smoke/$sub/$f" || same=0; done
+    if [ $same = 1 ]; then
+      identical=$((identical + 1))
+      echo "  $name trial $trial: killed after ${delay}s of ${span%.*}s, ${resumed:-restarted (no checkpoint yet)}: identical"
+    else
+      echo "  $name trial $trial: killed after ${delay}s, ${resumed:-restarted}: DIFFERS from the uninterrupted run"
+      fail=1
+    fi
+    total=$((total + 1))
+  done
+  echo "$name: $identical/$TRIALS resumed runs byte-identical ($files)"
+done
+exit $fail
