@@ -27,12 +27,16 @@ int run_pretrain(const AwmConfig& given, bool resume) {
             cfg.model.blocks);
   const PretrainResult r = run_pretraining(pc, cfg.model, vocab, train, val, run, resume);
   Log::info("");
-  Log::info("{:<28} {:>10} {:>10}", "validation (val14)", "top-1", "top-5");
-  const char* names[] = {"vehicle", "pedestrian", "cyclist"};
-  for (int t = 0; t < 3; ++t)
-    if (r.validation.counted[t] > 0)
-      Log::info("{:<28} {:>10.3f} {:>10.3f}", names[t], r.validation.top1[t], r.validation.top5[t]);
-  Log::info("val loss {:.3f}, {} steps in {:.1f}s", r.validation.loss, r.steps_done, r.seconds);
+  const PretrainValidation& v = r.validation;
+  if (v.counted[0] + v.counted[1] + v.counted[2] == 0) {
+    Log::info("no validation; {} steps in {:.1f}s", r.steps_done, r.seconds);
+  } else {
+    Log::info("{:<28} {:>10} {:>10}", "validation (val14)", "top-1", "top-5");
+    const char* names[] = {"vehicle", "pedestrian", "cyclist"};
+    for (int t = 0; t < 3; ++t)
+      if (v.counted[t] > 0) Log::info("{:<28} {:>10.3f} {:>10.3f}", names[t], v.top1[t], v.top5[t]);
+    Log::info("val loss {:.3f}, {} steps in {:.1f}s", v.loss, r.steps_done, r.seconds);
+  }
   if (r.open_loop.vehicles > 0) {
     // Rates per generated vehicle; collisions split by the first agent hit,
     // off-road by where the vehicle first left the drivable area.

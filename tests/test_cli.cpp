@@ -418,6 +418,11 @@ TEST_F(Cli, IncompleteSuitesAndOverwritingOutputsAreRefused) {
       << r.output;
   r = run("tokenize " + cfg + " --set tokens.vocab_size=64");
   ASSERT_EQ(r.code, 0) << r.output;
+  // Nothing to validate on: said, not "val loss 0.000".
+  r = run("pretrain " + cfg + " --set pretrain.steps=1 --set pretrain.val_scenes=0 --set pretrain.open_loop_scenes=0");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("no validation: pretrain.val_scenes is 0"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("val loss"), std::string::npos) << r.output;
   // An edited split no longer matches its manifest.
   fs::copy_file(fs::path(out) / "val14.h5", dir_ / "copy.h5");
   std::ofstream(fs::path(out) / "val14.h5", std::ios::app) << "x";
