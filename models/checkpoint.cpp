@@ -8,6 +8,8 @@
 #include <sstream>
 
 #include <fmt/format.h>
+#include <torch/optim/adam.h>
+#include <torch/optim/adamw.h>
 #include <torch/serialize/input-archive.h>
 #include <torch/serialize/output-archive.h>
 #include <torch/utils.h>
@@ -166,6 +168,88 @@ int64_t meta_int(const std::string& path, const std::string& key, const torch::T
   return t.item<int64_t>();
 }
 
+// Optimiser state by (group, parameter) position, in that order. torch's own
+// Optimizer::save keys the state by tensor addresses, so its records come in
+// a different order in every process and a resumed run's checkpoint differs
+// in bytes from an uninterrupted one's; this layout is the same for the same
+// state. Adam and AdamW (the optimisers awm uses) are written this way,
+// anything else with torch's own format.
+constexpr int64_t kOptimizerLayout = 1;
+
+std::string state_key(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
+
+template <class State>
+bool save_adam_state(torch::optim::Optimizer& opt, torch::serialize::OutputArchive& out) {
+  out.write("layout", torch::tensor(kOptimizerLayout));
+  const auto& groups = opt.param_groups();
+  out.write("groups", torch::tensor(int64_t(groups.size())));
+  for (size_t g = 0; g < groups.size(); ++g)
+    for (size_t i = 0; i < groups[g].params().size(); ++i) {
+      const auto it = opt.state().find(state_key(groups[g].params()[i]));
+      if (it == opt.state().end()) continue;
+      const auto* s = dynamic_cast<const State*>(it->second.get());
+      if (!s) return false;
+      const std::string k = fmt::format("{}/{}/", g, i);
+      out.write(k + "step", torch::tensor(s->step()));
+      out.write(k + "exp_avg", s->exp_avg());
+      out.write(k + "exp_avg_sq", s->exp_avg_sq());
+      if (s->max_exp_avg_sq().defined()) out.write(k + "max_exp_avg_sq", s->max_exp_avg_sq());
+    }
+  return true;
+}
+
+template <class State>
+void load_adam_state(torch::optim::Optimizer& opt, torch::serialize::InputArchive& in, const std::string& path,
+                     const std::string& name) {
+  auto bad = [&](const std::string& what) { fail(path, "optimiser state '" + name + "': " + what); };
+  torch::Tensor t;
+  if (!in.try_read("groups", t) || t.numel() != 1 || t.item<int64_t>() != int64_t(opt.param_groups().size()))
+    bad(fmt::format("does not hold {} parameter groups", opt.param_groups().size()));
+  const auto& groups = opt.param_groups();
+  for (size_t g = 0; g < groups.size(); ++g)
+    for (size_t i = 0; i < groups[g].params().size(); ++i) {
+      const torch::Tensor& p = groups[g].params()[i];
+      const std::string k = fmt::format("{}/{}/", g, i);
+      torch::Tensor step, exp_avg, exp_avg_sq, max_sq;
+      if (!in.try_read(k + "step", step)) {
+        opt.state().erase(state_key(p));
+        continue;
+      }
+      if (step.numel() != 1 || !in.try_read(k + "exp_avg", exp_avg) || !in.try_read(k + "exp_avg_sq", exp_avg_sq) ||
+          exp_avg.sizes() != p.sizes() || exp_avg_sq.sizes() != p.sizes())
+        bad(fmt::format("the entry of group {} parameter {} is missing or of another shape than {}", g, i,
+                        shape_of(p)));
+      auto s = std::make_unique<State>();
+      s->step(step.item<int64_t>());
+      s->exp_avg(exp_avg.clone());
+      s->exp_avg_sq(exp_avg_sq.clone());
+      if (in.try_read(k + "max_exp_avg_sq", max_sq)) s->max_exp_avg_sq(max_sq.clone());
+      opt.state()[state_key(p)] = std::move(s);
+    }
+}
+
+void save_optimizer(torch::optim::Optimizer& opt, torch::serialize::OutputArchive& out) {
+  if (dynamic_cast<torch::optim::AdamW*>(&opt) && save_adam_state<torch::optim::AdamWParamState>(opt, out)) return;
+  if (dynamic_cast<torch::optim::Adam*>(&opt) && save_adam_state<torch::optim::AdamParamState>(opt, out)) return;
+  opt.save(out);
+}
+
+void load_optimizer(torch::optim::Optimizer& opt, torch::serialize::InputArchive& in, const std::string& path,
+                    const std::string& name) {
+  torch::Tensor layout;
+  if (!in.try_read("layout", layout)) {
+    opt.load(in);  // torch's own format (an optimiser other than Adam / AdamW)
+  } else if (layout.numel() != 1 || layout.item<int64_t>() != kOptimizerLayout) {
+    fail(path, "optimiser state '" + name + "' has an unknown layout");
+  } else if (dynamic_cast<torch::optim::AdamW*>(&opt)) {
+    load_adam_state<torch::optim::AdamWParamState>(opt, in, path, name);
+  } else if (dynamic_cast<torch::optim::Adam*>(&opt)) {
+    load_adam_state<torch::optim::AdamParamState>(opt, in, path, name);
+  } else {
+    fail(path, "optimiser state '" + name + "' is Adam state, the optimiser is not");
+  }
+}
+
 // Copies the stored tensors `prefix` + name into `module`'s parameters and
 // buffers, all or none; each missing or misshapen entry is named.
 void load_module(torch::serialize::InputArchive& archive, const std::string& path, const std::string& prefix,
@@ -213,7 +297,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   for (const auto& b : model->named_buffers()) archive.write("buffer/" + b.key(), b.value(), /*is_buffer=*/true);
   if (optimizer) {
     torch::serialize::OutputArchive opt;
-    optimizer->save(opt);
+    save_optimizer(*optimizer, opt);
     archive.write("optimizer", opt);
   }
   if (extras) {
@@ -225,7 +309,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
     }
     for (const auto& [name, opt] : extras->optimizers) {
       torch::serialize::OutputArchive a;
-      opt->save(a);
+      save_optimizer(*opt, a);
       archive.write("optimizer/" + name, a);
     }
     for (const auto& [name, text] : extras->text)
@@ -300,7 +384,7 @@ int64_t load_checkpoint(const std::string& path, TokenModel& model, torch::optim
   if (optimizer) {
     torch::serialize::InputArchive opt;
     if (!archive.try_read("optimizer", opt)) throw CheckpointError("checkpoint '" + path + "' has no optimiser state to resume");
-    optimizer->load(opt);
+    load_optimizer(*optimizer, opt, path, "optimizer");
   }
   torch::Tensor step;
   return archive.try_read("meta/step", step) ? meta_int(path, "meta/step", step) : 0;
@@ -313,7 +397,7 @@ void load_checkpoint_extras(const std::string& path, CheckpointExtras* extras) {
     torch::serialize::InputArchive a;
     if (!archive.try_read("optimizer/" + name, a))
       throw CheckpointError("checkpoint '" + path + "' has no optimiser state 'optimizer/" + name + "' to resume");
-    opt->load(a);
+    load_optimizer(*opt, a, path, "optimizer/" + name);
   }
   for (auto& [name, text] : extras->text) {
     torch::Tensor t;

@@ -17,6 +17,8 @@ BASE=(--config "$ROOT/configs/smoke.yaml" --set "generate.output_dir=$WORK/data"
       --set pretrain.steps=30 --set pretrain.checkpoint_every=3 --set pretrain.val_every=10
       --set finetune.iterations=6 --set stage_a.iterations=5 --set stage_b.iterations=5)
 awm() { "$AWM" "$1" "${BASE[@]}" --set "run.root=$2" "${@:3}"; }
+# The same, replacing the (background) shell, so that $! is awm itself.
+awm_exec() { exec "$AWM" "$1" "${BASE[@]}" --set "run.root=$2" "${@:3}"; }
 
 echo "crash_resume: preparing the smoke suite and its upstream checkpoints in $WORK"
 awm generate "$WORK/runs" > /dev/null
@@ -50,7 +52,7 @@ for spec in "${STAGES[@]}"; do
   for trial in $(seq 1 "$TRIALS"); do
     root="$WORK/trial-$name-$trial"
     delay=$(python3 -c "import random; random.seed($SEED * 1000 + $trial + len('$name')); print(round(random.uniform(0.05, 0.95) * $span, 2))")
-    awm "$cmd" "$root" "${INPUTS[@]}" --set "$extra" > /dev/null 2>&1 &
+    (awm_exec "$cmd" "$root" "${INPUTS[@]}" --set "$extra" > /dev/null 2>&1) &
     pid=$!
     sleep "$delay"
     kill -9 "$pid" 2> /dev/null || true
