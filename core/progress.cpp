@@ -11,12 +11,14 @@ namespace awm {
 namespace {
 std::mutex g_log_mutex;
 std::ofstream g_log_file;
+std::string g_log_path;
 }  // namespace
 
 void Log::open_file(const std::string& path) {
   std::lock_guard<std::mutex> lock(g_log_mutex);
   if (g_log_file.is_open()) g_log_file.close();
   g_log_file.open(path, std::ios::app);
+  g_log_path = path;
 }
 
 void Log::close_file() {
@@ -29,7 +31,14 @@ void Log::line(const std::string& text) {
   std::fwrite(text.data(), 1, text.size(), stdout);
   std::fputc('\n', stdout);
   std::fflush(stdout);
-  if (g_log_file.is_open()) g_log_file << text << '\n' << std::flush;
+  if (!g_log_file.is_open()) return;
+  g_log_file << text << '\n' << std::flush;
+  if (!g_log_file) {
+    // stdout still has every line; say once that the copy stops here.
+    std::fprintf(stderr, "warning: cannot append to the log '%s' (disk full?); the log continues on stdout only\n",
+                 g_log_path.c_str());
+    g_log_file.close();
+  }
 }
 
 std::string format_duration(double s) {

@@ -304,6 +304,7 @@ struct DatasetReader::Impl {
       error(fmt::format("root attribute '{}' must be a string", name));
     const hssize_t n = H5Sget_simple_extent_npoints(space.get());
     if (n < 0) error(fmt::format("cannot read root attribute '{}'{}", name, hdf5_detail()));
+    if (n > 1024) error(fmt::format("root attribute '{}' holds {} strings, more than a name table has", name, n));
     std::vector<std::string> out;
     if (H5Tis_variable_str(type.get()) > 0) {
       TypeH mem(H5Tcopy(H5T_C_S1));
@@ -315,6 +316,7 @@ struct DatasetReader::Impl {
       H5Dvlen_reclaim(mem.get(), space.get(), H5P_DEFAULT, buf.data());
     } else {
       const size_t size = H5Tget_size(type.get());
+      if (size > 4096) error(fmt::format("root attribute '{}' has strings of {} bytes", name, size));
       std::vector<char> buf(static_cast<size_t>(n) * size + 1, '\0');
       if (size == 0 || H5Aread(a.get(), type.get(), buf.data()) < 0)
         error(fmt::format("cannot read root attribute '{}'{}", name, hdf5_detail()));

@@ -979,6 +979,7 @@ void validate(const GeneratorConfig& cfg) {
   if (cfg.history_s < 0.0) fail("history_s", "must be >= 0");
   if (cfg.min_agents < 1 || cfg.max_agents < cfg.min_agents)
     fail("min_agents", "need 1 <= min_agents <= max_agents");
+  if (cfg.max_agents > 4096) fail("max_agents", "must be at most 4096 (what a scene file may hold)");
   if (cfg.agent_radius <= 0.0) fail("agent_radius", "must be > 0");
   if (cfg.map_radius <= 0.0) fail("map_radius", "must be > 0");
   if (cfg.lane_point_spacing <= 0.1) fail("lane_point_spacing", "must be > 0.1");

@@ -40,17 +40,23 @@ STAGES=("pretrain|pretrain|pretrain.target=world|world|checkpoint.pt"
         "finetune|finetune|finetune.val_every=2|grpo|checkpoint.pt best.pt"
         "stage-a|stage-a|stage_a.val_every=2|stage-a|checkpoint.pt best.pt awm.pt"
         "stage-b|stage-b|stage_b.val_every=2|stage-b|checkpoint.pt best.pt")
+# Every run of a stage uses the same run.root (the AWM bundle holds the
+# resolved config, paths included); the reference is moved aside.
+root="$WORK/run"
 fail=0
 total=0
+all_identical=0
 for spec in "${STAGES[@]}"; do
   IFS='|' read -r name cmd extra sub files <<< "$spec"
   ref="$WORK/ref-$name"
+  rm -rf "$root"
   start=$(date +%s.%N)
-  awm "$cmd" "$ref" "${INPUTS[@]}" --set "$extra" > /dev/null
+  awm "$cmd" "$root" "${INPUTS[@]}" --set "$extra" > /dev/null
   span=$(python3 -c "print($(date +%s.%N) - $start)")
+  mv "$root" "$ref"
   identical=0
   for trial in $(seq 1 "$TRIALS"); do
-    root="$WORK/trial-$name-$trial"
+    rm -rf "$root"
     delay=$(python3 -c "import random; random.seed($SEED * 1000 + $trial + len('$name')); print(round(random.uniform(0.05, 0.95) * $span, 2))")
     (awm_exec "$cmd" "$root" "${INPUTS[@]}" --set "$extra" > /dev/null 2>&1) &
     pid=$!
@@ -77,5 +83,7 @@ for spec in "${STAGES[@]}"; do
     total=$((total + 1))
   done
   echo "$name: $identical/$TRIALS resumed runs byte-identical ($files)"
+  all_identical=$((all_identical + identical))
 done
+echo "crash_resume: $all_identical/$total killed and resumed runs byte-identical to an uninterrupted run"
 exit $fail

@@ -38,6 +38,12 @@ foreach(target scenes tokens checkpoint config)
   set_tests_properties(fuzz_${target} PROPERTIES TIMEOUT 300)
 endforeach()
 
+# kill -9 at a random point of each training stage, --resume, and the final
+# checkpoints byte-identical to an uninterrupted run's (one trial per stage;
+# scripts/crash_resume.sh N runs more).
+add_test(NAME crash_resume COMMAND ${PROJECT_SOURCE_DIR}/scripts/crash_resume.sh 1 1)
+set_tests_properties(crash_resume PROPERTIES TIMEOUT 1500 ENVIRONMENT "AWM_BIN=$<TARGET_FILE:awm>")
+
 # The layering of DESIGN.md 2: no folder includes from a folder its library
 # may not depend on, and the plain C++ folders include no torch.
 find_package(Python3 COMPONENTS Interpreter REQUIRED)

@@ -121,7 +121,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
     const SurrogateResult sur = clipped_surrogate(logp, old_logp, advantage, mask_t, c.clip);
     const torch::Tensor kl = masked_mean(kl_estimate(logp, ref_logp), mask_t);
     const torch::Tensor loss = sur.loss + c.kl_beta * kl;
-    optimizer_->zero_grad();
+    clear_gradients(*optimizer_);
     loss.backward();
     st.grad_norm = torch::nn::utils::clip_grad_norm_(planner_->parameters(), c.clip_norm);
     if (!guard_.admit(iteration, loss.item<double>(), st.grad_norm, *optimizer_)) {

@@ -39,6 +39,12 @@ double iteration_lr(const std::string& schedule, double lr, int it, int iteratio
   return warmup_cosine_lr(lr, it, static_cast<int>(std::lround(warmup_fraction * iterations)), iterations, min_ratio);
 }
 
+void clear_gradients(torch::optim::Optimizer& optimizer) {
+  for (auto& group : optimizer.param_groups())
+    for (auto& p : group.params())
+      if (p.grad().defined()) p.mutable_grad() = torch::Tensor();
+}
+
 NonFiniteGuard::NonFiniteGuard(std::string stage, std::string policy)
     : stage_(std::move(stage)), policy_(std::move(policy)) {
   if (policy_ != "stop" && policy_ != "skip")
@@ -52,7 +58,7 @@ bool NonFiniteGuard::admit(int step, double loss, double grad_norm, torch::optim
         "{} step {}: the loss ({}) or the gradient norm ({}) is not finite; the update was not applied and the last "
         "checkpoint is the last good one (lower the learning rate, or --set {}.nonfinite=skip to drop such steps)",
         stage_, step, loss, grad_norm, stage_));
-  optimizer.zero_grad();
+  clear_gradients(optimizer);
   ++skipped_;
   return false;
 }

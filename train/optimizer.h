@@ -29,6 +29,13 @@ double warmup_cosine_lr(double lr, int step, int warmup, int total, double min_r
 double iteration_lr(const std::string& schedule, double lr, int it, int iterations, double warmup_fraction,
                     double min_ratio);
 
+/// Sets every parameter's gradient to none (torch 1.13's zero_grad() keeps
+/// zero tensors). A parameter the next loss does not reach then has no
+/// gradient and Adam(W) leaves it and its moments alone, whether or not it
+/// had a gradient before: a resumed run, whose parameters start without
+/// gradients, steps exactly as an uninterrupted one.
+void clear_gradients(torch::optim::Optimizer& optimizer);
+
 /// The guard of a training step against a non-finite loss or gradient norm
 /// (checked after backward and clipping, before the optimiser step). Policy
 /// "stop": throws NonFiniteStep naming the stage, the step and the values,

@@ -173,7 +173,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     const double lr = warmup_cosine_lr(c.lr, step, c.warmup_steps, c.steps, c.min_lr_ratio);
     set_learning_rate(optimizer, lr);
     const torch::Tensor loss = next_token_loss(model->forward(batch.inputs), batch, mask, c.label_smoothing);
-    optimizer.zero_grad();
+    clear_gradients(optimizer);
     loss.backward();
     const double grad_norm = torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip_norm);
     const double loss_value = loss.item<double>();

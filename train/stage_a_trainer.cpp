@@ -269,8 +269,8 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
 
   // In chunks of update_batch rollouts, gradients accumulated (the memory of
   // one pass over every branch grows with the batch: 7.4 GB on standard).
-  host_optimizer_->zero_grad();
-  search_optimizer_->zero_grad();
+  clear_gradients(*host_optimizer_);
+  clear_gradients(*search_optimizer_);
   const double n_atk = std::max(1.0, atk_mask.sum().item<double>()), n_bg = std::max(1.0, bg_mask.sum().item<double>());
   double policy_sum = 0.0, kl_bg_sum = 0.0, kl_atk_sum = 0.0;
   for (int64_t first = 0; first < B; first += c.update_batch) {
@@ -380,7 +380,7 @@ StageAStats StageATrainer::calibrate(const std::vector<const Scene*>& scenes, ui
   for (int s = 0; s < S; ++s) gain[s] = br.mean_utility(s, 0) - br.mean_utility(s, 1);
   const torch::Tensor logits = search_.calibrator->forward(torch::stack(features)) / config_.coalition.tau_risk;
   const torch::Tensor loss = calibrator_loss(logits, gain, torch::ones({S}));
-  calibrator_optimizer_->zero_grad();
+  clear_gradients(*calibrator_optimizer_);
   loss.backward();
   for (auto& group : calibrator_optimizer_->param_groups())
     torch::nn::utils::clip_grad_norm_(group.params(), config_.clip_norm);

@@ -318,7 +318,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   planner_->train();
   torch::Tensor old_logp = torch::zeros({B, T});
   for (int epoch = 0; epoch < c.epochs; ++epoch) {
-    optimizer_->zero_grad();
+    clear_gradients(*optimizer_);
     double loss_sum = 0.0, rob_sum = 0.0, norm_sum = 0.0, kl_sum = 0.0, clipped = 0.0;
     for (int first = 0; first < B; first += chunk) {
       const int n = std::min(chunk, B - first);
