@@ -4,14 +4,18 @@
 # compare the final checkpoints byte for byte with an uninterrupted run.
 #   scripts/crash_resume.sh [TRIALS per stage, default 5] [SEED]
 # Needs a built build/cli/awm. Prints one line per trial and a summary;
-# exits 1 if any resumed run differs or fails.
+# exits 1 if any resumed run differs or fails. AWM_CRASH_WORK=DIR keeps the
+# runs there (a differing one as differs-<stage>-<trial>/);
+# AWM_CRASH_STAGES="stage-a" runs only the stages named.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 AWM="${AWM_BIN:-$ROOT/build/cli/awm}"
 TRIALS="${1:-5}"
 SEED="${2:-1}"
-WORK="$(mktemp -d /tmp/awm_crash_resume.XXXXXX)"
-trap 'rm -rf "$WORK"' EXIT
+WORK="${AWM_CRASH_WORK:-$(mktemp -d /tmp/awm_crash_resume.XXXXXX)}"
+mkdir -p "$WORK"
+[ -n "${AWM_CRASH_WORK:-}" ] || trap 'rm -rf "$WORK"' EXIT  # AWM_CRASH_WORK=DIR keeps the runs
+STAGES_RUN="${AWM_CRASH_STAGES:-pretrain finetune stage-a stage-b}"
 RANDOM=$SEED
 BASE=(--config "$ROOT/configs/smoke.yaml" --set "generate.output_dir=$WORK/data" --set tokens.vocab_size=64
       --set pretrain.steps=30 --set pretrain.checkpoint_every=3 --set pretrain.val_every=10
@@ -48,6 +52,7 @@ total=0
 all_identical=0
 for spec in "${STAGES[@]}"; do
   IFS='|' read -r name cmd extra sub files <<< "$spec"
+  [[ " $STAGES_RUN " == *" $name "* ]] || continue
   ref="$WORK/ref-$name"
   rm -rf "$root"
   start=$(date +%s.%N)
@@ -65,6 +70,7 @@ for spec in "${STAGES[@]}"; do
     wait "$pid" 2> /dev/null || true
     resumed="--resume"
     [ -f "$root/smoke/$sub/checkpoint.pt" ] || resumed=""
+    total=$((total + 1))
     if ! awm "$cmd" "$root" "${INPUTS[@]}" --set "$extra" $resumed > "$WORK/resume.log" 2>&1; then
       echo "  $name trial $trial: killed after ${delay}s, ${resumed:-restarted}: the resumed run FAILED"
       tail -3 "$WORK/resume.log"
@@ -72,15 +78,19 @@ for spec in "${STAGES[@]}"; do
       continue
     fi
     same=1
-    for f in $files; do cmp -s "$ref/smoke/$sub/$f" "$root/smoke/$sub/$f" || same=0; done
+    for f in $files; do
+      a="$ref/smoke/$sub/$f" b="$root/smoke/$sub/$f"
+      # Absent from both runs is the same (e.g. no best.pt when no validation qualified).
+      if [ -e "$a" ] || [ -e "$b" ]; then cmp -s "$a" "$b" || same=0; fi
+    done
     if [ $same = 1 ]; then
       identical=$((identical + 1))
       echo "  $name trial $trial: killed after ${delay}s of ${span%.*}s, ${resumed:-restarted (no checkpoint yet)}: identical"
     else
       echo "  $name trial $trial: killed after ${delay}s, ${resumed:-restarted}: DIFFERS from the uninterrupted run"
+      cp -r "$root" "$WORK/differs-$name-$trial"
       fail=1
     fi
-    total=$((total + 1))
   done
   echo "$name: $identical/$TRIALS resumed runs byte-identical ($files)"
   all_identical=$((all_identical + identical))

@@ -63,5 +63,34 @@ TEST(Optimizer, WarmupThenCosine) {
   EXPECT_DOUBLE_EQ(warmup_cosine_lr(2.0, 0, 0, 20, 0.0), 2.0);      // no warm-up
 }
 
+// A parameter the loss does not reach after clear_gradients is left alone by
+// AdamW (value and moments), as after a resume, where no parameter has a
+// gradient yet; with zero_grad()'s zero tensors it would decay and step.
+TEST(Optimizer, ClearedGradientsLeaveUnreachedParametersAlone) {
+  torch::Tensor a = torch::ones({2}).requires_grad_(true), b = torch::ones({2}).requires_grad_(true);
+  torch::optim::AdamW opt({a, b}, torch::optim::AdamWOptions(0.1).weight_decay(0.5));
+  clear_gradients(opt);
+  (a.sum() + b.sum()).backward();
+  opt.step();  // both reached: both have state, both moved
+  const torch::Tensor b_after_first = b.detach().clone();
+  clear_gradients(opt);
+  EXPECT_FALSE(b.grad().defined());
+  a.sum().backward();  // only a reached
+  opt.step();
+  EXPECT_TRUE(b.detach().equal(b_after_first));
+  const auto& state = static_cast<const torch::optim::AdamWParamState&>(
+      *opt.state().at(c10::guts::to_string(b.unsafeGetTensorImpl())));
+  EXPECT_EQ(state.step(), 1);
+  // The same two steps with zero_grad() move b a second time.
+  torch::Tensor c = torch::ones({2}).requires_grad_(true);
+  torch::optim::AdamW zeroing({c}, torch::optim::AdamWOptions(0.1).weight_decay(0.5));
+  c.sum().backward();
+  zeroing.step();
+  const torch::Tensor c_after_first = c.detach().clone();
+  zeroing.zero_grad();
+  zeroing.step();
+  EXPECT_FALSE(c.detach().equal(c_after_first));
+}
+
 }  // namespace
 }  // namespace awm

@@ -131,9 +131,11 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
                               {"grad_norm", st.grad_norm}, {"rollout_s", st.rollout_s}, {"reward_s", st.reward_s},
                               {"update_s", st.update_s}, {"skipped_updates", double(st.skipped_updates)}});
     bar.update(done);
+    // Validation (and best.pt) before the checkpoint, the commit point: a
+    // kill between them resumes before this iteration and validates it again.
+    if (done % c.val_every == 0 || done == c.iterations) result.final_score = closed_loop_score(done);
     if (done % c.checkpoint_every == 0 || done == c.iterations)
       save_checkpoint(result.checkpoint, planner, &trainer.optimizer(), done);
-    if (done % c.val_every == 0 || done == c.iterations) result.final_score = closed_loop_score(done);
   }
   bar.finish();
   if (result.totals.skipped_updates > 0)

@@ -229,11 +229,13 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     }
     run.log_metrics("train", metrics);
     bar.update(done);
+    // Validation (and best.pt) before the checkpoint, the commit point: a
+    // kill between them resumes before this iteration and validates it again.
+    if (done % c.val_every == 0 || done == c.iterations) result.final = validate_at(done);
     if (done % c.checkpoint_every == 0 || done == c.iterations) {
       CheckpointExtras e = state();
       save_checkpoint(result.checkpoint, planner, nullptr, done, &e);
     }
-    if (done % c.val_every == 0 || done == c.iterations) result.final = validate_at(done);
   }
   bar.finish();
   result.iterations_done = it;
