@@ -125,9 +125,14 @@ TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNum
     // One k-disks pass at radius delta; centre distance <= corner distance,
     // so a grid of cell delta on end positions finds every neighbour.
     auto pass = [&](double delta, size_t cap) {
-      std::unordered_map<int64_t, std::vector<size_t>> grid;
+      std::unordered_map<uint64_t, std::vector<size_t>> grid;
+      // The cell (cx, cy) as one word; unsigned, since shifting a negative
+      // signed value is undefined.
+      auto cell = [](int64_t cx, int64_t cy) {
+        return (static_cast<uint64_t>(cx) << 32) ^ (static_cast<uint64_t>(cy) & 0xffffffffu);
+      };
       auto key = [&](double x, double y) {
-        return (static_cast<int64_t>(std::floor(x / delta)) << 32) ^ (static_cast<int64_t>(std::floor(y / delta)) & 0xffffffff);
+        return cell(static_cast<int64_t>(std::floor(x / delta)), static_cast<int64_t>(std::floor(y / delta)));
       };
       for (size_t i = 0; i < n; ++i) grid[key(cand[i].end().x, cand[i].end().y)].push_back(i);
       std::vector<uint8_t> alive(n, 1);
@@ -140,7 +145,7 @@ TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNum
         const int64_t cx = static_cast<int64_t>(std::floor(e.x / delta)), cy = static_cast<int64_t>(std::floor(e.y / delta));
         for (int64_t dx = -1; dx <= 1; ++dx)
           for (int64_t dy = -1; dy <= 1; ++dy) {
-            auto it = grid.find(((cx + dx) << 32) ^ ((cy + dy) & 0xffffffff));
+            auto it = grid.find(cell(cx + dx, cy + dy));
             if (it == grid.end()) continue;
             for (size_t j : it->second)
               if (alive[j] && mean_corner_gap(corners[idx], corners[j]) < delta) alive[j] = 0;

@@ -12,6 +12,9 @@ namespace {
 TEST(HostAllocator, LargeBuffersComeFromTheHeapAndStayThere) {
   if (std::getenv("MALLOC_MMAP_MAX_") || std::getenv("MALLOC_TRIM_THRESHOLD_"))
     GTEST_SKIP() << "glibc malloc settings come from the environment";
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer replaces glibc malloc (scripts/sanitize.sh)";
+#endif
   ASSERT_TRUE(keep_freed_buffers_in_heap());
   const size_t bytes = size_t(64) << 20;  // above glibc's largest mmap threshold (32 MiB)
   const struct mallinfo2 before = mallinfo2();
