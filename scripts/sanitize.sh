@@ -49,4 +49,5 @@ export ASAN_OPTIONS="detect_leaks=0:abort_on_error=1:halt_on_error=1${ASAN_OPTIO
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
 if [ "${AWM_ASAN_BUILD_ONLY:-0}" = 1 ]; then exit 0; fi
 cd "$BUILD"
-ctest --output-on-failure -j "$JOBS" "$@"
+# Sanitized code runs 3-10x slower: the end-to-end tests need longer than their release timeouts.
+ctest --output-on-failure -j "$JOBS" --timeout "${AWM_SANITIZE_TIMEOUT:-3600}" "$@"
