@@ -78,6 +78,17 @@ using PlistH = Handle<H5Pclose>;
 using AttrH = Handle<H5Aclose>;
 using TypeH = Handle<H5Tclose>;
 
+/// File access for the files awm writes: the 1.8+ file format, whose
+/// superblock, object headers and B-trees carry checksums that libhdf5
+/// verifies on read, so damaged metadata is refused ("incorrect metadata
+/// checksum") instead of being parsed (libhdf5 1.10's parser is not safe on
+/// damaged metadata). Readable by HDF5 >= 1.8 (h5py included).
+inline hid_t checksummed_file_access() {
+  const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+  if (fapl >= 0) H5Pset_libver_bounds(fapl, H5F_LIBVER_V18, H5F_LIBVER_LATEST);
+  return fapl;
+}
+
 template <class T>
 struct H5Of;
 template <>

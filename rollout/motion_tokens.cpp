@@ -255,7 +255,8 @@ void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
   {
     PlistH fcpl(H5Pcreate(H5P_FILE_CREATE));
     H5Pset_obj_track_times(fcpl.get(), 0);
-    FileH file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), H5P_DEFAULT));
+    PlistH fapl(checksummed_file_access());
+    FileH file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
     if (!file.valid()) fail("create failed");
     auto attr_int = [&](hid_t obj, const char* name, int32_t v) {
       SpaceH sp(H5Screate(H5S_SCALAR));

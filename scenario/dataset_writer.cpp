@@ -172,7 +172,8 @@ void write_file(const std::string& file_path, const std::vector<Scene>& scenes, 
   }
 
   PlistH fcpl = no_times_plist(H5P_FILE_CREATE);
-  FileH file(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, fcpl.get(), H5P_DEFAULT));
+  PlistH fapl(checksummed_file_access());
+  FileH file(H5Fcreate(file_path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
   if (!file.valid()) throw DatasetError("cannot create '" + file_path + "'" + hdf5_detail());
   const hid_t f = file.get();
 

@@ -445,6 +445,24 @@ TEST_F(DatasetTest, DeclaredSizesBeyondStorageOrLimits) {
              "scene 0 (seed 44): declares 4097 agents, more than the 4096 a scene may have");
 }
 
+// Files are written in the 1.8+ format, whose metadata carries checksums:
+// any flipped byte of the superblock is refused when the file is opened
+// (the 1.0 format's superblock has unchecked and reserved bytes).
+TEST_F(DatasetTest, DamagedMetadataIsRefusedByItsChecksum) {
+  const std::string path = written();
+  const std::string bytes = read_bytes(path);
+  ASSERT_EQ(bytes.substr(1, 3), "HDF");
+  EXPECT_GE(static_cast<int>(bytes[8]), 2) << "superblock version (2 and up carry a checksum)";
+  const std::string damaged = file("damaged.h5");
+  for (size_t at = 9; at < 48; ++at) {
+    std::string b = bytes;
+    b[at] = static_cast<char>(b[at] ^ 0x04);
+    std::ofstream(damaged, std::ios::binary | std::ios::trunc) << b;
+    const std::string msg = error_of([&] { DatasetReader reader(damaged); });
+    EXPECT_HAS(msg, damaged);
+  }
+}
+
 TEST_F(DatasetTest, NanInMapPoint) {
   const std::string path = written();
   write_element<float>(path, "/drivable/points", {1, 0}, std::numeric_limits<float>::infinity(),

@@ -267,11 +267,15 @@ int main(int argc, char** argv) {
   for (; seconds > 0.0 ? std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < seconds
                        : n < inputs;
        ++n) {
+    // A mutation can leave the bytes as they were (a run of zeros copied
+    // over zeros); such an input would only count as accepted.
     std::string b = seed_bytes;
-    if (t.text && rng.uniform() < 0.5)
-      mutate_text(b, rng);
-    else
-      mutate(b, rng, t.hdf5 ? &regions : nullptr, anywhere);
+    for (int attempt = 0; attempt < 100 && b == seed_bytes; ++attempt) {
+      if (t.text && rng.uniform() < 0.5)
+        mutate_text(b, rng);
+      else
+        mutate(b, rng, t.hdf5 ? &regions : nullptr, anywhere);
+    }
     if (t.finish) t.finish(b);
     write_bytes(input, b);
     std::fflush(nullptr);
