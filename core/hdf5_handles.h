@@ -89,6 +89,18 @@ inline hid_t checksummed_file_access() {
   return fapl;
 }
 
+/// True when dataset `ds` has no filters (no compression) and stores fewer
+/// bytes than the `declared` ones its shape and type call for: a damaged or
+/// forged file, whose reads would return data that is not there. Writes the
+/// stored size to `stored`.
+inline bool stores_fewer_bytes(hid_t ds, hsize_t declared, hsize_t* stored) {
+  *stored = H5Dget_storage_size(ds);
+  const hid_t dcpl = H5Dget_create_plist(ds);
+  const int filters = dcpl >= 0 ? H5Pget_nfilters(dcpl) : 0;
+  if (dcpl >= 0) H5Pclose(dcpl);
+  return filters == 0 && *stored < declared;
+}
+
 template <class T>
 struct H5Of;
 template <>

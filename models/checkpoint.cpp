@@ -15,6 +15,7 @@
 #include <torch/utils.h>
 
 #include "core/run_directory.h"
+#include "models/model_config.h"
 
 namespace awm {
 
@@ -147,18 +148,25 @@ torch::serialize::InputArchive open(const std::string& path) {
 // Architecture limits: a checkpoint beyond them is damaged (and would make
 // the model's constructor allocate without bound).
 void check_options(const std::string& path, const TokenModelOptions& o) {
-  auto bad = [&](const char* key, double value, const char* range) {
-    fail(path, fmt::format("has meta/{} = {}, outside {}", key, value, range));
+  using L = ModelLimits;
+  auto count = [&](const char* key, int value, int low, int high, const char* extra = "") {
+    if (value < low || value > high) fail(path, fmt::format("has meta/{} = {}, outside [{}, {}]{}", key, value, low, high, extra));
   };
-  if (o.hidden < 1 || o.hidden > 4096) bad("hidden", o.hidden, "[1, 4096]");
-  if (o.heads < 1 || o.heads > 64 || o.hidden % o.heads != 0) bad("heads", o.heads, "[1, 64] dividing hidden");
-  if (o.blocks < 1 || o.blocks > 64) bad("blocks", o.blocks, "[1, 64]");
-  if (o.vocab_size < 2 || o.vocab_size > 65536) bad("vocab_size", o.vocab_size, "[2, 65536]");
-  if (o.map_neighbours < 1 || o.map_neighbours > 1024) bad("map_neighbours", o.map_neighbours, "[1, 1024]");
-  if (o.agent_neighbours < 1 || o.agent_neighbours > 1024) bad("agent_neighbours", o.agent_neighbours, "[1, 1024]");
-  if (o.temporal_window < 1 || o.temporal_window > 1024) bad("temporal_window", o.temporal_window, "[1, 1024]");
-  if (!(o.map_radius > 0.0 && o.map_radius <= 1000.0)) bad("map_radius", o.map_radius, "(0, 1000]");
-  if (!(o.agent_radius > 0.0 && o.agent_radius <= 1000.0)) bad("agent_radius", o.agent_radius, "(0, 1000]");
+  auto radius = [&](const char* key, double value) {
+    if (!(value > 0.0 && value <= L::kMaxRadius))
+      fail(path, fmt::format("has meta/{} = {}, outside (0, {}]", key, value, L::kMaxRadius));
+  };
+  count("hidden", o.hidden, 1, L::kMaxHidden);
+  count("heads", o.heads, 1, L::kMaxHeads, " dividing hidden");
+  if (o.hidden % o.heads != 0)
+    fail(path, fmt::format("has meta/heads = {}, outside [1, {}] dividing hidden", o.heads, L::kMaxHeads));
+  count("blocks", o.blocks, 1, L::kMaxBlocks);
+  count("vocab_size", o.vocab_size, 2, kMaxTokensPerType);
+  count("map_neighbours", o.map_neighbours, 1, L::kMaxNeighbours);
+  count("agent_neighbours", o.agent_neighbours, 1, L::kMaxNeighbours);
+  count("temporal_window", o.temporal_window, 1, L::kMaxTemporalWindow);
+  radius("map_radius", o.map_radius);
+  radius("agent_radius", o.agent_radius);
 }
 
 // A scalar meta entry; anything else is damage.
@@ -324,16 +332,20 @@ void save_archive(const std::string& path, torch::serialize::OutputArchive& arch
   std::ostringstream stream;
   archive.save_to(stream);
   std::string bytes = std::move(stream).str();
-  const uint64_t hash = fnv1a64(bytes.data(), bytes.size());
-  const uint64_t length = bytes.size();
-  bytes.append(kFooterMagic, 8);
-  put_u64(&bytes, length);
-  put_u64(&bytes, hash);
+  append_checkpoint_footer(&bytes);
   try {
     write_file_atomic(path, bytes);
   } catch (const std::runtime_error& e) {
     throw CheckpointError(std::string("checkpoint: ") + e.what());
   }
+}
+
+void append_checkpoint_footer(std::string* archive_bytes) {
+  const uint64_t hash = fnv1a64(archive_bytes->data(), archive_bytes->size());
+  const uint64_t length = archive_bytes->size();
+  archive_bytes->append(kFooterMagic, 8);
+  put_u64(archive_bytes, length);
+  put_u64(archive_bytes, hash);
 }
 
 torch::serialize::InputArchive load_archive(const std::string& path) {

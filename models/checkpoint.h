@@ -37,6 +37,9 @@ struct CheckpointExtras {
 /// and a rename; an I/O error throws CheckpointError naming the path and
 /// leaves the previous file untouched.
 void save_archive(const std::string& path, torch::serialize::OutputArchive& archive);
+/// Appends the footer save_archive writes after an archive's bytes (magic,
+/// length, FNV-1a 64 of `archive_bytes`).
+void append_checkpoint_footer(std::string* archive_bytes);
 /// The archive of `path` after its footer's checksum and every tensor's
 /// storage bounds are verified; throws CheckpointError naming the path (a
 /// flipped byte, a truncation or a foreign file never reaches torch's parser).

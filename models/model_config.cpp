@@ -7,18 +7,19 @@ namespace awm {
 
 void validate(const ModelConfig& m) {
   const SectionChecks check("model");
-  check.in_range("hidden", m.hidden, 1, 4096);
-  check.in_range("heads", m.heads, 1, 64);
+  using L = ModelLimits;
+  check.in_range("hidden", m.hidden, 1, L::kMaxHidden);
+  check.in_range("heads", m.heads, 1, L::kMaxHeads);
   if (m.hidden % m.heads != 0)
     throw std::invalid_argument(fmt::format("model.hidden ({}) must be a multiple of model.heads ({})", m.hidden, m.heads));
-  check.in_range("blocks", m.blocks, 1, 64);
+  check.in_range("blocks", m.blocks, 1, L::kMaxBlocks);
   check.in_range("max_agents", m.max_agents, 1, 4096);
   check.in_range("max_polygons", m.max_polygons, 1, 100000);
-  check.in_range("map_neighbours", m.map_neighbours, 1, 1024);
-  check.in_range("agent_neighbours", m.agent_neighbours, 1, 1024);
-  check.in_range("temporal_window", m.temporal_window, 1, 1024);
-  check.in_range("map_radius", m.map_radius, 1e-3, 1000.0);
-  check.in_range("agent_radius", m.agent_radius, 1e-3, 1000.0);
+  check.in_range("map_neighbours", m.map_neighbours, 1, L::kMaxNeighbours);
+  check.in_range("agent_neighbours", m.agent_neighbours, 1, L::kMaxNeighbours);
+  check.in_range("temporal_window", m.temporal_window, 1, L::kMaxTemporalWindow);
+  check.in_range("map_radius", m.map_radius, 1e-3, L::kMaxRadius);
+  check.in_range("agent_radius", m.agent_radius, 1e-3, L::kMaxRadius);
 }
 
 TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {

@@ -38,8 +38,19 @@ struct ModelConfig {
   }
 };
 
+/// Architecture limits, shared by the `model:` section's validation and the
+/// checkpoint reader (meta entries beyond them are damage).
+struct ModelLimits {
+  static constexpr int kMaxHidden = 4096;
+  static constexpr int kMaxHeads = 64;
+  static constexpr int kMaxBlocks = 64;
+  static constexpr int kMaxNeighbours = 1024;      ///< map_neighbours, agent_neighbours
+  static constexpr int kMaxTemporalWindow = 1024;
+  static constexpr double kMaxRadius = 1000.0;     ///< map_radius, agent_radius (m)
+};
+
 /// Throws std::invalid_argument naming the first `model.` key out of range
-/// (the same architecture limits a checkpoint is read against).
+/// (ModelLimits; the same limits a checkpoint is read against).
 void validate(const ModelConfig& model);
 
 struct TokenModelOptions;

@@ -302,7 +302,6 @@ void save_vocabulary(const std::string& path, const TokenVocabulary& vocab) {
 namespace {
 
 // Sane limits of a vocabulary file; anything beyond is corruption.
-constexpr hsize_t kMaxTokensPerType = 65536;
 constexpr double kMaxTokenDisplacement = 60.0;  // metres in 0.5 s (120 m/s)
 constexpr double kMaxTokenHeading = 2.0 * M_PI;
 constexpr double kMaxBoxSide = 40.0;
@@ -336,7 +335,7 @@ void validate_vocabulary(const TokenVocabulary& vocab, const std::string& where)
     if (t == 0 && tokens.size() < 2)
       fail(fmt::format("the {} vocabulary has {} token{}; it needs at least 2", name, tokens.size(),
                        tokens.size() == 1 ? "" : "s"));
-    if (tokens.size() > kMaxTokensPerType)
+    if (tokens.size() > static_cast<size_t>(kMaxTokensPerType))
       fail(fmt::format("the {} vocabulary has {} tokens, more than {}", name, tokens.size(), kMaxTokensPerType));
     for (size_t k = 0; k < tokens.size(); ++k)
       for (int j = 0; j < kStepsPerToken; ++j) {
@@ -417,17 +416,14 @@ TokenVocabulary load_vocabulary(const std::string& path) {
     if (H5Sget_simple_extent_ndims(sp.get()) != 3 || H5Sget_simple_extent_dims(sp.get(), dims, nullptr) < 0 ||
         dims[1] != kStepsPerToken || dims[2] != 3)
       throw fail(name + " must have shape [K, 5, 3]");
-    if (dims[0] > kMaxTokensPerType)
+    if (dims[0] > static_cast<hsize_t>(kMaxTokensPerType))
       throw fail(name + " declares " + std::to_string(dims[0]) + " tokens, more than " +
                  std::to_string(kMaxTokensPerType));
     std::vector<float> data(dims[0] * dims[1] * dims[2]);
-    {
-      PlistH dcpl(H5Dget_create_plist(ds.get()));
-      const hsize_t declared = data.size() * H5Tget_size(dt.get()), stored = H5Dget_storage_size(ds.get());
-      if (dcpl.valid() && H5Pget_nfilters(dcpl.get()) == 0 && stored < declared)
-        throw fail(name + " declares " + std::to_string(declared) + " bytes but stores " + std::to_string(stored) +
-                   ": the file is damaged");
-    }
+    const hsize_t declared = data.size() * H5Tget_size(dt.get());
+    if (hsize_t stored = 0; stores_fewer_bytes(ds.get(), declared, &stored))
+      throw fail(name + " declares " + std::to_string(declared) + " bytes but stores " + std::to_string(stored) +
+                 ": the file is damaged");
     if (!data.empty() && H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
       throw fail("cannot read " + name);
     vocab.tokens[t].resize(dims[0]);

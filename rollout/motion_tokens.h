@@ -21,6 +21,8 @@
 namespace awm {
 
 constexpr int kStepsPerToken = 5;
+/// The most tokens a type's vocabulary may hold (vocabulary files, checkpoints).
+constexpr int kMaxTokensPerType = 65536;
 /// Agent types that move and so have a vocabulary: vehicle, pedestrian, cyclist.
 constexpr int kNumTokenTypes = 3;
 /// Index into the per-type tables, or -1 for types without tokens (static).

@@ -380,10 +380,9 @@ struct DatasetReader::Impl {
     const size_t elem = H5Tget_size(type);
     if (elem == 0 || elem > 8)
       error(fmt::format("dataset '{}' has {}-byte elements, expected 1 to 8", sp.path, elem));
-    PlistH dcpl(H5Dget_create_plist(ds[d].get()));
-    const int filters = dcpl.valid() ? H5Pget_nfilters(dcpl.get()) : 0;
-    const hsize_t declared = elements * elem, stored = H5Dget_storage_size(ds[d].get());
-    if (filters == 0 && stored < declared)
+    const hsize_t declared = elements * elem;
+    hsize_t stored = 0;
+    if (stores_fewer_bytes(ds[d].get(), declared, &stored))
       error(fmt::format("dataset '{}' declares shape {} ({} bytes) but stores {} bytes: the file is damaged",
                         sp.path, shape_str(dims[d]), declared, stored));
   }

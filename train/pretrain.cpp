@@ -178,18 +178,17 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     const double grad_norm = torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip_norm);
     const double loss_value = loss.item<double>();
     const int done = step + 1;
-    if (!guard.admit(done, loss_value, grad_norm, optimizer)) {
+    const bool admitted = guard.admit(done, loss_value, grad_norm, optimizer);
+    if (admitted) {
+      optimizer.step();
+      result.final_loss = loss_value;
+      run.log_metrics("train", {{"step", done}, {"loss", result.final_loss}, {"lr", lr}, {"grad_norm", grad_norm}});
+    } else {
       run.log_metrics("skipped", {{"step", done}, {"loss", loss_value}, {"grad_norm", grad_norm}});
-      bar.update(done);
-      if (done % c.checkpoint_every == 0 || done == c.steps) save_checkpoint(checkpoint, model, &optimizer, done);
-      continue;
     }
-    optimizer.step();
-    result.final_loss = loss_value;
-    run.log_metrics("train", {{"step", done}, {"loss", result.final_loss}, {"lr", lr}, {"grad_norm", grad_norm}});
     bar.update(done);
     if (done % c.checkpoint_every == 0 || done == c.steps) save_checkpoint(checkpoint, model, &optimizer, done);
-    if (done % c.val_every == 0 || done == c.steps) report(done);
+    if (admitted && (done % c.val_every == 0 || done == c.steps)) report(done);
   }
   bar.finish();
   result.skipped_steps = guard.skipped();

@@ -198,12 +198,12 @@ Target make_target(const std::string& name, const std::string& dir, bool anywher
     t.expected = is<CheckpointError>;
     if (anywhere)
       t.finish = [](std::string& b) {
-        // Recompute the footer over the mutated archive: torch parses it.
+        // Recompute the footer's checksum over the mutated archive (its
+        // magic and length stay as mutated): torch parses it.
         if (b.size() < 24) return;
-        const std::string archive = b.substr(0, b.size() - 24);
-        uint64_t h = 1469598103934665603ull;
-        for (unsigned char c : archive) h = (h ^ c) * 1099511628211ull;
-        for (int i = 0; i < 8; ++i) b[b.size() - 8 + i] = static_cast<char>((h >> (8 * i)) & 0xff);
+        std::string refootered = b.substr(0, b.size() - 24);
+        append_checkpoint_footer(&refootered);
+        b.replace(b.size() - 8, 8, refootered, refootered.size() - 8, 8);
       };
   } else if (name == "config") {
     t.seed_file = dir + "/seed_config.yaml";
