@@ -41,7 +41,8 @@ const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
 // shared pair embeddings), 2 = shared pair embeddings with U_k, U_v per attention.
 // 3 = the temporal pair embedding takes the time offset as a sixth input.
 // 4 = each step embeds the signal ahead (signal_embedding, a fourth motion input).
-constexpr int64_t kParameterLayout = 4;
+// 5 = meta/lead_input: with it, the motion MLP also reads the lead (3 more inputs).
+constexpr int64_t kParameterLayout = 5;
 
 // The file is the torch archive (a zip) followed by a footer: magic,
 // archive length, FNV-1a 64 of the archive bytes. torch's reader does not
@@ -299,6 +300,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   archive.write("meta/role_embeddings", torch::tensor(int64_t(o.role_embeddings)));
   archive.write("meta/ego_history", torch::tensor(int64_t(o.ego_history)));
   archive.write("meta/ego_tokens", torch::tensor(int64_t(o.ego_tokens)));
+  archive.write("meta/lead_input", torch::tensor(int64_t(o.lead_input)));
   archive.write("meta/step", torch::tensor(step));
   archive.write("meta/layout", torch::tensor(kParameterLayout));
   for (const auto& p : model->named_parameters()) archive.write("param/" + p.key(), p.value().detach());
@@ -384,7 +386,7 @@ TokenModelOptions read_checkpoint_options(const std::string& path) {
   real("meta/map_radius", &o.map_radius);
   real("meta/agent_radius", &o.agent_radius);
   for (auto [key, flag] : {std::pair{"meta/role_embeddings", &o.role_embeddings}, std::pair{"meta/ego_history", &o.ego_history},
-                           std::pair{"meta/ego_tokens", &o.ego_tokens}})
+                           std::pair{"meta/ego_tokens", &o.ego_tokens}, std::pair{"meta/lead_input", &o.lead_input}})
     if (torch::Tensor f; archive.try_read(key, f)) *flag = meta_int(path, key, f) != 0;
   check_options(path, o);
   return o;

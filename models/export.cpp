@@ -79,6 +79,32 @@ def nearest(self, qp, qv, kp, kv, count: int, radius: float, exclude_self: bool)
     mask = (dist <= radius) & qv.unsqueeze(-1)
     kp2 = kp.gather(1, idx.reshape([G, Q * n, 1]).expand([G, Q * n, 3])).reshape([G, Q, n, 3])
     return idx, self.relpose(qp.unsqueeze(2), kp2), mask
+
+def lead(self, agent_pose, agent_speed, agent_size, agent_valid, reach: float, margin: float):
+    pose = agent_pose.permute([0, 2, 1, 3])
+    valid = agent_valid.permute([0, 2, 1])
+    speed = agent_speed.permute([0, 2, 1])
+    N = pose.size(2)
+    x = pose.select(-1, 0)
+    y = pose.select(-1, 1)
+    h = pose.select(-1, 2)
+    c = torch.cos(h).unsqueeze(-1)
+    s = torch.sin(h).unsqueeze(-1)
+    dx = x.unsqueeze(2) - x.unsqueeze(3)
+    dy = y.unsqueeze(2) - y.unsqueeze(3)
+    ahead = c * dx + s * dy
+    side = c * dy - s * dx
+    length = agent_size.select(-1, 0).unsqueeze(1)
+    width = agent_size.select(-1, 1).unsqueeze(1)
+    gap = (ahead - (length.unsqueeze(3) + length.unsqueeze(2)) / 2).clamp_min(0.0)
+    lane = (width.unsqueeze(3) + width.unsqueeze(2)) / 2 + margin
+    candidate = valid.unsqueeze(3) & valid.unsqueeze(2) & (ahead > 0) & (side.abs() < lane) & (gap <= reach) & ~(torch.eye(N) > 0.5)
+    nearest_gap, lead = gap.masked_fill(~candidate, reach + 1).min(-1)
+    found = candidate.any(-1)
+    lead_along = speed.gather(-1, lead) * torch.cos(h.gather(-1, lead) - h)
+    f = found.to(pose.dtype)
+    features = torch.stack([f, torch.where(found, nearest_gap, torch.full_like(nearest_gap, reach)) / 10.0, f * (speed - lead_along) / 10.0], -1)
+    return features.permute([0, 2, 1, 3])
 )";
 
 }  // namespace
@@ -172,7 +198,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     token = agent_token.clamp_min(-1)
 {ego_tokens}    ids = agent_type.unsqueeze(2) * {v1} + token + 1
     motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed), agent_signal_distance / 10.0], -1)
-    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2) + {signal_emb}
+{lead}    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2) + {signal_emb}
 {role_in}{blocks}{role_out}    l = torch.relu({d1})
     heads = torch.stack([{h0}, {h1}, {h2}], 0)
     idx = agent_type.view([1, B, N, 1, 1]).expand([1, B, N, T, heads.size(-1)])
@@ -186,6 +212,9 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("ego_tokens", o.ego_tokens ? "" : "    token = token.masked_fill((role == 0).unsqueeze(2).expand_as(token), -1)\n"),
                      fmt::arg("ego_mask", o.ego_history ? "" : "    tmask = tmask & ~((role == 0).reshape([B * N, 1, 1]) & (torch.arange(W) > 0).view([1, 1, W]))\n"),
                      fmt::arg("time_scale", real(kTimeOffsetScale)),
+                     fmt::arg("lead", o.lead_input ? fmt::format("    motion = torch.cat([motion, self.lead(agent_pose, agent_speed, agent_size, agent_valid, {}, {})], -1)\n",
+                                                                 real(kLeadReach), real(kLeadLateralMargin))
+                                                   : std::string()),
                      fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),
                      fmt::arg("ra", real(o.agent_radius)), fmt::arg("v1", o.vocab_size + 1),
                      fmt::arg("te", pair_embedding("trel", "backbone.rel_temporal")),

@@ -35,6 +35,7 @@ TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   o.agent_radius = m.agent_radius;
   o.ego_history = m.ego_history;
   o.ego_tokens = m.ego_tokens;
+  o.lead_input = m.lead_input;
   return o;
 }
 

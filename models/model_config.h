@@ -18,6 +18,7 @@ struct ModelConfig {
   double agent_radius = 60.0;
   bool ego_history = true;
   bool ego_tokens = true;
+  bool lead_input = true;
 
   template <class V>
   void visit(V& v) {
@@ -35,6 +36,8 @@ struct ModelConfig {
       "false: the ego (role 0) attends to its current step only, not its past token steps (PlanTF's remedy for a planner that copies its own history)");
     v("ego_tokens", ego_tokens,
       "false: the ego (role 0) is fed no motion token at any step (the token that brought it here is the strongest copy cue)");
+    v("lead_input", lead_input,
+      "every agent step is also fed the bumper gap to the nearest agent ahead in its path and the closing speed (models/token_model.h lead_agent_features)");
   }
 };
 

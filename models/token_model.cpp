@@ -69,6 +69,30 @@ torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& st
   return torch::cat({rel, (steps_back.to(rel.dtype()) * -kTimeOffsetScale).unsqueeze(-1).expand(shape)}, -1);
 }
 
+torch::Tensor lead_agent_features(const ModelInputs& in) {
+  const torch::Tensor pose = in.agent_pose.permute({0, 2, 1, 3});  // [B, T, N, 3]
+  const torch::Tensor valid = in.agent_valid.permute({0, 2, 1});   // [B, T, N]
+  const torch::Tensor speed = in.agent_speed.permute({0, 2, 1});
+  const auto N = pose.size(2);
+  const torch::Tensor x = pose.select(-1, 0), y = pose.select(-1, 1), h = pose.select(-1, 2);
+  const torch::Tensor c = torch::cos(h).unsqueeze(-1), s = torch::sin(h).unsqueeze(-1);  // i along dim 2
+  const torch::Tensor dx = x.unsqueeze(2) - x.unsqueeze(3), dy = y.unsqueeze(2) - y.unsqueeze(3);  // [B, T, i, j]
+  const torch::Tensor ahead = c * dx + s * dy, side = c * dy - s * dx;
+  const torch::Tensor length = in.agent_size.select(-1, 0).unsqueeze(1), width = in.agent_size.select(-1, 1).unsqueeze(1);
+  const torch::Tensor gap = (ahead - (length.unsqueeze(3) + length.unsqueeze(2)) / 2).clamp_min(0.0);
+  const torch::Tensor lane = (width.unsqueeze(3) + width.unsqueeze(2)) / 2 + kLeadLateralMargin;
+  const torch::Tensor candidate = valid.unsqueeze(3) & valid.unsqueeze(2) & (ahead > 0) & (side.abs() < lane) &
+                                  (gap <= kLeadReach) & ~torch::eye(N, torch::dtype(torch::kBool));
+  const auto [nearest_gap, lead] = gap.masked_fill(~candidate, kLeadReach + 1).min(-1);  // [B, T, N]
+  const torch::Tensor found = candidate.any(-1);
+  const torch::Tensor lead_along = speed.gather(-1, lead) * torch::cos(h.gather(-1, lead) - h);
+  const torch::Tensor f = found.to(torch::kFloat32);
+  const torch::Tensor features = torch::stack(
+      {f, torch::where(found, nearest_gap, torch::full_like(nearest_gap, kLeadReach)) / 10.0,
+       f * (speed - lead_along) / 10.0}, -1);
+  return features.permute({0, 2, 1, 3});
+}
+
 torch::Tensor relative_pose_features(const torch::Tensor& pose_i, const torch::Tensor& pose_j) {
   const torch::Tensor dx = pose_j.select(-1, 0) - pose_i.select(-1, 0);
   const torch::Tensor dy = pose_j.select(-1, 1) - pose_i.select(-1, 1);
@@ -296,7 +320,7 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(kNumTokenTypes * (o.vocab_size + 1), o.hidden));
   type_embedding_ = register_module("type_embedding", torch::nn::Embedding(kNumTokenTypes, o.hidden));
   signal_embedding_ = register_module("signal_embedding", torch::nn::Embedding(kNumSignalStates, o.hidden));
-  motion_mlp_ = register_module("motion_mlp", mlp(4, o.hidden, o.hidden));
+  motion_mlp_ = register_module("motion_mlp", mlp(4 + (o.lead_input ? kLeadFeatures : 0), o.hidden, o.hidden));
   backbone_ = register_module("backbone", InteractionBackbone(o));
   decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));
 }
@@ -308,10 +332,11 @@ torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
   if (!options_.ego_tokens)
     token = token.masked_fill((in.role == static_cast<int64_t>(Role::kEgo)).unsqueeze(2).expand_as(token), -1);
   const torch::Tensor ids = type * (options_.vocab_size + 1) + token + 1;
-  const torch::Tensor motion = torch::stack(
+  torch::Tensor motion = torch::stack(
       {in.agent_speed / 10.0, (in.agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(in.agent_speed),
        (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed), in.agent_signal_distance / 10.0},
       -1);
+  if (options_.lead_input) motion = torch::cat({motion, lead_agent_features(in)}, -1);
   const torch::Tensor h = token_embedding_(ids) + motion_mlp_->forward(motion) +
                           type_embedding_(in.agent_type).unsqueeze(2) + signal_embedding_(in.agent_signal);
   return decoder_->embed_agent(h, in.role);

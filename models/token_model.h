@@ -41,6 +41,9 @@ struct TokenModelOptions {
   /// last 0.5 s motion is no cue; with ego_history false it sees its pose,
   /// speed and box now, and must read what to do next from the scene.
   bool ego_tokens = true;
+  /// true: every agent step is also fed its lead (lead_agent_features): the
+  /// gap to the nearest agent ahead in its path and how fast it closes.
+  bool lead_input = true;
 };
 
 /// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps
@@ -91,6 +94,19 @@ constexpr int kPoseFeatures = 5;
 torch::Tensor with_time_offset(const torch::Tensor& rel, const torch::Tensor& steps_back);
 constexpr double kTimeOffsetScale = 0.125;  ///< per token step: the interval in s / 4
 constexpr int kTemporalFeatures = kPoseFeatures + 1;
+
+/// The lead of each agent step, as IDM reads it: among the other agents
+/// valid at the same step, those ahead (dx > 0 in the agent's frame) whose
+/// box overlaps its straight path (|dy| < (w_i + w_j) / 2 + kLeadLateralMargin),
+/// the one with the smallest bumper gap g = dx - (l_i + l_j) / 2 (at least
+/// 0) within kLeadReach. [B, N, T, 3] = (1, g / 10, (v_i - v_j cos(h_j - h_i)) / 10)
+/// with a lead, (0, kLeadReach / 10, 0) without (and at invalid steps).
+/// The agents' attention sees the same poses, but a small model trained on
+/// few scenes did not learn to brake for what is ahead of it (docs/models.md).
+torch::Tensor lead_agent_features(const ModelInputs& in);
+constexpr double kLeadReach = 40.0;          ///< m
+constexpr double kLeadLateralMargin = 0.5;   ///< m
+constexpr int kLeadFeatures = 3;
 
 /// Whether RelativeAttention multiplies the per-pair terms ((U_k^T q).e_ij
 /// and sum_j a_ij e_ij) of `rows` queries with `pairs` pairs each as one

@@ -1,3 +1,4 @@
+#include <array>
 #include <cmath>
 #include <map>
 
@@ -124,6 +125,79 @@ TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
   dark.agent_signal = torch::zeros_like(b.inputs.agent_signal);
   dark.agent_signal_distance = torch::zeros_like(b.inputs.agent_signal_distance);
   EXPECT_GT((model->forward(b.inputs) - model->forward(dark)).abs().max().item<float>(), 1e-4);
+}
+
+// The lead of agent i at one step, pair by pair from its definition
+// (token_model.h): the nearest bumper gap among the agents ahead whose box
+// overlaps i's straight path.
+std::array<float, 3> naive_lead(const ModelInputs& in, int b, int i, int t) {
+  std::array<float, 3> out{0.f, float(kLeadReach / 10), 0.f};
+  if (!in.agent_valid[b][i][t].item<bool>()) return out;
+  auto at = [&](int n, int k) { return in.agent_pose[b][n][t][k].item<double>(); };
+  const double hi = at(i, 2), vi = in.agent_speed[b][i][t].item<double>();
+  double best = 1e9;
+  for (int j = 0; j < in.agent_pose.size(1); ++j) {
+    if (j == i || !in.agent_valid[b][j][t].item<bool>()) continue;
+    const double dx = at(j, 0) - at(i, 0), dy = at(j, 1) - at(i, 1);
+    const double ahead = std::cos(hi) * dx + std::sin(hi) * dy, side = std::cos(hi) * dy - std::sin(hi) * dx;
+    const double li = in.agent_size[b][i][0].item<double>(), lj = in.agent_size[b][j][0].item<double>();
+    const double wi = in.agent_size[b][i][1].item<double>(), wj = in.agent_size[b][j][1].item<double>();
+    const double gap = std::max(0.0, ahead - (li + lj) / 2);
+    if (ahead <= 0 || std::abs(side) >= (wi + wj) / 2 + kLeadLateralMargin || gap > kLeadReach || gap >= best) continue;
+    best = gap;
+    const double along = in.agent_speed[b][j][t].item<double>() * std::cos(at(j, 2) - hi);
+    out = {1.f, float(gap / 10), float((vi - along) / 10)};
+  }
+  return out;
+}
+
+TEST(TokenModel, LeadFeaturesOfAHandMadeQueue) {
+  // Three cars on the x axis heading +x (4.5 x 2 m): 0 at x = 0 (10 m/s), 1 at
+  // x = 14.5 (4 m/s), 2 at x = 30 (0 m/s); 3 beside 0 in the next lane (y =
+  // 4.5), 4 behind 2 but 1.6 m to the side (inside 2 + 0.5 m), heading
+  // -x at 2 m/s; 5 invalid right ahead of 0.
+  ModelInputs in = allocate_inputs(1, 6, 1, 0);
+  const float pose[6][3] = {{0, 0, 0}, {14.5f, 0, 0}, {30, 0, 0}, {0, 4.5f, 0}, {22, 1.6f, float(M_PI)}, {6, 0, 0}};
+  const float speed[6] = {10, 4, 0, 8, 2, 0};
+  for (int n = 0; n < 6; ++n) {
+    for (int k = 0; k < 3; ++k) in.agent_pose[0][n][0][k] = pose[n][k];
+    in.agent_speed[0][n][0] = speed[n];
+    in.agent_size[0][n][0] = 4.5f;
+    in.agent_size[0][n][1] = 2.f;
+    in.agent_valid[0][n][0] = n != 5;
+  }
+  const torch::Tensor f = lead_agent_features(in);
+  ASSERT_EQ(f.sizes(), (std::vector<int64_t>{1, 6, 1, kLeadFeatures}));
+  auto expect = [&](int n, float has, float gap, float closing) {
+    EXPECT_FLOAT_EQ(f[0][n][0][0].item<float>(), has) << n;
+    EXPECT_NEAR(f[0][n][0][1].item<float>(), gap / 10, 1e-6) << n;
+    EXPECT_NEAR(f[0][n][0][2].item<float>(), closing / 10, 1e-6) << n;
+  };
+  expect(0, 1, 10.0f, 6.0f);    // 1: 14.5 - 4.5 = 10 m, closing 10 - 4
+  expect(1, 1, 3.0f, 6.0f);     // 4 (oncoming, 22 - 14.5 - 4.5 = 3 m) before 2 (11 m): 4 - (-2)
+  expect(2, 0, 40.0f, 0.0f);    // nothing ahead of the last car
+  expect(3, 0, 40.0f, 0.0f);    // the next lane is not its path
+  expect(4, 1, 3.0f, 6.0f);     // heading -x, 1 is 3 m ahead of it: 2 - 4 cos(pi)
+  expect(5, 0, 40.0f, 0.0f);    // invalid
+}
+
+TEST(TokenModel, LeadFeaturesEqualTheNaivePairLoop) {
+  const ModelInputs& in = fixture().batch.inputs;
+  const torch::Tensor f = lead_agent_features(in);
+  int leads = 0;
+  for (int b = 0; b < in.agent_pose.size(0); ++b)
+    for (int n = 0; n < in.agent_pose.size(1); ++n)
+      for (int t = 0; t < in.agent_pose.size(2); ++t) {
+        const std::array<float, 3> e = naive_lead(in, b, n, t);
+        for (int k = 0; k < 3; ++k) EXPECT_NEAR(f[b][n][t][k].item<float>(), e[k], 1e-4) << b << " " << n << " " << t;
+        leads += e[0] > 0;
+      }
+  EXPECT_GT(leads, 0);
+  // The motion MLP reads them after the four motion inputs.
+  TokenModelOptions without = tiny_options();
+  without.lead_input = false;
+  EXPECT_EQ(TokenModel(tiny_options())->named_parameters()["motion_mlp.0.weight"].size(1), 4 + kLeadFeatures);
+  EXPECT_EQ(TokenModel(without)->named_parameters()["motion_mlp.0.weight"].size(1), 4);
 }
 
 TEST(TokenModel, TrainingMapsAlongTheEgoPathLeaveNoEgoStepWithoutRoad) {
