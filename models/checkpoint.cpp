@@ -41,7 +41,8 @@ const std::pair<const char*, int TokenModelOptions::*> kIntOptions[] = {
 // shared pair embeddings), 2 = shared pair embeddings with U_k, U_v per attention.
 // 3 = the temporal pair embedding takes the time offset as a sixth input.
 // 4 = each step embeds the signal ahead (signal_embedding, a fourth motion input).
-// 5 = meta/lead_input: with it, the motion MLP also reads the lead (3 more inputs).
+// 5 = meta/lead_input, meta/lane_input: the motion MLP also reads the lead (3
+// more inputs) and the lane frame (5 more).
 constexpr int64_t kParameterLayout = 5;
 
 // The file is the torch archive (a zip) followed by a footer: magic,
@@ -301,6 +302,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   archive.write("meta/ego_history", torch::tensor(int64_t(o.ego_history)));
   archive.write("meta/ego_tokens", torch::tensor(int64_t(o.ego_tokens)));
   archive.write("meta/lead_input", torch::tensor(int64_t(o.lead_input)));
+  archive.write("meta/lane_input", torch::tensor(int64_t(o.lane_input)));
   archive.write("meta/step", torch::tensor(step));
   archive.write("meta/layout", torch::tensor(kParameterLayout));
   for (const auto& p : model->named_parameters()) archive.write("param/" + p.key(), p.value().detach());
@@ -386,7 +388,8 @@ TokenModelOptions read_checkpoint_options(const std::string& path) {
   real("meta/map_radius", &o.map_radius);
   real("meta/agent_radius", &o.agent_radius);
   for (auto [key, flag] : {std::pair{"meta/role_embeddings", &o.role_embeddings}, std::pair{"meta/ego_history", &o.ego_history},
-                           std::pair{"meta/ego_tokens", &o.ego_tokens}, std::pair{"meta/lead_input", &o.lead_input}})
+                           std::pair{"meta/ego_tokens", &o.ego_tokens}, std::pair{"meta/lead_input", &o.lead_input},
+                           std::pair{"meta/lane_input", &o.lane_input}})
     if (torch::Tensor f; archive.try_read(key, f)) *flag = meta_int(path, key, f) != 0;
   check_options(path, o);
   return o;

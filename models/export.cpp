@@ -169,7 +169,7 @@ def block{i}(self, h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am):
   for (int i = 0; i < o.blocks; ++i)
     blocks += fmt::format("    h = self.block{}(h, map_h, tindex, te, tmask, mi, me, mm, ai, ae, am)\n", i);
   src += fmt::format(R"(
-def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, agent_signal, agent_signal_distance, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
+def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, agent_valid, agent_signal, agent_signal_distance, agent_lane, role, map_points, map_pose, map_type, map_speed, map_route, map_valid):
     pts = {point_mlp}
     poly = torch.max(pts, 2)[0]
     poly = poly + {map_type} + {map_route} + {speed_mlp}
@@ -198,7 +198,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
     token = agent_token.clamp_min(-1)
 {ego_tokens}    ids = agent_type.unsqueeze(2) * {v1} + token + 1
     motion = torch.stack([agent_speed / 10.0, (agent_size.select(-1, 0) / 5.0).unsqueeze(2).expand_as(agent_speed), (agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(agent_speed), agent_signal_distance / 10.0], -1)
-{lead}    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2) + {signal_emb}
+{lead}{lane}    h = {token_emb} + {motion_mlp} + {type_emb}.unsqueeze(2) + {signal_emb}
 {role_in}{blocks}{role_out}    l = torch.relu({d1})
     heads = torch.stack([{h0}, {h1}, {h2}], 0)
     idx = agent_type.view([1, B, N, 1, 1]).expand([1, B, N, T, heads.size(-1)])
@@ -215,6 +215,7 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("lead", o.lead_input ? fmt::format("    motion = torch.cat([motion, self.lead(agent_pose, agent_speed, agent_size, agent_valid, {}, {})], -1)\n",
                                                                  real(kLeadReach), real(kLeadLateralMargin))
                                                    : std::string()),
+                     fmt::arg("lane", o.lane_input ? "    motion = torch.cat([motion, agent_lane], -1)\n" : ""),
                      fmt::arg("rm", real(o.map_radius)), fmt::arg("ka", o.agent_neighbours),
                      fmt::arg("ra", real(o.agent_radius)), fmt::arg("v1", o.vocab_size + 1),
                      fmt::arg("te", pair_embedding("trel", "backbone.rel_temporal")),
@@ -253,7 +254,7 @@ void save_torchscript(TokenModel& model, const std::string& path) {
 torch::Tensor run_torchscript(torch::jit::Module& module, const ModelInputs& in) {
   return module
       .forward({in.agent_pose, in.agent_speed, in.agent_size, in.agent_type, in.agent_token, in.agent_valid,
-                in.agent_signal, in.agent_signal_distance, in.role,
+                in.agent_signal, in.agent_signal_distance, in.agent_lane, in.role,
                 in.map_points, in.map_pose, in.map_type, in.map_speed, in.map_route, in.map_valid})
       .toTensor();
 }

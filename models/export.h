@@ -17,7 +17,7 @@ std::string torchscript_source(const TokenModelOptions& options);
 
 /// A scripted copy of `model`: forward(agent_pose, agent_speed, agent_size,
 /// agent_type, agent_token, agent_valid, agent_signal,
-/// agent_signal_distance, role, map_points, map_pose,
+/// agent_signal_distance, agent_lane, role, map_points, map_pose,
 /// map_type, map_speed, map_route, map_valid) -> logits [B, N, T, V].
 torch::jit::Module export_torchscript(TokenModel& model);
 

@@ -36,6 +36,7 @@ TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   o.ego_history = m.ego_history;
   o.ego_tokens = m.ego_tokens;
   o.lead_input = m.lead_input;
+  o.lane_input = m.lane_input;
   return o;
 }
 

@@ -19,6 +19,7 @@ struct ModelConfig {
   bool ego_history = true;
   bool ego_tokens = true;
   bool lead_input = true;
+  bool lane_input = true;
 
   template <class V>
   void visit(V& v) {
@@ -38,6 +39,8 @@ struct ModelConfig {
       "false: the ego (role 0) is fed no motion token at any step (the token that brought it here is the strongest copy cue)");
     v("lead_input", lead_input,
       "every agent step is also fed the bumper gap to the nearest agent ahead in its path and the closing speed (models/token_model.h lead_agent_features)");
+    v("lane_input", lane_input,
+      "every agent step is also fed its place on its lane (lateral offset, heading error) and the lane's turn 10 m and 30 m ahead (scenario/signal_ahead.h LaneFrame)");
   }
 };
 

@@ -1,6 +1,7 @@
 #include "models/model_inputs.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 #include <set>
@@ -34,6 +35,11 @@ void add_pieces(const std::vector<Vec2f>& line, int type, float speed, int route
 
 }  // namespace
 
+std::array<float, kLaneFeatures> lane_features(const LaneFrame& lane) {
+  if (!lane.on_lane) return {};
+  return {1.f, float(lane.lateral / 2.0), float(lane.heading_error), float(lane.turn_near), float(lane.turn_far)};
+}
+
 ModelInputs allocate_inputs(int B, int N, int T, int P) {
   ModelInputs in;
   const auto f = torch::dtype(torch::kFloat32), l = torch::dtype(torch::kInt64), b = torch::dtype(torch::kBool);
@@ -45,6 +51,7 @@ ModelInputs allocate_inputs(int B, int N, int T, int P) {
   in.agent_valid = torch::zeros({B, N, T}, b);
   in.agent_signal = torch::zeros({B, N, T}, l);
   in.agent_signal_distance = torch::zeros({B, N, T}, f);
+  in.agent_lane = torch::zeros({B, N, T, kLaneFeatures}, f);
   in.role = torch::full({B, N}, static_cast<int64_t>(Role::kBackground), l);
   in.map_points = torch::zeros({B, P, kPolygonPoints, 2}, f);
   in.map_pose = torch::zeros({B, P, 3}, f);
@@ -64,6 +71,7 @@ AgentFieldWriter::AgentFieldWriter(ModelInputs* in)
       token_(in->agent_token.accessor<int64_t, 3>()),
       signal_(in->agent_signal.accessor<int64_t, 3>()),
       signal_distance_(in->agent_signal_distance.accessor<float, 3>()),
+      lane_(in->agent_lane.accessor<float, 4>()),
       valid_(in->agent_valid.accessor<bool, 3>()) {}
 
 void AgentFieldWriter::slot(int b, int n, const Agent& agent, Role role) {
@@ -76,7 +84,7 @@ void AgentFieldWriter::slot(int b, int n, const Agent& agent, Role role) {
 void AgentFieldWriter::role(int b, int n, Role role) { role_[b][n] = static_cast<int64_t>(role); }
 
 void AgentFieldWriter::step(int b, int n, int t, const Pose2& pose, double speed, int64_t token,
-                            const SignalAhead& signal) {
+                            const SignalAhead& signal, const LaneFrame& lane) {
   pose_[b][n][t][0] = float(pose.x);
   pose_[b][n][t][1] = float(pose.y);
   pose_[b][n][t][2] = float(pose.heading);
@@ -84,6 +92,8 @@ void AgentFieldWriter::step(int b, int n, int t, const Pose2& pose, double speed
   token_[b][n][t] = token;
   signal_[b][n][t] = signal.status;
   signal_distance_[b][n][t] = float(signal.distance);
+  const std::array<float, kLaneFeatures> f = lane_features(lane);
+  for (int k = 0; k < kLaneFeatures; ++k) lane_[b][n][t][k] = f[k];
   valid_[b][n][t] = true;
 }
 
@@ -93,7 +103,8 @@ void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const Toke
     const int k = t * kStepsPerToken;
     if (!agent.valid[k]) continue;
     const Pose2& pose = log.reconstructed[k];
-    step(b, n, t - first, pose, agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1, signals.at(pose, k, ego));
+    step(b, n, t - first, pose, agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1, signals.at(pose, k, ego),
+         signals.lane_at(pose, ego));
   }
 }
 
@@ -289,7 +300,8 @@ ModelInputs RolloutInputs::state(const RolloutState& s) const {
       const size_t slot = size_t(b) * batch_.N + n;
       if (!s.alive[slot] || token_type_index(s.type[slot]) < 0) continue;
       const int32_t token = s.token_step == 0 ? entry_token(b, n) : s.last_token[slot];
-      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token, signals(b).at(s.pose[slot], s.scene_step, n == 0));
+      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token, signals(b).at(s.pose[slot], s.scene_step, n == 0),
+                  signals(b).lane_at(s.pose[slot], n == 0));
     }
   }
   return in;
@@ -314,7 +326,8 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
         const AgentState& st = rec.states[slot * K + size_t(kStepsPerToken) * t];
         const int32_t token = t == 0 ? entry_token(b, n) : rec.tokens[slot * T + t - 1];
         const int step = batch_.scenes[0]->history_steps + kStepsPerToken * t;
-        writer.step(b, n, H + t, st.pose(), st.speed(), token, signals(b).at(st.pose(), step, n == 0));
+        writer.step(b, n, H + t, st.pose(), st.speed(), token, signals(b).at(st.pose(), step, n == 0),
+                    signals(b).lane_at(st.pose(), n == 0));
       }
     }
   }

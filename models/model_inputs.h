@@ -3,6 +3,7 @@
 // frames. Plain loops over scene data here; the models see only tensors.
 #pragma once
 
+#include <array>
 #include <map>
 #include <memory>
 #include <vector>
@@ -66,6 +67,10 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
 void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* inputs,
                      int path_end = -1);
 
+/// ModelInputs::agent_lane of one step: (1, lateral / 2 m, heading error,
+/// turn near, turn far), zeros off lane.
+std::array<float, kLaneFeatures> lane_features(const LaneFrame& lane);
+
 /// Empty inputs of the given sizes (zeros, nothing valid, every role bg).
 ModelInputs allocate_inputs(int B, int N, int T, int P);
 
@@ -78,8 +83,9 @@ class AgentFieldWriter {
   void slot(int b, int n, const Agent& agent, Role role);
   void role(int b, int n, Role role);
   /// Step t of slot (b, n) is valid, at `pose` with `speed`, reached by
-  /// `token` (-1: none), facing `signal`.
-  void step(int b, int n, int t, const Pose2& pose, double speed, int64_t token, const SignalAhead& signal);
+  /// `token` (-1: none), facing `signal`, on `lane`.
+  void step(int b, int n, int t, const Pose2& pose, double speed, int64_t token, const SignalAhead& signal,
+            const LaneFrame& lane);
   /// Token steps [first, end) of `agent`'s tokenized log at indices 0, 1, ...
   /// (steps where the log is invalid stay invalid), the signals from
   /// `signals` (the route's when `ego`).
@@ -92,6 +98,7 @@ class AgentFieldWriter {
   at::TensorAccessor<int64_t, 2> type_, role_;
   at::TensorAccessor<int64_t, 3> token_, signal_;
   at::TensorAccessor<float, 3> signal_distance_;
+  at::TensorAccessor<float, 4> lane_;
   at::TensorAccessor<bool, 3> valid_;
 };
 

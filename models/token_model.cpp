@@ -50,7 +50,7 @@ ModelInputs ModelInputs::narrow_steps(int64_t first, int64_t count) const {
 ModelInputs ModelInputs::narrow_batch(int64_t first, int64_t count) const {
   ModelInputs out = *this;
   for (torch::Tensor* t : {&out.agent_pose, &out.agent_speed, &out.agent_size, &out.agent_type, &out.agent_token,
-                           &out.agent_valid, &out.agent_signal, &out.agent_signal_distance, &out.role, &out.map_points,
+                           &out.agent_valid, &out.agent_signal, &out.agent_signal_distance, &out.agent_lane, &out.role, &out.map_points,
                            &out.map_pose, &out.map_type, &out.map_speed, &out.map_route, &out.map_valid})
     *t = t->narrow(0, first, count);
   return out;
@@ -320,7 +320,7 @@ TokenModelImpl::TokenModelImpl(const TokenModelOptions& o) : options_(o) {
   token_embedding_ = register_module("token_embedding", torch::nn::Embedding(kNumTokenTypes * (o.vocab_size + 1), o.hidden));
   type_embedding_ = register_module("type_embedding", torch::nn::Embedding(kNumTokenTypes, o.hidden));
   signal_embedding_ = register_module("signal_embedding", torch::nn::Embedding(kNumSignalStates, o.hidden));
-  motion_mlp_ = register_module("motion_mlp", mlp(4 + (o.lead_input ? kLeadFeatures : 0), o.hidden, o.hidden));
+  motion_mlp_ = register_module("motion_mlp", mlp(4 + (o.lead_input ? kLeadFeatures : 0) + (o.lane_input ? kLaneFeatures : 0), o.hidden, o.hidden));
   backbone_ = register_module("backbone", InteractionBackbone(o));
   decoder_ = register_module("decoder", RoleEmbeddedDecoder(o));
 }
@@ -337,6 +337,7 @@ torch::Tensor TokenModelImpl::embed_steps(const ModelInputs& in) {
        (in.agent_size.select(-1, 1) / 5.0).unsqueeze(2).expand_as(in.agent_speed), in.agent_signal_distance / 10.0},
       -1);
   if (options_.lead_input) motion = torch::cat({motion, lead_agent_features(in)}, -1);
+  if (options_.lane_input) motion = torch::cat({motion, in.agent_lane}, -1);
   const torch::Tensor h = token_embedding_(ids) + motion_mlp_->forward(motion) +
                           type_embedding_(in.agent_type).unsqueeze(2) + signal_embedding_(in.agent_signal);
   return decoder_->embed_agent(h, in.role);

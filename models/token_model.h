@@ -44,6 +44,8 @@ struct TokenModelOptions {
   /// true: every agent step is also fed its lead (lead_agent_features): the
   /// gap to the nearest agent ahead in its path and how fast it closes.
   bool lead_input = true;
+  /// true: every agent step is also fed its ModelInputs::agent_lane.
+  bool lane_input = true;
 };
 
 /// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps
@@ -57,6 +59,7 @@ struct ModelInputs {
   torch::Tensor agent_valid;  ///< [B, N, T] bool
   torch::Tensor agent_signal;           ///< [B, N, T] int64: SignalAhead::status (0 none, 1 + TrafficLightStatus; scenario/signal_ahead.h)
   torch::Tensor agent_signal_distance;  ///< [B, N, T] float: to that signal's stop line, m (0 if none)
+  torch::Tensor agent_lane;   ///< [B, N, T, kLaneFeatures] float: lane_features(LaneFrame) (scenario/signal_ahead.h), zeros off lane
   torch::Tensor role;         ///< [B, N] int64: 0 ego, 1 bg, 2 atk
   torch::Tensor map_points;   ///< [B, P, K, 2] float: points in the polygon's own frame
   torch::Tensor map_pose;     ///< [B, P, 3] float: polygon frame (first point, direction)
@@ -68,7 +71,7 @@ struct ModelInputs {
   /// Every per-step agent field ([B, N, T, ...]), for code that slices or
   /// appends steps.
   std::vector<torch::Tensor*> step_fields() {
-    return {&agent_pose, &agent_speed, &agent_token, &agent_valid, &agent_signal, &agent_signal_distance};
+    return {&agent_pose, &agent_speed, &agent_token, &agent_valid, &agent_signal, &agent_signal_distance, &agent_lane};
   }
   /// Token steps [first, first + count) of the per-step fields; the others shared.
   ModelInputs narrow_steps(int64_t first, int64_t count) const;
@@ -107,6 +110,7 @@ torch::Tensor lead_agent_features(const ModelInputs& in);
 constexpr double kLeadReach = 40.0;          ///< m
 constexpr double kLeadLateralMargin = 0.5;   ///< m
 constexpr int kLeadFeatures = 3;
+constexpr int kLaneFeatures = 5;  ///< on lane, lateral / 2 m, heading error, turn near, turn far (rad)
 
 /// Whether RelativeAttention multiplies the per-pair terms ((U_k^T q).e_ij
 /// and sum_j a_ij e_ij) of `rows` queries with `pairs` pairs each as one

@@ -6,16 +6,19 @@
 namespace awm {
 
 SignalLocator::SignalLocator(const Scene& scene, double reach)
-    : scene_(scene), reach_(reach), light_of_lane_(scene.map.lanes.size(), -1), on_route_(scene.map.lanes.size(), 0) {
-  if (scene.traffic_lights.empty()) return;  // at() answers "none" without a map
-  index_.emplace(scene.map);
+    : scene_(scene),
+      index_(scene.map),
+      has_signals_(!scene.traffic_lights.empty()),
+      reach_(reach),
+      light_of_lane_(scene.map.lanes.size(), -1),
+      on_route_(scene.map.lanes.size(), 0) {
   for (size_t k = 0; k < scene.traffic_lights.size(); ++k) {
     const int lane = scene.traffic_lights[k].lane;
     if (lane >= 0 && lane < static_cast<int>(light_of_lane_.size())) light_of_lane_[lane] = static_cast<int>(k);
   }
   for (const int32_t l : scene.route)
     if (l >= 0 && l < static_cast<int>(on_route_.size())) on_route_[l] = 1;
-  for (const Polyline& c : index_->centerlines())
+  for (const Polyline& c : index_.centerlines())
     turn_.push_back(c.size() >= 2 ? std::abs(wrap_angle(c.segment_heading(int(c.size()) - 2) - c.segment_heading(0))) : 0.0);
 }
 
@@ -31,8 +34,8 @@ int SignalLocator::next_lane(int lane, bool follow_route, bool signalised_only) 
 }
 
 SignalAhead SignalLocator::at(const Pose2& pose, int step, bool follow_route) const {
-  if (!index_) return {};
-  const LaneMatch m = index_->locate(pose);
+  if (!has_signals_) return {};
+  const LaneMatch m = index_.locate(pose);
   if (m.lane < 0) return {};
   auto status_of = [&](int lane) {
     const std::vector<uint8_t>& status = scene_.traffic_lights[light_of_lane_[lane]].status;
@@ -41,15 +44,35 @@ SignalAhead SignalLocator::at(const Pose2& pose, int step, bool follow_route) co
   };
   if (light_of_lane_[m.lane] >= 0) return m.s <= 1.0 ? SignalAhead{status_of(m.lane), 0.0} : SignalAhead{};
   int lane = m.lane;
-  double distance = std::max(0.0, index_->centerlines()[lane].length() - m.s);
+  double distance = std::max(0.0, index_.centerlines()[lane].length() - m.s);
   for (int depth = 0; depth < 4 && distance <= reach_; ++depth) {
     const int signalised = next_lane(lane, follow_route, true);
     if (signalised >= 0) return {status_of(signalised), distance};
     lane = next_lane(lane, follow_route, false);
     if (lane < 0) break;
-    distance += index_->centerlines()[lane].length();
+    distance += index_.centerlines()[lane].length();
   }
   return {};
+}
+
+double SignalLocator::heading_ahead(int lane, double s, double ahead, bool follow_route) const {
+  double target = s + ahead;
+  for (int depth = 0; depth < 4; ++depth) {
+    const Polyline& c = index_.centerlines()[lane];
+    const int next = target > c.length() ? next_lane(lane, follow_route, false) : -1;
+    if (next < 0) return c.heading_at(target);
+    target -= c.length();
+    lane = next;
+  }
+  return index_.centerlines()[lane].heading_at(target);
+}
+
+LaneFrame SignalLocator::lane_at(const Pose2& pose, bool follow_route) const {
+  const LaneMatch m = index_.locate(pose);
+  if (m.lane < 0) return {};
+  return {true, m.lateral, m.heading_error,
+          wrap_angle(heading_ahead(m.lane, m.s, kLaneTurnNear, follow_route) - pose.heading),
+          wrap_angle(heading_ahead(m.lane, m.s, kLaneTurnFar, follow_route) - pose.heading)};
 }
 
 }  // namespace awm

@@ -21,7 +21,7 @@ def main():
     policy = torch.jit.load(sys.argv[1])
     parity = torch.jit.load(sys.argv[2])
     names = ["agent_pose", "agent_speed", "agent_size", "agent_type", "agent_token", "agent_valid", "agent_signal",
-             "agent_signal_distance", "role",
+             "agent_signal_distance", "agent_lane", "role",
              "map_points", "map_pose", "map_type", "map_speed", "map_route", "map_valid"]
     inputs = [getattr(parity, n) for n in names]
     with torch.no_grad():

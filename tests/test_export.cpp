@@ -93,7 +93,7 @@ TEST(Export, PythonLoadsTheModuleAndGetsTheSameLogits) {
   const std::pair<const char*, const torch::Tensor*> fields[] = {
       {"agent_pose", &in.agent_pose}, {"agent_speed", &in.agent_speed}, {"agent_size", &in.agent_size},
       {"agent_type", &in.agent_type}, {"agent_token", &in.agent_token}, {"agent_valid", &in.agent_valid},
-      {"agent_signal", &in.agent_signal}, {"agent_signal_distance", &in.agent_signal_distance},
+      {"agent_signal", &in.agent_signal}, {"agent_signal_distance", &in.agent_signal_distance}, {"agent_lane", &in.agent_lane},
       {"role", &in.role},             {"map_points", &in.map_points},   {"map_pose", &in.map_pose},
       {"map_type", &in.map_type},     {"map_speed", &in.map_speed},     {"map_route", &in.map_route},
       {"map_valid", &in.map_valid}};

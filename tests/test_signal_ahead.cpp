@@ -82,5 +82,31 @@ TEST(SignalLocator, NoneInsideTheJunctionOffSignalledLanesAndBeyondReach) {
   EXPECT_EQ(SignalLocator(unsignalled).at(Pose2(20, 0, 0), 5, true), SignalAhead{});
 }
 
+TEST(SignalLocator, LaneFrameGivesThePlaceOnTheLaneAndItsTurnAhead) {
+  const Scene s = junction();
+  const SignalLocator lanes(s);
+  // 1 m left of lane 0, 0.1 rad off its direction, 5 m before the junction:
+  // 10 m ahead lies 5 m into the next lane (the left arc on the route, whose
+  // direction there is about 5 / 10 rad; straight on for the others), 30 m
+  // ahead the end of the arc (pi / 2) or the straight lane 3.
+  const LaneFrame route = lanes.lane_at(Pose2(45, 1, 0.1), true);
+  ASSERT_TRUE(route.on_lane);
+  EXPECT_NEAR(route.lateral, 1.0, 1e-6);
+  EXPECT_NEAR(route.heading_error, 0.1, 1e-6);
+  EXPECT_NEAR(route.turn_near, 0.5 - 0.1, 0.05);
+  EXPECT_NEAR(route.turn_far, M_PI / 2 - 0.1, 0.1);
+  const LaneFrame straight = lanes.lane_at(Pose2(45, 1, 0.1), false);
+  EXPECT_NEAR(straight.turn_near, -0.1, 1e-6);
+  EXPECT_NEAR(straight.turn_far, -0.1, 1e-6);
+  EXPECT_NEAR(straight.lateral, 1.0, 1e-6);
+  // Turns are relative to the agent's heading; off every lane there is none.
+  EXPECT_NEAR(lanes.lane_at(Pose2(45, 1, -0.2), true).turn_near - route.turn_near, 0.3, 1e-6);
+  EXPECT_EQ(lanes.lane_at(Pose2(20, 30, 0), true), LaneFrame{});
+  // A map without signals still has lanes.
+  Scene unsignalled = s;
+  unsignalled.traffic_lights.clear();
+  EXPECT_EQ(SignalLocator(unsignalled).lane_at(Pose2(45, 1, 0.1), true), route);
+}
+
 }  // namespace
 }  // namespace awm

@@ -35,7 +35,7 @@ const testing::TokenFixture& fixture() {
 ModelInputs clone(const ModelInputs& in) {
   ModelInputs o = in;
   for (torch::Tensor* t : {&o.agent_pose, &o.agent_speed, &o.agent_size, &o.agent_type, &o.agent_token, &o.agent_valid,
-                           &o.agent_signal, &o.agent_signal_distance, &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
+                           &o.agent_signal, &o.agent_signal_distance, &o.agent_lane, &o.role, &o.map_points, &o.map_pose, &o.map_type, &o.map_speed, &o.map_route, &o.map_valid})
     *t = t->clone();
   return o;
 }
@@ -88,7 +88,7 @@ TEST(RelativeAttention, EqualsTheNaivePairwiseFormula) {
     }
 }
 
-TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
+TEST(TokenModel, EachStepCarriesTheSignalAndTheLaneAheadAndTheModelReadsThem) {
   // A start at a traffic light: every valid step of every slot carries what
   // SignalLocator says at its logged pose (the ego along its route), and the
   // logits change with it.
@@ -103,7 +103,7 @@ TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
   const TokenBatch b = make_token_batch({&scene}, vocab, io);
   const SignalLocator signals(scene, kSignalReach);
   const std::vector<int> slots = agents_nearest_ego(scene, io.max_agents);
-  int signalled = 0;
+  int signalled = 0, on_lane = 0;
   for (size_t n = 0; n < slots.size(); ++n) {
     const Agent& a = scene.agents[slots[n]];
     if (token_type_index(a.type) < 0) continue;
@@ -114,10 +114,17 @@ TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
       const SignalAhead expected = signals.at(log.reconstructed[k], k, n == 0);
       EXPECT_EQ(b.inputs.agent_signal[0][n][t].item<int64_t>(), expected.status) << n << " " << t;
       EXPECT_FLOAT_EQ(b.inputs.agent_signal_distance[0][n][t].item<float>(), float(expected.distance));
+      const LaneFrame lane = signals.lane_at(log.reconstructed[k], n == 0);
+      float want[kLaneFeatures] = {lane.on_lane ? 1.f : 0.f, float(lane.lateral / 2), float(lane.heading_error),
+                                         float(lane.turn_near), float(lane.turn_far)};
+      if (!lane.on_lane) std::fill(want + 1, want + kLaneFeatures, 0.f);
+      for (int f = 0; f < kLaneFeatures; ++f) EXPECT_FLOAT_EQ(b.inputs.agent_lane[0][n][t][f].item<float>(), want[f]);
+      on_lane += lane.on_lane;
       signalled += expected.status > 0;
     }
   }
   EXPECT_GT(signalled, 0);
+  EXPECT_GT(on_lane, 0);
   EXPECT_GT(b.inputs.agent_signal[0][0].gt(0).sum().item<int64_t>(), 0) << "the ego faces the light";
   torch::NoGradGuard no_grad;
   TokenModel model = eval_model();
@@ -125,6 +132,9 @@ TEST(TokenModel, EachStepCarriesTheSignalAheadAndTheModelReadsIt) {
   dark.agent_signal = torch::zeros_like(b.inputs.agent_signal);
   dark.agent_signal_distance = torch::zeros_like(b.inputs.agent_signal_distance);
   EXPECT_GT((model->forward(b.inputs) - model->forward(dark)).abs().max().item<float>(), 1e-4);
+  ModelInputs laneless = b.inputs;
+  laneless.agent_lane = torch::zeros_like(b.inputs.agent_lane);
+  EXPECT_GT((model->forward(b.inputs) - model->forward(laneless)).abs().max().item<float>(), 1e-4);
 }
 
 // The lead of agent i at one step, pair by pair from its definition
@@ -193,11 +203,17 @@ TEST(TokenModel, LeadFeaturesEqualTheNaivePairLoop) {
         leads += e[0] > 0;
       }
   EXPECT_GT(leads, 0);
-  // The motion MLP reads them after the four motion inputs.
-  TokenModelOptions without = tiny_options();
-  without.lead_input = false;
-  EXPECT_EQ(TokenModel(tiny_options())->named_parameters()["motion_mlp.0.weight"].size(1), 4 + kLeadFeatures);
-  EXPECT_EQ(TokenModel(without)->named_parameters()["motion_mlp.0.weight"].size(1), 4);
+  // The motion MLP reads them after the four motion inputs, then the lane frame.
+  auto motion_inputs = [](bool lead, bool lane) {
+    TokenModelOptions o = tiny_options();
+    o.lead_input = lead;
+    o.lane_input = lane;
+    return TokenModel(o)->named_parameters()["motion_mlp.0.weight"].size(1);
+  };
+  EXPECT_EQ(motion_inputs(true, true), 4 + kLeadFeatures + kLaneFeatures);
+  EXPECT_EQ(motion_inputs(false, true), 4 + kLaneFeatures);
+  EXPECT_EQ(motion_inputs(true, false), 4 + kLeadFeatures);
+  EXPECT_EQ(motion_inputs(false, false), 4);
 }
 
 TEST(TokenModel, TrainingMapsAlongTheEgoPathLeaveNoEgoStepWithoutRoad) {
@@ -263,6 +279,7 @@ TEST(TokenModel, PaddedAgentsAndPolygonsChangeNothing) {
   in.agent_valid = pad(in.agent_valid, 1, 0);
   in.agent_signal = pad(in.agent_signal, 1, 3);
   in.agent_signal_distance = pad(in.agent_signal_distance, 1, 12.0);
+  in.agent_lane = pad(in.agent_lane, 1, 0.7);
   in.role = pad(in.role, 1, 2);
   in.map_points = pad(in.map_points, 1, 1.0);
   in.map_pose = pad(in.map_pose, 1, 0.5);
