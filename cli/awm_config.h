@@ -45,7 +45,7 @@ struct EvalConfig {
   template <class V>
   void visit(V& v) {
     v("planner", planner,
-      "planner to evaluate: log-replay, idm, pdm-closed, ckpt:PATH (a pretrained token planner) or ts:PATH (its TorchScript export)");
+      "planner to evaluate: log-replay, idm, pdm-closed, ckpt:PATH (a pretrained token planner), ts:PATH (its TorchScript export), or tokens:idm / tokens:constant-velocity (a rule token policy through the learned planners' token rollouts and tracker)");
     v("world_model", world_model,
       "learned planners: world model that drives the other agents inside each plan, a checkpoint (or ts:PATH); empty: constant velocity");
     v("split", split, "split to evaluate (its file is <generate.output_dir>/<split>.h5 unless eval.file is set)");

@@ -28,7 +28,7 @@ int run_eval(const AwmConfig& cfg) {
   const std::string file = suite_file(cfg, ec.split, ec.file);
   if (ec.max_scenes < 0) throw config::ConfigError("eval.max_scenes must be >= 0, got " + std::to_string(ec.max_scenes));
   if (ec.replan_interval < 1) throw config::ConfigError("eval.replan_interval must be >= 1");
-  const bool learned = is_model_spec(ec.planner);
+  const bool learned = is_token_planner_spec(ec.planner);
   TokenVocabulary vocab;
   PlannerResources resources;
   if (learned) {

@@ -50,6 +50,7 @@ int run_pretrain(const AwmConfig& given, bool resume) {
     models.push_back({"constant velocity", &r.constant_velocity});
     std::vector<std::pair<std::string, const OpenLoopFigures*>> rows = models;
     rows.push_back({"log", &r.logged});
+    rows.push_back({"log, replayed as tokens", &r.logged_tokens});
     for (const auto& [name, f] : rows)
       Log::info("{:<28} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}",
                 name, f->min_ade, f->min_fde, f->collision_rate, f->collision_with[0], f->collision_with[1],

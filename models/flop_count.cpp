@@ -23,7 +23,8 @@ double forward_flops(const TokenModelOptions& o, double B, double N, double T, d
     if (!pair_terms_broadcast(static_cast<int64_t>(steps), static_cast<int64_t>(k), o.hidden))
       pair_gemm_flops += steps * k * 4.0 * o.heads * H;
   double f = polygons * kPolygonPoints * (2.0 * 2 * H + lin) + polygons * (2.0 * H + lin);  // map encoder
-  f += steps * (2.0 * 4 * H + lin);                                                        // motion MLP (4 inputs)
+  const int motion_inputs = 4 + (o.lead_input ? kLeadFeatures : 0) + (o.lane_input ? kLaneFeatures : 0);
+  f += steps * (2.0 * motion_inputs * H + lin);                                            // motion MLP
   // Shared pair embeddings (6 -> H -> H for the temporal pairs with their
   // time offset, 5 -> H -> H for the others), once per pass.
   f += steps * (W * (2.0 * kTemporalFeatures * H + lin) + (pairs - W) * (2.0 * kPoseFeatures * H + lin));

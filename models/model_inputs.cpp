@@ -8,6 +8,8 @@
 
 #include <torch/types.h>
 
+#include "core/random.h"
+
 
 namespace awm {
 
@@ -201,11 +203,13 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
       const Agent& a = s.agents[slots[b][n]];
       writer.slot(b, n, a, n == 0 ? Role::kEgo : Role::kBackground);
       if (token_type_index(a.type) < 0) continue;  // a static ego cannot happen in generated scenes; keep it invalid
-      const TokenizedAgent tok = tokenize_agent(vocab, a, 0);
+      TokenNoise noise = options.token_noise;
+      noise.seed = derive_seed(noise.seed, static_cast<uint64_t>(b) * 65536 + n);
+      const TokenizedAgent tok = tokenize_agent(vocab, a, 0, noise);
       const int steps = s.num_steps / kStepsPerToken;
       writer.logged_steps(b, n, a, tok, 0, steps, signals, n == 0);
       for (int t = 0; t < std::min<int>(steps, static_cast<int>(tok.tokens.size())); ++t)
-        if (a.valid[t * kStepsPerToken]) target[b][n][t] = tok.tokens[t];
+        if (a.valid[t * kStepsPerToken]) target[b][n][t] = tok.targets[t];
     }
     fill_map_inputs(s, s.history_steps, options, b, &in, options.map_along_ego_path ? s.num_steps - 1 : -1);
   }

@@ -30,6 +30,9 @@ struct InputOptions {
   /// The role table as this policy sees it: false (the planner's view) maps
   /// every attacker to bg, so only the world model knows who attacks.
   bool sees_attackers = true;
+  /// Training batches: tokenisation noise (TokenNoise); make_token_batch
+  /// gives every slot its own stream of `token_noise.seed`.
+  TokenNoise token_noise;
 };
 
 /// The model's agent and polygon budget from its config section.

@@ -36,10 +36,28 @@ std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const To
 
 bool is_model_spec(const std::string& spec) { return spec.rfind("ckpt:", 0) == 0 || spec.rfind("ts:", 0) == 0; }
 
+bool is_token_planner_spec(const std::string& spec) { return is_model_spec(spec) || spec.rfind("tokens:", 0) == 0; }
+
+namespace {
+
+// "tokens:idm" / "tokens:constant-velocity": a rule token policy drives the
+// ego through the learned planners' pipeline (token rollouts of 8 s, the
+// world policy around it, the tracker), so its score is what the token
+// quantisation and the tracker leave of the rule.
+std::shared_ptr<TokenPolicy> rule_token_policy(const std::string& name, const TokenVocabulary& vocab) {
+  if (name == "tokens:idm") return std::make_shared<IdmTokenPolicy>(vocab);
+  if (name == "tokens:constant-velocity") return std::make_shared<ConstantVelocityTokenPolicy>(vocab);
+  return nullptr;
+}
+
+}  // namespace
+
 std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerResources& res) {
-  if (!is_model_spec(name)) {
+  const bool rule_tokens = is_token_planner_spec(name) && !is_model_spec(name);
+  if (!is_token_planner_spec(name)) {
     if (name != "log-replay" && name != "idm" && name != "pdm-closed")
-      throw std::invalid_argument("unknown planner '" + name + "' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH)");
+      throw std::invalid_argument("unknown planner '" + name +
+                                  "' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH, tokens:idm, tokens:constant-velocity)");
     return make_rule_planner(name);
   }
   if (!res.vocab) throw std::invalid_argument("planner '" + name + "' needs the motion-token vocabulary");
@@ -51,8 +69,11 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
     const std::string& w = res.world_model;
     world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
   }
-  return std::make_unique<TokenPlanner>(load_token_policy(name, *res.vocab, planner_view(io)), world, *res.vocab, name, res.max_agents,
-                                        res.batch_scenes);
+  std::shared_ptr<TokenPolicy> ego = rule_tokens ? rule_token_policy(name, *res.vocab) : nullptr;
+  if (rule_tokens && !ego)
+    throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
+  if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
+  return std::make_unique<TokenPlanner>(ego, world, *res.vocab, name, res.max_agents, res.batch_scenes);
 }
 
 PlannerFactory planner_factory(const std::string& spec, const PlannerResources& resources) {

@@ -29,6 +29,10 @@ std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const To
 
 /// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".
 bool is_model_spec(const std::string& spec);
+/// Whether `spec` plans through token rollouts (a token model, or a rule
+/// token policy: "tokens:idm", "tokens:constant-velocity"), so it needs the
+/// vocabulary.
+bool is_token_planner_spec(const std::string& spec);
 
 /// "log-replay", "idm", "pdm-closed", "ckpt:PATH" (a TokenModel checkpoint
 /// of a planner) or "ts:PATH" (its TorchScript export). Throws

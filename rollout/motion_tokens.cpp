@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "core/hdf5_handles.h"
+#include "core/random.h"
 
 namespace awm {
 
@@ -73,6 +74,19 @@ int TokenVocabulary::nearest(int type, const Pose2& from, const Pose2& target, d
   }
   if (distance) *distance = best_d;
   return best;
+}
+
+std::vector<int> TokenVocabulary::nearest_k(int type, const Pose2& from, const Pose2& target, int k) const {
+  std::array<Vec2, 4> goal;
+  box_corners(from.relative(target), box[type][0], box[type][1], &goal);
+  const auto& corners = end_corners_[type];
+  std::vector<std::pair<double, int>> d(corners.size());
+  for (size_t i = 0; i < corners.size(); ++i) d[i] = {mean_corner_gap(corners[i], goal), static_cast<int>(i)};
+  const size_t n = std::min<size_t>(d.size(), static_cast<size_t>(std::max(0, k)));
+  std::partial_sort(d.begin(), d.begin() + n, d.end());
+  std::vector<int> out(n);
+  for (size_t i = 0; i < n; ++i) out[i] = d[i].second;
+  return out;
 }
 
 SegmentSampler::SegmentSampler(const KDisksOptions& options)
@@ -167,13 +181,14 @@ TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNum
   return vocab;
 }
 
-TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step) {
+TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step, const TokenNoise& noise) {
   TokenizedAgent out;
   const int type = token_type_index(agent.type);
   const int steps = static_cast<int>(agent.states.size());
   if (type < 0 || vocab.size(type) == 0) return out;
   const int n_tok = steps > 0 ? (steps - 1) / kStepsPerToken : 0;
   out.tokens.assign(n_tok, -1);
+  out.targets.assign(n_tok, -1);
   out.end_error.assign(n_tok, 0.0);
   out.reconstructed.assign(steps, Pose2());
   bool have = false;
@@ -192,7 +207,12 @@ TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, 
       have = true;
     }
     const Pose2 target = state_pose(agent.states[s1]);
-    const int k = vocab.nearest(type, hat, target);
+    int k = vocab.nearest(type, hat, target);
+    out.targets[t] = k;
+    if (noise.top_k > 1) {
+      const std::vector<int> near = vocab.nearest_k(type, hat, target, noise.top_k);
+      k = near[Rng(derive_seed(noise.seed, static_cast<uint64_t>(t))).uniform_int(0, static_cast<int>(near.size()) - 1)];
+    }
     out.tokens[t] = k;
     const MotionToken& tok = vocab.tokens[type][k];
     for (int j = 1; j <= kStepsPerToken; ++j) out.reconstructed[s0 + j] = hat.compose(tok.poses[j - 1]);

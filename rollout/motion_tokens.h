@@ -55,6 +55,8 @@ struct TokenVocabulary {
   /// `target` in average corner distance; writes that distance if asked.
   /// Call finalize() after changing `tokens` or `box`.
   int nearest(int type, const Pose2& from, const Pose2& target, double* distance = nullptr) const;
+  /// The `k` tokens nearest in that distance, nearest first (ties by index).
+  std::vector<int> nearest_k(int type, const Pose2& from, const Pose2& target, int k) const;
   /// Caches the end-box corners of every token (done by build / load).
   void finalize();
 
@@ -138,6 +140,10 @@ struct TokenizedAgent {
   /// [num_steps / 5] token per interval, -1 where the agent is not valid at
   /// both its ends.
   std::vector<int32_t> tokens;
+  /// [num_steps / 5] the training target of each interval: the token nearest
+  /// to the log from the reconstructed pose (equal to `tokens` without
+  /// TokenNoise; with it, the token that steers back to the log).
+  std::vector<int32_t> targets;
   /// [num_steps] reconstructed poses (invalid where the log is invalid).
   std::vector<Pose2> reconstructed;
   /// Average corner distance between the reconstructed and logged box at
@@ -145,10 +151,24 @@ struct TokenizedAgent {
   std::vector<double> end_error;
 };
 
+/// Training-time tokenisation noise (after SMART's rollout-aware tokens):
+/// each token is drawn uniformly from the top_k nearest to the logged pose
+/// 0.5 s ahead, matched from the pose the drawn tokens so far reached, so
+/// the sequence wanders off the log. The target of each interval stays the
+/// nearest token from there (TokenizedAgent::targets), the one that steers
+/// back: the model sees states off the log, with targets that return to it
+/// (DAgger's correction), and is never taught the noise itself.
+/// top_k <= 1: the nearest token, no noise.
+struct TokenNoise {
+  int top_k = 0;
+  uint64_t seed = 0;  ///< the draws of token t use derive_seed(seed, t)
+};
+
 /// Tokenizes `agent` from `first_step` (a multiple of 5) on, starting from
 /// the logged pose there and restarting from the logged pose after a gap in
 /// validity. Agents of types without tokens give an empty result.
-TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step = 0);
+TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step = 0,
+                              const TokenNoise& noise = {});
 
 /// Reconstruction quality of a vocabulary on some scenes, per type.
 struct ReconstructionError {

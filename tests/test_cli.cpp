@@ -91,7 +91,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_TRUE(std::regex_search(saved.output, std::regex("scenes +14\n"))) << saved.output;
   const Result bad = run("eval " + smoke() + " --set generate.output_dir=" + out + " --set eval.planner=pdm");
   EXPECT_NE(bad.code, 0);
-  EXPECT_NE(bad.output.find("eval.planner: unknown planner 'pdm' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH)"),
+  EXPECT_NE(bad.output.find("eval.planner: unknown planner 'pdm' (valid: log-replay, idm, pdm-closed, ckpt:PATH, ts:PATH, tokens:idm, tokens:constant-velocity)"),
             std::string::npos)
       << bad.output;
 

@@ -2,6 +2,7 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -228,6 +229,39 @@ TEST(Tokenizer, ReconstructionOnGeneratedScenesIsAccurate) {
   EXPECT_LT(err.corner[0], 0.25);  // `awm tokenize` reports ~0.16 m at 256 on quickstart
   EXPECT_LT(err.fde[0], 0.5);
   EXPECT_GT(err.corner[0], 0.0);
+}
+
+TEST(Tokenizer, NoisedTokensAreDrawnFromTheKNearestAndSteerBackToTheLog) {
+  // Tokens of 3, 4, ..., 7 m along x; the log moves 5 m per token. With
+  // top_k = 3 every token is one of the three nearest from the pose the
+  // drawn tokens reached, so an agent 1 m behind the log can draw 6 m (back)
+  // but never 3 m, and the reconstruction stays within 2 m of the log.
+  TokenVocabulary vocab;
+  for (double d : {3.0, 4.0, 5.0, 6.0, 7.0}) vocab.tokens[0].push_back(straight_token(d));
+  vocab.finalize();
+  const Agent a = straight_agent(201, 10.0);
+  EXPECT_EQ(tokenize_agent(vocab, a, 0, {1, 9}).tokens, tokenize_agent(vocab, a).tokens);  // top_k 1: no noise
+  EXPECT_EQ(tokenize_agent(vocab, a).targets, tokenize_agent(vocab, a).tokens);
+  const TokenizedAgent tok = tokenize_agent(vocab, a, 0, {3, 9});
+  int off_log = 0;
+  for (size_t t = 0; t < tok.tokens.size(); ++t) {
+    const int s0 = int(t) * kStepsPerToken;
+    const std::vector<int> near = vocab.nearest_k(0, tok.reconstructed[s0], Pose2(a.states[s0 + 5].x, 0, 0), 3);
+    ASSERT_EQ(near.size(), 3u);
+    EXPECT_NE(std::find(near.begin(), near.end(), tok.tokens[t]), near.end()) << t;
+    EXPECT_EQ(tok.targets[t], near[0]) << "the target steers back to the log";
+    const double behind = a.states[s0].x - tok.reconstructed[s0].x;
+    EXPECT_LE(std::abs(behind), 2.0 + 1e-6) << t;
+    off_log += std::abs(behind) > 0.5;
+    // The drawn token moves the reconstruction by its own length.
+    EXPECT_NEAR(tok.reconstructed[s0 + 5].x - tok.reconstructed[s0].x, 3.0 + tok.tokens[t], 1e-4);
+  }
+  EXPECT_GT(off_log, 0) << "the noise takes the agent off the log";
+  // Deterministic in the seed, another seed draws other tokens.
+  EXPECT_EQ(tokenize_agent(vocab, a, 0, {3, 9}).tokens, tok.tokens);
+  EXPECT_NE(tokenize_agent(vocab, a, 0, {3, 10}).tokens, tok.tokens);
+  // nearest_k: nearest first.
+  EXPECT_EQ(vocab.nearest_k(0, Pose2(0, 0, 0), Pose2(5.2, 0, 0), 3), (std::vector<int>{2, 3, 1}));
 }
 
 }  // namespace

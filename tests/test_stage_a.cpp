@@ -209,7 +209,12 @@ TEST(StageATrainer, AnUpdateInChunksEqualsOnePass) {
   EXPECT_NEAR(stats[0].kl_attacker, stats[1].kl_attacker, 1e-7);
   const auto q = after[1]->named_parameters();
   for (const auto& p : after[0]->named_parameters())
-    EXPECT_TRUE(torch::allclose(p.value(), q[p.key()], 1e-5, 1e-6)) << p.key();
+    // Adam's normalised step (lr 0.1) turns the float rounding of the chunked
+    // gradient sum on near-zero entries into differences of a few 1e-5; a
+    // chunk lost or counted twice moves entries by O(lr).
+    EXPECT_TRUE(torch::allclose(p.value(), q[p.key()], 1e-5, 1e-4))
+        << p.key() << ": max |difference| " << (p.value() - q[p.key()]).abs().max().item<float>() << " of max |value| "
+        << p.value().abs().max().item<float>();
 }
 
 TEST(StageATrainer, BranchesFollowTheCoalitionMode) {

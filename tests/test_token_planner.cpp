@@ -2,6 +2,7 @@
 
 #include <memory>
 
+#include "planner/planner_spec.h"
 #include "planner/token_planner.h"
 #include "sim/closed_loop.h"
 #include "sim/evaluation.h"
@@ -54,6 +55,37 @@ std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr
   const Models& m = models();
   return std::make_unique<TokenPlanner>(planner ? planner : greedy_policy(m.planner), greedy_policy(m.world), m.vocab,
                                         "learned", m.io.max_agents, batch_size);
+}
+
+TEST(TokenPlanner, RuleTokenPoliciesDriveThroughThePipeline) {
+  // tokens:idm plans 8 s token rollouts of IdmTokenPolicy: the ego moves
+  // along its lane and the scene is scored; an unknown rule is named.
+  const Models& m = models();
+  PlannerResources res;
+  res.vocab = &m.vocab;
+  res.max_agents = m.io.max_agents;
+  res.max_polygons = m.io.max_polygons;
+  EXPECT_TRUE(is_token_planner_spec("tokens:idm"));
+  EXPECT_FALSE(is_model_spec("tokens:idm"));
+  EXPECT_FALSE(is_token_planner_spec("idm"));
+  const std::unique_ptr<Planner> idm = make_planner("tokens:idm", res);
+  EXPECT_EQ(idm->name(), "tokens:idm");
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 60;
+  const Scene& s = m.scenes[0];
+  const ClosedLoopRun r = run_closed_loop(s, *idm, o);
+  const double moved = std::hypot(r.ego.back().x - r.ego.front().x, r.ego.back().y - r.ego.front().y);
+  EXPECT_GT(moved, 1.0);
+  EXPECT_GT(r.metrics.score, 0.0);
+  try {
+    make_planner("tokens:pdm", res);
+    FAIL() << "an unknown token rule must be refused";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("tokens:idm, tokens:constant-velocity"), std::string::npos) << e.what();
+  }
+  PlannerResources none;
+  EXPECT_THROW(make_planner("tokens:idm", none), std::invalid_argument);
 }
 
 TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) {

@@ -107,6 +107,8 @@ void validate(const PretrainConfig& c, const ModelConfig& m) {
   validate(m);
   if (c.steps < 1) throw std::invalid_argument("pretrain.steps must be >= 1, got " + std::to_string(c.steps));
   if (c.batch_scenes < 1) throw std::invalid_argument("pretrain.batch_scenes must be >= 1");
+  if (c.token_noise_top_k < 0)
+    throw std::invalid_argument("pretrain.token_noise_top_k must be >= 0, got " + std::to_string(c.token_noise_top_k));
   if (c.open_loop_top_k < 0)
     throw std::invalid_argument("pretrain.open_loop_top_k must be >= 0, got " + std::to_string(c.open_loop_top_k));
   if (c.ego_state_dropout < 0.0 || c.ego_state_dropout > 1.0)
@@ -166,7 +168,9 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   };
   for (; step < c.steps; ++step) {
     // Rollout of the data, loss, update: one teacher-forced pass per batch.
-    TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, io);
+    InputOptions noised = io;
+    noised.token_noise = {c.token_noise_top_k, derive_seed(derive_seed(c.seed, 0x70CE), static_cast<uint64_t>(step))};
+    TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, noised);
     const torch::Tensor mask = scored(batch, planner);
     if (planner) drop_ego_state(&batch.inputs, c.ego_state_dropout, c.seed, step);
     if (mask.sum().item<int64_t>() == 0) continue;
@@ -209,6 +213,8 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     ConstantVelocityTokenPolicy cv(vocab);
     result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
     result.logged = evaluate_logged_open_loop(scenes);
+    LogReplayTokenPolicy replay(vocab);
+    result.logged_tokens = evaluate_open_loop(replay, vocab, scenes, 1, c.seed);
     std::vector<const Scene*> halves[2];
     for (size_t i = 0; i < scenes.size(); ++i) halves[i % 2].push_back(scenes[i]);
     result.logged_even = evaluate_logged_open_loop(halves[0]);
@@ -216,7 +222,8 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     model->train();
     for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
                                   {"open_loop_top_k", result.open_loop_top_k},
-                                  {"constant_velocity", result.constant_velocity}, {"logged", result.logged}})
+                                  {"constant_velocity", result.constant_velocity}, {"logged", result.logged},
+                                  {"logged_tokens", result.logged_tokens}})
       if (f.vehicles > 0) run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
                              {"collision_vehicle", f.collision_with[0]}, {"collision_pedestrian", f.collision_with[1]},
                              {"collision_cyclist", f.collision_with[2]}, {"collision_object", f.collision_with[3]},

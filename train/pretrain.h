@@ -38,6 +38,7 @@ struct PretrainConfig {
   int threads = 0;
   uint64_t seed = 1;
   bool map_along_ego_path = false;
+  int token_noise_top_k = 0;
   double ego_state_dropout = 0.0;  ///< planner: share of training scenes whose ego inputs lose tokens and speed
   std::string nonfinite = "stop";  ///< a non-finite loss or gradient: "stop" the run or "skip" the step
 
@@ -67,6 +68,8 @@ struct PretrainConfig {
              "checkpoint stays the last good one), skip = drop that update and report how many were dropped");
     v("map_along_ego_path", map_along_ego_path,
       "training batches hold the polygons nearest to the ego's whole logged path, not to its position at the history end");
+    v("token_noise_top_k", token_noise_top_k,
+      "training batches draw each token uniformly from the k nearest to the log, from the pose the drawn ones reached (SMART's rollout-aware targets: states off the log with targets back to it); <= 1 = the nearest token");
     v("ego_state_dropout", ego_state_dropout,
       "planner: share of training scenes whose ego is fed no motion tokens and zero speed (PlanTF-style state dropout against copying its own past); 0 = off");
   }
@@ -103,6 +106,9 @@ struct PretrainResult {
   /// The log on the even and on the odd open-loop scenes: their realism
   /// divergence is the floor that sampling alone gives.
   OpenLoopFigures logged_even, logged_odd;  ///< logged: the same rates of the logs themselves
+  /// The logs replayed through the vocabulary (LogReplayTokenPolicy): the
+  /// rates the token quantisation alone gives, a world model's floor.
+  OpenLoopFigures logged_tokens;
   double seconds = 0.0;
   std::string checkpoint;
 };
