@@ -207,11 +207,13 @@ TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, 
       have = true;
     }
     const Pose2 target = state_pose(agent.states[s1]);
-    int k = vocab.nearest(type, hat, target);
-    out.targets[t] = k;
-    if (noise.top_k > 1) {
+    int k;
+    if (noise.top_k > 1) {  // nearest first: near[0] is what nearest() returns
       const std::vector<int> near = vocab.nearest_k(type, hat, target, noise.top_k);
+      out.targets[t] = near[0];
       k = near[Rng(derive_seed(noise.seed, static_cast<uint64_t>(t))).uniform_int(0, static_cast<int>(near.size()) - 1)];
+    } else {
+      k = out.targets[t] = vocab.nearest(type, hat, target);
     }
     out.tokens[t] = k;
     const MotionToken& tok = vocab.tokens[type][k];
