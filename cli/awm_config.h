@@ -38,6 +38,9 @@ struct EvalConfig {
   bool perfect_tracking = false;
   int threads = 0;
   int batch_scenes = 8;
+  int candidates = 1;
+  int candidate_top_k = 5;
+  double candidate_temperature = 1.0;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -61,6 +64,10 @@ struct EvalConfig {
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
     v("batch_scenes", batch_scenes,
       "learned planners: scenes a worker runs in lock-step, their plans in one batched rollout (1: one scene at a time)");
+    v("candidates", candidates,
+      "learned planners: plans per replanning, the greedy one and candidates - 1 sampled; PDM-Closed's proposal scoring picks the one followed (1: the greedy plan, unscored)");
+    v("candidate_top_k", candidate_top_k, "learned planners with candidates > 1: the sampled plans draw from the top k tokens (0: all)");
+    v("candidate_temperature", candidate_temperature, "learned planners with candidates > 1: softmax temperature of the sampled plans");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

@@ -40,6 +40,14 @@ int run_eval(const AwmConfig& cfg) {
     if (ec.batch_scenes < 1)
       throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
     resources.batch_scenes = ec.batch_scenes;
+    if (ec.candidates < 1) throw config::ConfigError("eval.candidates must be >= 1, got " + std::to_string(ec.candidates));
+    if (ec.candidate_top_k < 0)
+      throw config::ConfigError("eval.candidate_top_k must be >= 0, got " + std::to_string(ec.candidate_top_k));
+    if (!(ec.candidate_temperature > 0.0))
+      throw config::ConfigError("eval.candidate_temperature must be > 0, got " + std::to_string(ec.candidate_temperature));
+    resources.candidates = ec.candidates;
+    resources.candidate_top_k = ec.candidate_top_k;
+    resources.candidate_temperature = ec.candidate_temperature;
     configure_torch_threads(1);  // the scenarios run in parallel instead
   }
   try {
@@ -51,6 +59,7 @@ int run_eval(const AwmConfig& cfg) {
   std::string label = ec.planner;
   for (char& ch : label)
     if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
+  if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =

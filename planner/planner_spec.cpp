@@ -20,18 +20,19 @@ SamplingOptions greedy() {
 }  // namespace
 
 std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const TokenVocabulary& vocab,
-                                               const InputOptions& io) {
+                                               const InputOptions& io, const SamplingOptions* sampling) {
+  const SamplingOptions s = sampling ? *sampling : greedy();
   const bool scripted = spec.rfind("ts:", 0) == 0;
   const std::string path = spec.substr(spec.find(':') + 1);
   if (!std::filesystem::exists(path)) throw CheckpointError("'" + path + "' does not exist");
   if (scripted) {
     try {
-      return std::make_unique<ScriptedTokenPolicy>(torch::jit::load(path), vocab, io, greedy());
+      return std::make_unique<ScriptedTokenPolicy>(torch::jit::load(path), vocab, io, s);
     } catch (const c10::Error& e) {
       throw CheckpointError("'" + path + "' is not a TorchScript module: " + std::string(e.what_without_backtrace()).substr(0, 200));
     }
   }
-  return std::make_unique<LearnedTokenPolicy>(load_token_model(path), vocab, io, greedy());
+  return std::make_unique<LearnedTokenPolicy>(load_token_model(path), vocab, io, s);
 }
 
 bool is_model_spec(const std::string& spec) { return spec.rfind("ckpt:", 0) == 0 || spec.rfind("ts:", 0) == 0; }
@@ -73,7 +74,17 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   if (rule_tokens && !ego)
     throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
   if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
-  return std::make_unique<TokenPlanner>(ego, world, *res.vocab, name, res.max_agents, res.batch_scenes);
+  PlanCandidates candidates;
+  candidates.candidates = res.candidates;
+  if (res.candidates > 1) {
+    if (rule_tokens) throw std::invalid_argument("planner '" + name + "' is deterministic: candidates need a token model");
+    SamplingOptions s;
+    s.top_k = res.candidate_top_k;
+    s.temperature = res.candidate_temperature;
+    candidates.sampler = load_token_policy(name, *res.vocab, planner_view(io), &s);
+  }
+  return std::make_unique<TokenPlanner>(ego, world, *res.vocab, name, res.max_agents, res.batch_scenes,
+                                        std::move(candidates));
 }
 
 PlannerFactory planner_factory(const std::string& spec, const PlannerResources& resources) {

@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "sim/evaluation.h"
 
@@ -20,12 +21,19 @@ struct PlannerResources {
   std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
   int max_agents = 32, max_polygons = 256;
   int batch_scenes = 1;                    ///< scenes per batched rollout (TokenPlanner::batch_size)
+  /// Learned planners: plans per replanning, the greedy one and candidates -
+  /// 1 sampled at candidate_top_k / candidate_temperature, the best by
+  /// PDM-Closed's proposal scoring followed (PlanCandidates).
+  int candidates = 1;
+  int candidate_top_k = 5;
+  double candidate_temperature = 1.0;
 };
 
-/// The greedy token policy of "ckpt:PATH" (a native checkpoint, KV cache)
-/// or "ts:PATH" (its TorchScript export). Throws CheckpointError.
+/// The token policy of "ckpt:PATH" (a native checkpoint, KV cache) or
+/// "ts:PATH" (its TorchScript export), greedy unless `sampling` says
+/// otherwise. Throws CheckpointError.
 std::unique_ptr<TokenPolicy> load_token_policy(const std::string& spec, const TokenVocabulary& vocab,
-                                               const InputOptions& inputs);
+                                               const InputOptions& inputs, const SamplingOptions* sampling = nullptr);
 
 /// Whether `spec` names a token model: "ckpt:PATH" or "ts:PATH".
 bool is_model_spec(const std::string& spec);

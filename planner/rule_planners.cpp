@@ -4,82 +4,16 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "scenario/comfort.h"
+#include "planner/proposal_scorer.h"
 #include "scenario/idm.h"
-#include "sim/nuplan_metrics.h"
 
 namespace awm {
 
 namespace {
 
-
 double idm(const IdmParams& p, double v, double v0, double gap, double v_lead) {
   return std::clamp(idm_acceleration(v, v0, gap, v_lead, p.accel, p.decel, p.min_gap, p.headway), -p.max_decel, p.accel);
 }
-
-// Constant-speed forecasts of the other agents: along their lane (and its
-// first successor) when they drive on one in its direction, else straight
-// at constant velocity. Straight-line extrapolation on curved roads would
-// sweep oncoming traffic into the ego's lane.
-class Forecasts {
- public:
-  /// Agents that cannot come within `reach` metres plus their own travel
-  /// over `horizon` seconds of `ego` are left out (relevant() is false).
-  Forecasts(const Scene& world, const MapIndex& map, int now, const Vec2& ego, double reach, double horizon)
-      : world_(world), now_(now) {
-    paths_.resize(world.agents.size());
-    relevant_.assign(world.agents.size(), 0);
-    for (size_t j = 1; j < world.agents.size(); ++j) {
-      const Agent& a = world.agents[j];
-      if (!a.valid[now]) continue;
-      const AgentState& s = a.states[now];
-      const double r = reach + s.speed() * horizon + 0.5 * std::hypot(a.length, a.width);
-      relevant_[j] = (Vec2(s.x, s.y) - ego).squared_norm() <= r * r;
-      if (!relevant_[j] || a.type == AgentType::kPedestrian || s.speed() < 0.5) continue;
-      const LaneMatch m = map.locate(a.states[now].pose(), 0.0);
-      if (m.lane < 0 || std::abs(m.heading_error) > 0.5) continue;
-      Polyline path = map.path_ahead({a.states[now].x, a.states[now].y}, m);
-      if (path.size() >= 2) paths_[j] = std::move(path);
-    }
-  }
-  /// Boxes at tau = k * step for k = 1 .. count, computed once and shared by
-  /// every proposal: boxes()[j][k - 1].
-  void precompute(double step, int count) {
-    step_ = step;
-    boxes_.assign(world_.agents.size(), {});
-    for (size_t j = 1; j < world_.agents.size(); ++j) {
-      if (!relevant_[j]) continue;
-      boxes_[j].reserve(count);
-      for (int k = 1; k <= count; ++k) boxes_[j].push_back(at(j, k * step));
-    }
-  }
-  /// The precomputed box nearest to tau.
-  const OrientedBox& cached(size_t j, double tau) const {
-    const int k = std::clamp(static_cast<int>(std::lround(tau / step_)), 1, static_cast<int>(boxes_[j].size()));
-    return boxes_[j][k - 1];
-  }
-  OrientedBox at(size_t j, double tau) const {
-    const Agent& a = world_.agents[j];
-    const AgentState& s = a.states[now_];
-    const Polyline& path = paths_[j];
-    const double d = s.speed() * tau;
-    if (path.size() >= 2 && d < path.length()) {
-      const Pose2 p = path.pose_at(d);
-      return {p.position(), p.heading, a.length, a.width};
-    }
-    return {{s.x + s.vx * tau, s.y + s.vy * tau}, s.heading, a.length, a.width};
-  }
-
-  bool relevant(size_t j) const { return relevant_[j]; }
-
- private:
-  const Scene& world_;
-  int now_;
-  std::vector<uint8_t> relevant_;
-  std::vector<Polyline> paths_;
-  double step_ = 0.05;
-  std::vector<std::vector<OrientedBox>> boxes_;
-};
 
 }  // namespace
 
@@ -142,8 +76,6 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   struct Proposal {
     PlannedTrajectory traj;
     std::vector<double> arc;  // path arc length of each state
-    double multiplier = 1.0, progress = 0.0, ttc = 1.0, comfort = 1.0, score = 0.0;
-    double first_infraction = 1e9;  // seconds
   };
   std::vector<Proposal> proposals;
   // Centre first and faster first: the first best proposal wins ties, so the
@@ -172,124 +104,19 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     }
   }
 
-  const MapIndex& map = in.map;
-  // Every proposal step (0.1 s) and its TTC look-ahead (+0.95 s) on a 0.05 s
-  // grid, for the agents that can come near the ego in that time (the
-  // proposals' IDM accelerates by at most 1.5 m/s^2).
-  const double horizon = options_.proposal_steps * dt + 1.0;
-  const double reach = (v0 + 1.5 * horizon) * horizon + 0.5 * std::hypot(ego.length, ego.width) + 1.0;
-  Forecasts forecasts(in.world, map, in.now, {e.x, e.y}, reach, horizon);
-  forecasts.precompute(0.05, static_cast<int>(std::lround(horizon / 0.05)));
-  // Per step, the agents whose forecast box can meet any proposal's ego box
-  // (a circle around all of them) at that time, and those whose box can meet
-  // a 0.95 s constant-velocity look-ahead of one: the proposals check only
-  // these, in index order as before.
-  const double ego_radius = 0.5 * std::hypot(ego.length, ego.width);
-  size_t steps = 0;
-  for (const Proposal& prop : proposals) steps = std::max(steps, prop.traj.states.size());
-  std::vector<std::vector<int>> near(steps), near_ahead(steps);
-  for (size_t k = 0; k < steps; ++k) {
-    const double tau = (k + 1) * dt;
-    for (int ahead = 0; ahead < 2; ++ahead) {
-      if (ahead && tau > 3.0) continue;
-      auto centre_of = [&](const AgentState& a) {
-        return ahead ? Vec2(a.x, a.y) + Vec2(a.vx, a.vy) * 0.95 : Vec2(a.x, a.y);
-      };
-      Box2 box;
-      for (const Proposal& prop : proposals)
-        if (k < prop.traj.states.size()) box.add(centre_of(prop.traj.states[k]));
-      const Vec2 mid = (box.lo + box.hi) * 0.5;
-      const double r = 0.5 * (box.hi - box.lo).norm() + ego_radius;
-      for (size_t j = 1; j < in.world.agents.size(); ++j) {
-        if (!forecasts.relevant(j)) continue;
-        const OrientedBox& ab = forecasts.cached(j, ahead ? tau + 0.95 : tau);
-        const double reach = r + ab.radius();
-        if ((ab.center - mid).squared_norm() <= reach * reach) (ahead ? near_ahead : near)[k].push_back(static_cast<int>(j));
-      }
-    }
+  std::vector<PlannedTrajectory> trajs;
+  std::vector<double> progress;
+  for (const Proposal& prop : proposals) {
+    trajs.push_back(prop.traj);
+    progress.push_back(prop.arc.back() - pr.s);
   }
-  double best_progress = 0.0;
-  for (Proposal& prop : proposals) {
-    const auto& st = prop.traj.states;
-    const int n = static_cast<int>(st.size());
-    for (int k = 0; k < n && prop.multiplier > 0.0; ++k) {
-      const double tau = (k + 1) * dt;
-      const OrientedBox eb{{st[k].x, st[k].y}, st[k].heading, ego.length, ego.width};
-      Vec2 c[4];
-      eb.corners(c);
-      for (const Vec2& p : c)
-        if (map.distance_outside_drivable(p) > 0.3) {
-          prop.multiplier = 0.0;
-          prop.first_infraction = std::min(prop.first_infraction, tau);
-        }
-      for (int j : near[k]) {
-        const Agent& a = in.world.agents[j];
-        const OrientedBox& ab = forecasts.cached(j, tau);
-        const double r = eb.radius() + ab.radius();
-        if ((eb.center - ab.center).squared_norm() > r * r) continue;
-        if (boxes_overlap(eb, ab)) {
-          // Only contacts the ego would be at fault for, as nuPlan judges them.
-          bool at_fault = false;
-          classify_collision(map, eb, st[k].speed(), ab, a.type, a.states[in.now].speed(), kCollisionStoppedSpeed,
-                             &at_fault);
-          if (!at_fault) continue;
-          prop.multiplier = 0.0;
-          prop.first_infraction = std::min(prop.first_infraction, tau);
-        }
-      }
-      // TTC: the same check one second ahead at constant velocity.
-      if (prop.ttc > 0.0 && tau <= 3.0) {
-        const Vec2 forward = unit_from_angle(eb.heading);
-        for (int j : near_ahead[k]) {
-          OrientedBox ef = eb;
-          ef.center += Vec2(st[k].vx, st[k].vy) * 0.95;
-          const OrientedBox& af = forecasts.cached(j, tau + 0.95);
-          if ((af.center - eb.center).dot(forward) < 0.0) continue;  // behind the ego
-          const double r = ef.radius() + af.radius();
-          if ((ef.center - af.center).squared_norm() <= r * r && boxes_overlap(ef, af)) {
-            prop.ttc = 0.0;
-            break;
-          }
-        }
-      }
-    }
-    prop.progress = prop.arc.back() - pr.s;
-    // Comfort with the last second of the ego's own motion in front, so that
-    // a proposal that jerks away from the current acceleration loses.
-    std::vector<AgentState> with_past;
-    for (int t = std::max(0, in.now - 10); t <= in.now; ++t)
-      if (ego.valid[t]) with_past.push_back(ego.states[t]);
-    const int past = static_cast<int>(with_past.size());
-    with_past.insert(with_past.end(), st.begin(), st.end());
-    prop.comfort = check_comfort_in_context(with_past, dt, std::max(0, past - 1)).comfortable() ? 1.0 : 0.0;
-    if (prop.multiplier > 0.0) best_progress = std::max(best_progress, prop.progress);
-  }
-  const Proposal* best = nullptr;
-  for (Proposal& prop : proposals) {
-    const double progress = best_progress > 1e-6 ? std::max(0.0, prop.progress) / best_progress : 1.0;
-    prop.score = prop.multiplier * (5.0 * progress + 5.0 * prop.ttc + 2.0 * prop.comfort) / 12.0;
-    if (!best || prop.score > best->score + 1e-9) best = &prop;
-  }
+  const std::vector<ProposalScore> scores = score_proposals(in, trajs, progress, options_.proposal_steps);
+  const ProposalScore& best = scores[best_proposal(scores)];
   // When every proposal ends in an infraction, keep the one that delays it
   // most, and brake if it is near.
-  if (best->score <= 0.0)
-    for (const Proposal& prop : proposals)
-      if (prop.first_infraction > best->first_infraction) best = &prop;
-  PlannedTrajectory out = best->traj;
-  if (best->score <= 0.0 && best->first_infraction < options_.emergency_ttc) {
-    // Emergency brake along the path, ramping the deceleration up.
-    out.states.clear();
-    double s = pr.s, v = v0, a = 0.0;
-    for (int k = 0; k < options_.proposal_steps; ++k) {
-      a = std::max(-4.0, a - 8.0 * dt);
-      const double v_new = std::max(0.0, v + a * dt);
-      s += 0.5 * (v + v_new) * dt;
-      v = v_new;
-      const Pose2 pose = path_.line().pose_at(s, pr.lateral);
-      out.states.push_back({float(pose.x), float(pose.y), float(pose.heading), float(v * std::cos(pose.heading)),
-                            float(v * std::sin(pose.heading))});
-    }
-  }
+  PlannedTrajectory out = best.score <= 0.0 && best.first_infraction < options_.emergency_ttc
+                              ? emergency_brake(path_, pr.s, pr.lateral, v0, options_.proposal_steps, dt)
+                              : trajs[&best - scores.data()];
   // Extend to 8 s at the final velocity.
   while (out.states.size() < 80) {
     AgentState s = out.states.back();

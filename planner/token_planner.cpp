@@ -1,6 +1,10 @@
 #include "planner/token_planner.h"
 
 #include <algorithm>
+#include <stdexcept>
+
+#include "core/random.h"
+#include "planner/proposal_scorer.h"
 
 namespace awm {
 
@@ -10,19 +14,36 @@ constexpr int kPlanTokens = 16;
 // One token more than a plan needs, so that plans made between two token
 // boundaries (up to 4 steps after t0) still reach 8 s ahead.
 constexpr int kRolloutTokens = kPlanTokens + 1;
+constexpr int kRolloutStates = kRolloutTokens * kStepsPerToken + 1;
 
 }  // namespace
 
 TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world,
-                           const TokenVocabulary& vocab, std::string name, int max_agents, int batch_size)
+                           const TokenVocabulary& vocab, std::string name, int max_agents, int batch_size,
+                           PlanCandidates candidates)
     : policy_(std::move(planner)),
       world_(world ? std::move(world) : std::make_shared<ConstantVelocityTokenPolicy>(vocab)),
       vocab_(vocab),
       name_(std::move(name)),
       max_agents_(max_agents),
-      batch_size_(std::max(1, batch_size)) {}
+      batch_size_(std::max(1, batch_size)),
+      candidates_(std::move(candidates)) {
+  if (candidates_.candidates < 1)
+    throw std::invalid_argument("TokenPlanner: candidates must be >= 1, got " + std::to_string(candidates_.candidates));
+  if (candidates_.candidates > 1 && !candidates_.sampler)
+    throw std::invalid_argument("TokenPlanner: " + std::to_string(candidates_.candidates) +
+                                " candidates need a sampling policy");
+  if (candidates_.scored_steps < 1 || candidates_.scored_steps > kPlanTokens * kStepsPerToken)
+    throw std::invalid_argument("TokenPlanner: scored_steps must be in [1, 80], got " +
+                                std::to_string(candidates_.scored_steps));
+}
 
-void TokenPlanner::reset_batch(const std::vector<const Scene*>& logs) { rolled_.assign(logs.size(), Rollout{}); }
+void TokenPlanner::reset_batch(const std::vector<const Scene*>& logs) {
+  rolled_.assign(logs.size(), Rollout{});
+  routes_.clear();
+  if (candidates_.candidates > 1)
+    for (const Scene* log : logs) routes_.emplace_back(*log, log->ego().states[log->history_steps].pose());
+}
 
 PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) { return plan_batch({in}, {0}).front(); }
 
@@ -49,6 +70,38 @@ Scene TokenPlanner::view(const PlannerInput& in, int t0, int tokens) const {
   return view;
 }
 
+void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
+                          const std::vector<std::vector<AgentState>>& sampled, Rollout* r) const {
+  const int skip = in.now - r->t0;
+  const int steps = candidates_.scored_steps;
+  const AgentState& e = in.world.ego().states[in.now];
+  const PolylineProjection here = route.line().project({e.x, e.y});
+  std::vector<PlannedTrajectory> plans;
+  std::vector<double> progress;
+  auto add = [&](const std::vector<AgentState>& ego) {
+    PlannedTrajectory p;
+    p.dt = in.world.dt;
+    p.states.assign(ego.begin() + skip + 1, ego.begin() + skip + 1 + steps);
+    const AgentState& last = p.states.back();
+    progress.push_back(route.line().project({last.x, last.y}).s - here.s);
+    plans.push_back(std::move(p));
+  };
+  add(r->ego);
+  for (const auto& c : sampled) add(c);
+  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps);
+  const int best = best_proposal(scores);
+  const ProposalScore& b = scores[best];
+  if (b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc) {
+    const PlannedTrajectory brake =
+        emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt);
+    std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
+    r->chosen = -1;
+  } else if (best > 0) {
+    r->ego = sampled[best - 1];
+    r->chosen = best;
+  }
+}
+
 std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<PlannerInput>& inputs,
                                                         const std::vector<int>& slots) {
   // Roll out from each scene's last token boundary, all scenes whose last
@@ -71,6 +124,16 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     for (const Scene& v : views) scenes.push_back(&v);
     const RolloutBatch batch = RolloutBatch::make(scenes, 1);
     const RolloutRecord rec = rollout(batch, vocab_, *policy_, *world_, kRolloutTokens, 0);
+    // The sampled candidates: rollout b * (K - 1) + c of one batch, random
+    // numbers keyed by the token boundary (a pure function of the scene).
+    const int sampled = candidates_.candidates - 1;
+    RolloutRecord candidates;
+    if (sampled > 0) {
+      const int t0 = inputs[stale.front()].now - inputs[stale.front()].now % kStepsPerToken;
+      const RolloutBatch many = RolloutBatch::make(scenes, sampled);
+      candidates = rollout(many, vocab_, *candidates_.sampler, *world_, kRolloutTokens,
+                           derive_seed(0xCA4D1DA7E5ULL, static_cast<uint64_t>(t0)));
+    }
     for (size_t b = 0; b < stale.size(); ++b) {
       const PlannerInput& in = inputs[stale[b]];
       Rollout& r = rolled_[slots[stale[b]]];
@@ -78,7 +141,13 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.seed = in.world.seed;
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
-      for (int k = 0; k <= kRolloutTokens * kStepsPerToken; ++k) r.ego.push_back(rec.state(int(b), 0, k));
+      for (int k = 0; k < kRolloutStates; ++k) r.ego.push_back(rec.state(int(b), 0, k));
+      r.chosen = 0;
+      if (sampled == 0 || routes_.at(slots[stale[b]]).empty()) continue;
+      std::vector<std::vector<AgentState>> drawn(sampled);
+      for (int c = 0; c < sampled; ++c)
+        for (int k = 0; k < kRolloutStates; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
+      choose(in, routes_.at(slots[stale[b]]), drawn, &r);
     }
   }
   std::vector<PlannedTrajectory> out(inputs.size());

@@ -2,7 +2,9 @@
 // replanning it rolls out 16 tokens (8 s) from the last token boundary, the
 // planner model driving the ego and a world policy the other agents, and
 // hands the ego's rolled-out states to the tracker. Scenes in lock-step
-// (run_closed_loop_batch) share one batched rollout per replanning.
+// (run_closed_loop_batch) share one batched rollout per replanning. With
+// candidates, it also samples plans and follows the one PDM-Closed's
+// proposal scoring ranks first (planner/proposal_scorer.h).
 #pragma once
 
 #include <memory>
@@ -10,9 +12,22 @@
 #include <vector>
 
 #include "models/learned_policy.h"
+#include "planner/route_path.h"
 #include "sim/closed_loop.h"
 
 namespace awm {
+
+/// Best-of-K planning: the greedy plan and K - 1 sampled ones, each rolled
+/// out with the world policy, are scored by score_proposals over their first
+/// `scored_steps` (against constant-speed forecasts, progress along the
+/// route); the best is followed, and when every one ends in an infraction
+/// nearer than `emergency_ttc` seconds, the ego brakes along its route.
+struct PlanCandidates {
+  int candidates = 1;                    ///< 1: the greedy plan alone, unscored
+  std::shared_ptr<TokenPolicy> sampler;  ///< draws candidates 2..K (required when candidates > 1)
+  int scored_steps = 40;                 ///< 4 s, PDM-Closed's horizon
+  double emergency_ttc = 2.0;
+};
 
 class TokenPlanner : public Planner {
  public:
@@ -21,7 +36,7 @@ class TokenPlanner : public Planner {
   /// and its max_agents - 1 nearest moving agents (static objects all), as
   /// the models were trained. `batch_size`: scenes per batched rollout.
   TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world, const TokenVocabulary& vocab,
-               std::string name, int max_agents = 32, int batch_size = 1);
+               std::string name, int max_agents = 32, int batch_size = 1, PlanCandidates candidates = {});
   std::string name() const override { return name_; }
   void reset(const Scene& log) override { reset_batch({&log}); }
   PlannedTrajectory plan(const PlannerInput& input) override;
@@ -39,9 +54,14 @@ class TokenPlanner : public Planner {
     uint64_t seed = 0;
     int t0 = -1;
     std::vector<AgentState> ego;  ///< [5 * 17 + 1]
+    int chosen = 0;               ///< which candidate (0: the greedy plan, -1: the emergency brake)
   };
   /// The world up to t0 as the models see it, extended past the log's end.
   Scene view(const PlannerInput& input, int t0, int tokens) const;
+  /// Replaces r.ego by the best of the greedy plan (r.ego) and `sampled`
+  /// (each [5 * 17 + 1] from t0), as scored from `input`'s now.
+  void choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
+              Rollout* r) const;
 
   std::shared_ptr<TokenPolicy> policy_;
   std::shared_ptr<TokenPolicy> world_;
@@ -49,7 +69,9 @@ class TokenPlanner : public Planner {
   std::string name_;
   int max_agents_;
   int batch_size_;
+  PlanCandidates candidates_;
   std::vector<Rollout> rolled_;  ///< [scene slots]
+  std::vector<RoutePath> routes_;  ///< [scene slots], with candidates
 };
 
 }  // namespace awm

@@ -1,0 +1,43 @@
+// PDM-Closed's proposal scoring (Dauner et al., "Parting with
+// Misconceptions about Learning-based Vehicle Motion Planning"): ego
+// proposals are checked against constant-speed forecasts of the other
+// agents with nuPlan's multipliers (at-fault collision, drivable area,
+// driving direction) and
+// weighted terms (progress, TTC, comfort). PdmClosedPlanner scores its IDM
+// proposals with it, TokenPlanner the token rollouts it samples.
+#pragma once
+
+#include <vector>
+
+#include "planner/route_path.h"
+#include "sim/planner.h"
+
+namespace awm {
+
+/// One proposal's terms, each in [0, 1] but progress.
+struct ProposalScore {
+  double multiplier = 1.0;        ///< 0: an at-fault contact with a forecast agent, or > 0.3 m off the drivable area; times direction
+  double direction = 1.0;         ///< driving direction: 0.5 from 2 m against the lanes' direction, 0 from 6 m
+  double progress = 0.0;          ///< metres along the route (the caller's)
+  double ttc = 1.0;               ///< 0: within 3 s, a 0.95 s constant-velocity look-ahead meets an agent ahead
+  double comfort = 1.0;           ///< nuPlan's comfort, the last second of the ego's own motion in front
+  double first_infraction = 1e9;  ///< seconds to the first multiplier infraction
+  double score = 0.0;             ///< multiplier * (5 progress / best progress + 5 ttc + 2 comfort) / 12
+};
+
+/// Scores the first `steps` states of each proposal (states from in.now + 1
+/// every in.world.dt); `progress[p]` is proposal p's progress in metres.
+/// Progress is normalised by the best of the proposals without infraction.
+std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::vector<PlannedTrajectory>& proposals,
+                                           const std::vector<double>& progress, int steps);
+
+/// PDM-Closed's pick: the highest score (the first of equal ones); when
+/// every score is 0, the proposal whose first infraction comes latest.
+int best_proposal(const std::vector<ProposalScore>& scores);
+
+/// PDM-Closed's emergency brake: `steps` states along `path` from arc length
+/// `s` at offset `lateral`, from speed `v0`, the deceleration ramping at
+/// 8 m/s^3 to 4 m/s^2.
+PlannedTrajectory emergency_brake(const RoutePath& path, double s, double lateral, double v0, int steps, double dt);
+
+}  // namespace awm

@@ -1,0 +1,152 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "planner/proposal_scorer.h"
+#include "planner/token_planner.h"
+#include "scenario/synthetic_scenes.h"
+#include "sim/closed_loop.h"
+#include "tests/test_support.h"
+
+namespace awm {
+namespace {
+
+// A straight one-lane road (+x, drivable |y| <= 3.5) with the ego at 10 m/s
+// and a vehicle standing 40 m ahead of it at the history end (x 40 and 80).
+Scene stopped_lead_scene() {
+  StraightRoad road;
+  road.x_end = 600;
+  road.num_steps = 200;
+  road.on_route = true;
+  Scene s = straight_road_scene(road);
+  Agent ego = straight_agent(20.0, 0.0, 10.0, s.num_steps);
+  Agent lead = straight_agent(80.0, 0.0, 0.0, s.num_steps);
+  ego.length = lead.length = 5.0f;
+  ego.width = lead.width = 2.0f;
+  s.agents = {ego, lead};
+  return s;
+}
+
+// 40 states from x0 at the history end: x(k) = x0 + d(tau), tau = (k + 1) 0.1 s.
+template <class Travel>
+PlannedTrajectory along_x(double x0, double heading, Travel d) {
+  PlannedTrajectory p;
+  for (int k = 0; k < 40; ++k) {
+    const double tau = (k + 1) * 0.1;
+    const double v = (d(tau + 1e-4) - d(tau - 1e-4)) / 2e-4;
+    p.states.push_back({float(x0 + d(tau)), 0.f, float(heading), float(v), 0.f});
+  }
+  return p;
+}
+
+TEST(ProposalScorer, HandCasesOfCollisionDirectionAndProgress) {
+  const Scene s = stopped_lead_scene();
+  const MapIndex map(s.map);
+  const PlannerInput in{s, map, s.history_steps};
+  const std::vector<PlannedTrajectory> proposals = {
+      // 0: on at 10 m/s: its front (x + 2.5) meets the lead's back (77.5) when x = 75, at 3.5 s.
+      along_x(40.0, 0.0, [](double t) { return 10.0 * t; }),
+      // 1: brakes at 2.5 m/s^2 to a stop 20 m on, 15 m behind the lead.
+      along_x(40.0, 0.0, [](double t) { return t < 4.0 ? 10.0 * t - 1.25 * t * t : 20.0; }),
+      // 2: creeps at 2 m/s.
+      along_x(40.0, 0.0, [](double t) { return 2.0 * t; }),
+      // 3: 20 m backwards against the lane, heading back: wrong way from 6 m on.
+      along_x(40.0, kPi, [](double t) { return -5.0 * t; }),
+      // 4: 3 m backwards against the lane: between 2 and 6 m.
+      along_x(40.0, kPi, [](double t) { return -0.75 * t; }),
+  };
+  const std::vector<double> progress = {40.0, 20.0, 8.0, -20.0, -3.0};
+  const std::vector<ProposalScore> sc = score_proposals(in, proposals, progress, 40);
+  ASSERT_EQ(sc.size(), proposals.size());
+  EXPECT_EQ(sc[0].multiplier, 0.0);
+  EXPECT_NEAR(sc[0].first_infraction, 3.5, 0.15);
+  EXPECT_EQ(sc[1].multiplier, 1.0);
+  EXPECT_EQ(sc[1].ttc, 1.0);
+  EXPECT_EQ(sc[1].first_infraction, 1e9);
+  EXPECT_EQ(sc[2].multiplier, 1.0);
+  EXPECT_EQ(sc[2].ttc, 1.0);
+  EXPECT_EQ(sc[3].direction, 0.0);
+  EXPECT_EQ(sc[3].multiplier, 0.0);
+  // Checked every second state, 1 m apart: 6 m are reached at state 11.
+  EXPECT_NEAR(sc[3].first_infraction, 1.2, 1e-6);
+  EXPECT_EQ(sc[4].direction, 0.5);
+  EXPECT_EQ(sc[4].multiplier, 0.5);
+  // Progress is normalised by the best of the proposals without an
+  // infraction (20 m, not the colliding 40 m); negative progress counts 0.
+  const double best = 20.0;
+  for (size_t p = 0; p < sc.size(); ++p) {
+    EXPECT_EQ(sc[p].progress, progress[p]);
+    const double expected =
+        sc[p].multiplier * (5.0 * std::max(0.0, progress[p]) / best + 5.0 * sc[p].ttc + 2.0 * sc[p].comfort) / 12.0;
+    EXPECT_NEAR(sc[p].score, expected, 1e-12) << "proposal " << p;
+  }
+  EXPECT_EQ(best_proposal(sc), 1);
+  // Scoring the first 30 states only (3 s), the on-going proposal has no contact yet.
+  EXPECT_EQ(score_proposals(in, proposals, progress, 30)[0].multiplier, 1.0);
+}
+
+TEST(ProposalScorer, BestProposalBreaksTiesByOrderAndFallsBackToTheLatestInfraction) {
+  auto score = [](double s, double first) {
+    ProposalScore p;
+    p.score = s;
+    p.multiplier = s > 0.0 ? 1.0 : 0.0;
+    p.first_infraction = first;
+    return p;
+  };
+  EXPECT_EQ(best_proposal({score(0.5, 1e9), score(0.8, 1e9), score(0.8, 1e9)}), 1);
+  EXPECT_EQ(best_proposal({score(0.8, 1e9), score(0.8 + 1e-12, 1e9)}), 0);
+  EXPECT_EQ(best_proposal({score(0.0, 1.0), score(0.0, 2.5), score(0.0, 2.5), score(0.0, 0.3)}), 1);
+  EXPECT_EQ(best_proposal({score(0.0, 1.0)}), 0);
+}
+
+TEST(ProposalScorer, EmergencyBrakeRampsTheDecelerationAlongThePath) {
+  const Scene s = stopped_lead_scene();
+  const RoutePath path(s, s.ego().states[s.history_steps].pose());
+  const double s0 = path.line().project({40.0, 0.0}).s;
+  const PlannedTrajectory b = emergency_brake(path, s0, 0.0, 10.0, 60, 0.1);
+  ASSERT_EQ(b.states.size(), 60u);
+  // a_k = max(-4, -0.8 (k + 1)): after 5 steps 10 - 0.1 (0.8 + 1.6 + 2.4 + 3.2 + 4.0) = 8.8 m/s, then -0.4 per step.
+  EXPECT_NEAR(b.states[4].speed(), 8.8, 1e-5);
+  EXPECT_NEAR(b.states[9].speed(), 6.8, 1e-5);
+  EXPECT_NEAR(b.states[59].speed(), 0.0, 1e-6);
+  double x = 40.0, v = 10.0, a = 0.0;
+  for (int k = 0; k < 60; ++k) {
+    a = std::max(-4.0, a - 0.8);
+    const double v_new = std::max(0.0, v + a * 0.1);
+    x += 0.5 * (v + v_new) * 0.1;
+    v = v_new;
+    EXPECT_NEAR(b.states[k].x, x, 1e-3) << k;
+    EXPECT_NEAR(b.states[k].y, 0.0, 1e-4) << k;
+  }
+}
+
+TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {
+  // Greedy plans at constant velocity run into the standing vehicle; with a
+  // braking candidate (the IDM token policy) beside them, the scored choice
+  // stops behind it.
+  const Scene s = stopped_lead_scene();
+  const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 100;
+  auto planner = [&](int candidates) {
+    PlanCandidates c;
+    c.candidates = candidates;
+    if (candidates > 1) c.sampler = std::make_shared<IdmTokenPolicy>(vocab);
+    return TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
+  };
+  TokenPlanner alone = planner(1);
+  const ClosedLoopRun hit = run_closed_loop(s, alone, o);
+  EXPECT_LT(hit.metrics.no_at_fault_collisions, 1.0);
+  TokenPlanner scored = planner(2);
+  const ClosedLoopRun kept = run_closed_loop(s, scored, o);
+  EXPECT_EQ(kept.metrics.no_at_fault_collisions, 1.0);
+  EXPECT_LT(kept.ego.back().x, 77.5 - 2.5);
+  EXPECT_GT(kept.ego.back().x, 45.0);
+  EXPECT_THROW(TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1,
+                            PlanCandidates{3, nullptr}),
+               std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace awm
