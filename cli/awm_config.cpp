@@ -33,6 +33,9 @@ void validate(const AwmConfig& cfg) {
     eval.in_range("replan_interval", cfg.eval.replan_interval, 1, 1000);
     eval.at_least("threads", cfg.eval.threads, 0);
     eval.in_range("batch_scenes", cfg.eval.batch_scenes, 1, 4096);
+    eval.in_range("candidates", cfg.eval.candidates, 1, 256);
+    eval.at_least("candidate_top_k", cfg.eval.candidate_top_k, 0);
+    eval.positive("candidate_temperature", cfg.eval.candidate_temperature);
     SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);
     validate(cfg.model);
     validate(cfg.pretrain, cfg.model);

@@ -40,11 +40,6 @@ int run_eval(const AwmConfig& cfg) {
     if (ec.batch_scenes < 1)
       throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
     resources.batch_scenes = ec.batch_scenes;
-    if (ec.candidates < 1) throw config::ConfigError("eval.candidates must be >= 1, got " + std::to_string(ec.candidates));
-    if (ec.candidate_top_k < 0)
-      throw config::ConfigError("eval.candidate_top_k must be >= 0, got " + std::to_string(ec.candidate_top_k));
-    if (!(ec.candidate_temperature > 0.0))
-      throw config::ConfigError("eval.candidate_temperature must be > 0, got " + std::to_string(ec.candidate_temperature));
     resources.candidates = ec.candidates;
     resources.candidate_top_k = ec.candidate_top_k;
     resources.candidate_temperature = ec.candidate_temperature;
@@ -71,6 +66,10 @@ int run_eval(const AwmConfig& cfg) {
                                                        file + "'");
   RunDirectory run = open_stage(cfg, "eval");
   Log::info("awm eval: {} on {} ({} scenes), mode {}", ec.planner, file, n, ec.mode);
+  if (learned && ec.candidates > 1)
+    Log::info("best of {} plans per replanning: the greedy one and {} sampled (top-k {}, temperature {}), scored as "
+              "PDM-Closed scores its proposals",
+              ec.candidates, ec.candidates - 1, ec.candidate_top_k, ec.candidate_temperature);
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

@@ -398,6 +398,8 @@ TEST_F(Cli, BadConfigInputsAreRefusedWithTheirKey) {
   refused("config " + smoke() + " --set model.max_agents=0", "model.max_agents must be in [1, 4096], got 0");
   refused("config " + smoke() + " --set generate.output_dir=", "generate.output_dir: is empty");
   refused("config " + smoke() + " --set eval.batch_scenes=0", "eval.batch_scenes must be in [1, 4096], got 0");
+  refused("config " + smoke() + " --set eval.candidates=0", "eval.candidates must be in [1, 256], got 0");
+  refused("config " + smoke() + " --set eval.candidate_temperature=0", "eval.candidate_temperature must be > 0");
 }
 
 // A suite without its manifest (a killed `awm generate`) is incomplete to
