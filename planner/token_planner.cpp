@@ -143,7 +143,11 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.ego.clear();
       for (int k = 0; k < kRolloutStates; ++k) r.ego.push_back(rec.state(int(b), 0, k));
       r.chosen = 0;
-      if (sampled == 0 || routes_.at(slots[stale[b]]).empty()) continue;
+      if (sampled == 0) continue;
+      if (slots[stale[b]] >= static_cast<int>(routes_.size()))
+        throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
+                               " before reset_batch gave it a route");
+      if (routes_[slots[stale[b]]].empty()) continue;
       std::vector<std::vector<AgentState>> drawn(sampled);
       for (int c = 0; c < sampled; ++c)
         for (int k = 0; k < kRolloutStates; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));

@@ -51,10 +51,18 @@ std::shared_ptr<TokenPolicy> greedy_policy(const TokenModel& model) {
   return std::make_shared<LearnedTokenPolicy>(model, models().vocab, models().io, greedy);
 }
 
-std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr<TokenPolicy> planner = nullptr) {
+std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr<TokenPolicy> planner = nullptr,
+                                                 int candidates = 1) {
   const Models& m = models();
+  PlanCandidates c;
+  c.candidates = candidates;
+  if (candidates > 1) {
+    SamplingOptions top5;
+    top5.top_k = 5;
+    c.sampler = std::make_shared<LearnedTokenPolicy>(m.planner, m.vocab, m.io, top5);
+  }
   return std::make_unique<TokenPlanner>(planner ? planner : greedy_policy(m.planner), greedy_policy(m.world), m.vocab,
-                                        "learned", m.io.max_agents, batch_size);
+                                        "learned", m.io.max_agents, batch_size, c);
 }
 
 TEST(TokenPlanner, RuleTokenPoliciesDriveThroughThePipeline) {
@@ -88,7 +96,7 @@ TEST(TokenPlanner, RuleTokenPoliciesDriveThroughThePipeline) {
   EXPECT_THROW(make_planner("tokens:idm", none), std::invalid_argument);
 }
 
-TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) {
+void expect_lock_step_drives_as_alone(int candidates) {
   torch::NoGradGuard no_grad;
   const Models& m = models();
   ClosedLoopOptions o;
@@ -96,11 +104,11 @@ TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) {
   o.horizon_steps = 60;
   std::vector<const Scene*> all;
   for (const Scene& s : m.scenes) all.push_back(&s);
-  auto batched = make_token_planner(3);
+  auto batched = make_token_planner(3, nullptr, candidates);
   const std::vector<ClosedLoopRun> together = run_closed_loop_batch(all, *batched, o);
   ASSERT_EQ(together.size(), m.scenes.size());
   for (size_t i = 0; i < m.scenes.size(); ++i) {
-    auto alone = make_token_planner(1);
+    auto alone = make_token_planner(1, nullptr, candidates);
     const ClosedLoopRun r = run_closed_loop(m.scenes[i], *alone, o);
     ASSERT_EQ(r.ego.size(), together[i].ego.size());
     for (size_t k = 0; k < r.ego.size(); ++k) {
@@ -110,6 +118,12 @@ TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) {
     EXPECT_DOUBLE_EQ(r.metrics.score, together[i].metrics.score);
   }
 }
+
+TEST(TokenPlanner, ScenesInLockStepDriveAsEachAlone) { expect_lock_step_drives_as_alone(1); }
+
+// The sampled candidates draw random numbers keyed by scene, agent, step and
+// sample, so a scene's choice does not depend on the scenes beside it.
+TEST(TokenPlanner, ScenesInLockStepDriveAsEachAloneWithSampledCandidates) { expect_lock_step_drives_as_alone(3); }
 
 TEST(TokenPlanner, PlansBetweenTokenBoundariesAreWindowsOfOneRollout) {
   // At nuPlan's 0.1 s replanning, a plan sees the world up to the last token
