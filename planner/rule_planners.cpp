@@ -73,11 +73,8 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
   const PolylineProjection pr = path_.line().project({e.x, e.y});
   const double v0 = e.speed();
 
-  struct Proposal {
-    PlannedTrajectory traj;
-    std::vector<double> arc;  // path arc length of each state
-  };
-  std::vector<Proposal> proposals;
+  std::vector<PlannedTrajectory> proposals;
+  std::vector<double> progress;  // path arc length gained by each proposal
   // Centre first and faster first: the first best proposal wins ties, so the
   // planner stays on the centerline unless an offset scores strictly higher.
   std::vector<double> offsets = options_.lateral_offsets;
@@ -97,26 +94,21 @@ PlannedTrajectory PdmClosedPlanner::plan(const PlannerInput& in) {
     for (double fraction : fractions) {
       IdmParams p;
       p.speed_fraction = fraction;
-      Proposal prop;
-      prop.traj = idm_rollout(path_, in.world, in.now, pr.s, v0, offset, p, ego.length, ego.width,
-                              options_.proposal_steps, dt, &prop.arc, &lead, &laterals);
-      proposals.push_back(std::move(prop));
+      std::vector<double> arc;
+      proposals.push_back(idm_rollout(path_, in.world, in.now, pr.s, v0, offset, p, ego.length, ego.width,
+                                      options_.proposal_steps, dt, &arc, &lead, &laterals));
+      progress.push_back(arc.back() - pr.s);
     }
   }
 
-  std::vector<PlannedTrajectory> trajs;
-  std::vector<double> progress;
-  for (const Proposal& prop : proposals) {
-    trajs.push_back(prop.traj);
-    progress.push_back(prop.arc.back() - pr.s);
-  }
-  const std::vector<ProposalScore> scores = score_proposals(in, trajs, progress, options_.proposal_steps);
-  const ProposalScore& best = scores[best_proposal(scores)];
+  const std::vector<ProposalScore> scores = score_proposals(in, proposals, progress, options_.proposal_steps);
+  const int best_index = best_proposal(scores);
+  const ProposalScore& best = scores[best_index];
   // When every proposal ends in an infraction, keep the one that delays it
   // most, and brake if it is near.
   PlannedTrajectory out = best.score <= 0.0 && best.first_infraction < options_.emergency_ttc
                               ? emergency_brake(path_, pr.s, pr.lateral, v0, options_.proposal_steps, dt)
-                              : trajs[&best - scores.data()];
+                              : proposals[best_index];
   // Extend to 8 s at the final velocity.
   while (out.states.size() < 80) {
     AgentState s = out.states.back();

@@ -95,10 +95,8 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
     const PlannedTrajectory brake =
         emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt);
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
-    r->chosen = -1;
   } else if (best > 0) {
     r->ego = sampled[best - 1];
-    r->chosen = best;
   }
 }
 
@@ -142,7 +140,6 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
       for (int k = 0; k < kRolloutStates; ++k) r.ego.push_back(rec.state(int(b), 0, k));
-      r.chosen = 0;
       if (sampled == 0) continue;
       if (slots[stale[b]] >= static_cast<int>(routes_.size()))
         throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
@@ -151,7 +148,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       std::vector<std::vector<AgentState>> drawn(sampled);
       for (int c = 0; c < sampled; ++c)
         for (int k = 0; k < kRolloutStates; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
-      choose(in, routes_.at(slots[stale[b]]), drawn, &r);
+      choose(in, routes_[slots[stale[b]]], drawn, &r);
     }
   }
   std::vector<PlannedTrajectory> out(inputs.size());

@@ -54,7 +54,6 @@ class TokenPlanner : public Planner {
     uint64_t seed = 0;
     int t0 = -1;
     std::vector<AgentState> ego;  ///< [5 * 17 + 1]
-    int chosen = 0;               ///< which candidate (0: the greedy plan, -1: the emergency brake)
   };
   /// The world up to t0 as the models see it, extended past the log's end.
   Scene view(const PlannerInput& input, int t0, int tokens) const;
