@@ -41,6 +41,7 @@ struct EvalConfig {
   int candidates = 1;
   int candidate_top_k = 5;
   double candidate_temperature = 1.0;
+  bool stopping_check = false;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -68,6 +69,10 @@ struct EvalConfig {
       "learned planners: plans per replanning, the greedy one and candidates - 1 sampled; PDM-Closed's proposal scoring picks the one followed (1: the greedy plan, unscored)");
     v("candidate_top_k", candidate_top_k, "learned planners with candidates > 1: the sampled plans draw from the top k tokens (0: all)");
     v("candidate_temperature", candidate_temperature, "learned planners with candidates > 1: softmax temperature of the sampled plans");
+    v("stopping_check", stopping_check,
+      "learned planners: PDM-Closed's emergency brake along the route is scored as one more plan and followed when best "
+      "(the ego brakes as soon as every plan infracts within 4 s and braking does not); with candidates = 1 the greedy "
+      "plan is scored against it");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

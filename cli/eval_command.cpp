@@ -43,6 +43,7 @@ int run_eval(const AwmConfig& cfg) {
     resources.candidates = ec.candidates;
     resources.candidate_top_k = ec.candidate_top_k;
     resources.candidate_temperature = ec.candidate_temperature;
+    resources.stopping_check = ec.stopping_check;
     configure_torch_threads(1);  // the scenarios run in parallel instead
   }
   try {
@@ -55,6 +56,7 @@ int run_eval(const AwmConfig& cfg) {
   for (char& ch : label)
     if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
   if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
+  if (learned && ec.stopping_check) label += "_brake";
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =
@@ -70,6 +72,7 @@ int run_eval(const AwmConfig& cfg) {
     Log::info("best of {} plans per replanning: the greedy one and {} sampled (top-k {}, temperature {}), scored as "
               "PDM-Closed scores its proposals",
               ec.candidates, ec.candidates - 1, ec.candidate_top_k, ec.candidate_temperature);
+  if (learned && ec.stopping_check) Log::info("the emergency brake along the route is scored as one more plan");
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

@@ -1,4 +1,5 @@
-# awm_losses: pure loss functions on tensors (GRPO advantages, clipped
+# awm_losses: pure loss functions on tensors (next-token cross-entropy and
+# departure weights, GRPO advantages, clipped
 # surrogate, KL estimator, counterfactual credit, regret-CVaR weights,
 # retention margin, safety duals), shared by reference fine-tuning, Stage A and
 # Stage B. Depends only on LibTorch.
@@ -6,6 +7,7 @@ awm_add_library(awm_losses
   SOURCES
     counterfactual_credit.cpp
     grpo.cpp
+    next_token_loss.cpp
     regret_cvar.cpp
     safety_duals.cpp
   DEPS

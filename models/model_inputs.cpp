@@ -339,4 +339,17 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
   return in;
 }
 
+torch::Tensor token_speeds(const TokenVocabulary& vocab) {
+  int vmax = 1;
+  for (const auto& t : vocab.tokens) vmax = std::max<int>(vmax, static_cast<int>(t.size()));
+  torch::Tensor speed = torch::zeros({kNumTokenTypes, vmax});
+  auto a = speed.accessor<float, 2>();
+  for (int ty = 0; ty < kNumTokenTypes; ++ty)
+    for (int k = 0; k < vocab.size(ty); ++k) {
+      const Pose2& e = vocab.tokens[ty][k].end();
+      a[ty][k] = static_cast<float>(std::hypot(e.x, e.y) / kTokenSeconds);
+    }
+  return speed;
+}
+
 }  // namespace awm

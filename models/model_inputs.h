@@ -74,6 +74,10 @@ void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, 
 /// turn near, turn far), zeros off lane.
 std::array<float, kLaneFeatures> lane_features(const LaneFrame& lane);
 
+/// Mean speed of every token (end displacement / 0.5 s), m/s:
+/// [kNumTokenTypes, largest vocabulary] float, 0 past a type's size.
+torch::Tensor token_speeds(const TokenVocabulary& vocab);
+
 /// Empty inputs of the given sizes (zeros, nothing valid, every role bg).
 ModelInputs allocate_inputs(int B, int N, int T, int P);
 

@@ -76,6 +76,7 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
   PlanCandidates candidates;
   candidates.candidates = res.candidates;
+  candidates.stopping_check = res.stopping_check;
   if (res.candidates > 1) {
     if (rule_tokens) throw std::invalid_argument("planner '" + name + "' is deterministic: candidates need a token model");
     SamplingOptions s;

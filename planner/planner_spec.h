@@ -27,6 +27,7 @@ struct PlannerResources {
   int candidates = 1;
   int candidate_top_k = 5;
   double candidate_temperature = 1.0;
+  bool stopping_check = false;  ///< PlanCandidates::stopping_check
 };
 
 /// The token policy of "ckpt:PATH" (a native checkpoint, KV cache) or

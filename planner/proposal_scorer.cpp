@@ -77,7 +77,7 @@ class Forecasts {
 }  // namespace
 
 std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::vector<PlannedTrajectory>& proposals,
-                                           const std::vector<double>& progress, int steps) {
+                                           const std::vector<double>& progress, int steps, int stop_steps) {
   const Agent& ego = in.world.ego();
   const AgentState& e = ego.states[in.now];
   const double dt = in.world.dt;
@@ -87,11 +87,12 @@ std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::ve
   // Every proposal step and its TTC look-ahead (+0.95 s) on a 0.05 s grid,
   // for the agents that can come near any proposal in that time.
   const double ego_radius = 0.5 * std::hypot(ego.length, ego.width);
+  const size_t checked = static_cast<size_t>(steps) + static_cast<size_t>(std::max(0, stop_steps));
   size_t n_steps = 0;
   double reach = 0.0;
   for (const PlannedTrajectory& p : proposals) {
-    n_steps = std::max(n_steps, std::min(p.states.size(), static_cast<size_t>(steps)));
-    for (size_t k = 0; k < p.states.size() && k < static_cast<size_t>(steps); ++k) {
+    n_steps = std::max(n_steps, std::min(p.states.size(), checked));
+    for (size_t k = 0; k < p.states.size() && k < checked; ++k) {
       const AgentState& s = p.states[k];
       reach = std::max(reach, (Vec2(s.x, s.y) - Vec2(e.x, e.y)).norm() + s.speed() * 0.95);
     }
@@ -135,17 +136,19 @@ std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::ve
   for (size_t p = 0; p < proposals.size(); ++p) {
     ProposalScore& sc = scores[p];
     const auto& st = proposals[p].states;
-    const int n = static_cast<int>(std::min(st.size(), n_steps));
-    for (int k = 0; k < n && sc.multiplier > 0.0; ++k) {
+    const int all = static_cast<int>(std::min(st.size(), n_steps));
+    const int n = std::min(all, steps);
+    for (int k = 0; k < all && sc.multiplier > 0.0; ++k) {
       const double tau = (k + 1) * dt;
       const OrientedBox eb{{st[k].x, st[k].y}, st[k].heading, ego.length, ego.width};
       Vec2 c[4];
       eb.corners(c);
-      for (const Vec2& q : c)
-        if (map.distance_outside_drivable(q) > 0.3) {
-          sc.multiplier = 0.0;
-          sc.first_infraction = std::min(sc.first_infraction, tau);
-        }
+      if (k < n)
+        for (const Vec2& q : c)
+          if (map.distance_outside_drivable(q) > 0.3) {
+            sc.multiplier = 0.0;
+            sc.first_infraction = std::min(sc.first_infraction, tau);
+          }
       for (int j : near[k]) {
         const Agent& a = in.world.agents[j];
         const OrientedBox& ab = forecasts.cached(j, tau);

@@ -28,8 +28,11 @@ struct ProposalScore {
 /// Scores the first `steps` states of each proposal (states from in.now + 1
 /// every in.world.dt); `progress[p]` is proposal p's progress in metres.
 /// Progress is normalised by the best of the proposals without infraction.
+/// The `stop_steps` states after those (a brake appended by the caller) are
+/// checked for at-fault contacts only: a proposal that cannot stop short of
+/// a forecast agent after its horizon infracts there.
 std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::vector<PlannedTrajectory>& proposals,
-                                           const std::vector<double>& progress, int steps);
+                                           const std::vector<double>& progress, int steps, int stop_steps = 0);
 
 /// PDM-Closed's pick: the highest score (the first of equal ones); when
 /// every score is 0, the proposal whose first infraction comes latest.

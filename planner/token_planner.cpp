@@ -36,12 +36,14 @@ TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr
   if (candidates_.scored_steps < 1 || candidates_.scored_steps > kPlanTokens * kStepsPerToken)
     throw std::invalid_argument("TokenPlanner: scored_steps must be in [1, 80], got " +
                                 std::to_string(candidates_.scored_steps));
+  if (candidates_.stop_steps < 0)
+    throw std::invalid_argument("TokenPlanner: stop_steps must be >= 0, got " + std::to_string(candidates_.stop_steps));
 }
 
 void TokenPlanner::reset_batch(const std::vector<const Scene*>& logs) {
   rolled_.assign(logs.size(), Rollout{});
   routes_.clear();
-  if (candidates_.candidates > 1)
+  if (candidates_.scored())
     for (const Scene* log : logs) routes_.emplace_back(*log, log->ego().states[log->history_steps].pose());
 }
 
@@ -76,6 +78,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   const int steps = candidates_.scored_steps;
   const AgentState& e = in.world.ego().states[in.now];
   const PolylineProjection here = route.line().project({e.x, e.y});
+  const int tail = candidates_.stopping_check ? candidates_.stop_steps : 0;
   std::vector<PlannedTrajectory> plans;
   std::vector<double> progress;
   auto add = [&](const std::vector<AgentState>& ego) {
@@ -83,17 +86,28 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
     p.dt = in.world.dt;
     p.states.assign(ego.begin() + skip + 1, ego.begin() + skip + 1 + steps);
     const AgentState& last = p.states.back();
-    progress.push_back(route.line().project({last.x, last.y}).s - here.s);
+    const PolylineProjection end = route.line().project({last.x, last.y});
+    progress.push_back(end.s - here.s);
+    if (tail > 0) {
+      const PlannedTrajectory stop = emergency_brake(route, end.s, end.lateral, last.speed(), tail, in.world.dt);
+      p.states.insert(p.states.end(), stop.states.begin(), stop.states.end());
+    }
     plans.push_back(std::move(p));
   };
   add(r->ego);
   for (const auto& c : sampled) add(c);
-  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps);
+  const PlannedTrajectory brake =
+      emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt);
+  const int brake_plan = static_cast<int>(plans.size());
+  if (candidates_.stopping_check) {
+    std::vector<AgentState> braked(r->ego.begin(), r->ego.begin() + skip + 1);
+    braked.insert(braked.end(), brake.states.begin(), brake.states.end());
+    add(braked);
+  }
+  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps, tail);
   const int best = best_proposal(scores);
   const ProposalScore& b = scores[best];
-  if (b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc) {
-    const PlannedTrajectory brake =
-        emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt);
+  if (best == brake_plan || (b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc)) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
   } else if (best > 0) {
     r->ego = sampled[best - 1];
@@ -140,7 +154,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
       for (int k = 0; k < kRolloutStates; ++k) r.ego.push_back(rec.state(int(b), 0, k));
-      if (sampled == 0) continue;
+      if (!candidates_.scored()) continue;
       if (slots[stale[b]] >= static_cast<int>(routes_.size()))
         throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
                                " before reset_batch gave it a route");

@@ -27,6 +27,17 @@ struct PlanCandidates {
   std::shared_ptr<TokenPolicy> sampler;  ///< draws candidates 2..K (required when candidates > 1)
   int scored_steps = 40;                 ///< 4 s, PDM-Closed's horizon
   double emergency_ttc = 2.0;
+  /// Every plan must leave room to stop: PDM-Closed's emergency brake from
+  /// its state at scored_steps, stop_steps long, is appended and checked for
+  /// at-fault contacts; and the brake from now is one more plan, followed
+  /// when it is the best. The ego then brakes as soon as no plan can stop
+  /// short of a forecast agent and braking now can (without it, only once
+  /// the first infraction is emergency_ttc away). Also with candidates = 1:
+  /// the greedy plan, scored against the brake.
+  bool stopping_check = false;
+  int stop_steps = 50;  ///< 5 s of braking: a stop from 18 m/s
+  /// Whether plans are scored at all (more than one proposal).
+  bool scored() const { return candidates > 1 || stopping_check; }
 };
 
 class TokenPlanner : public Planner {

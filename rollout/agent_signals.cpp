@@ -10,7 +10,6 @@ namespace awm {
 
 namespace {
 
-constexpr double kTokenSeconds = 0.5;
 
 // What the signals need of a scene, built once however many rollouts play it.
 struct SceneContext {

@@ -21,6 +21,7 @@
 namespace awm {
 
 constexpr int kStepsPerToken = 5;
+constexpr double kTokenSeconds = 0.5;  ///< the span of one token (kStepsPerToken log steps of 0.1 s)
 /// The most tokens a type's vocabulary may hold (vocabulary files, checkpoints).
 constexpr int kMaxTokensPerType = 65536;
 /// Agent types that move and so have a vocabulary: vehicle, pedestrian, cyclist.

@@ -9,6 +9,7 @@
 
 #include "losses/counterfactual_credit.h"
 #include "losses/grpo.h"
+#include "losses/next_token_loss.h"
 
 namespace awm {
 namespace {
@@ -268,6 +269,54 @@ TEST(CounterfactualCredit, SelectorAndPairTargetsAndTheCalibratorLoss) {
   EXPECT_GT(logits.grad()[1].item<double>(), 0.0);
   EXPECT_EQ(logits.grad()[2].item<double>(), 0.0);
   EXPECT_EQ(calibrator_loss(torch::zeros({2}), torch::ones({2}), torch::zeros({2})).item<double>(), 0.0);
+}
+
+// Departures by hand: vehicle tokens of 0 / 2 / 4 / 10 m/s, pedestrian
+// tokens of 0 / 1 m/s. At 1.5 m/s^2 a step departs when the speed changes by
+// more than 0.75 m/s between the token that reached it and its target.
+TEST(DepartureWeights, MarkTheStepsWhoseSpeedChanges) {
+  const torch::Tensor speed = torch::tensor({0.f, 2.f, 4.f, 10.f, 0.f, 1.f, 0.f, 0.f}).view({2, 4});
+  const torch::Tensor type = torch::tensor({int64_t{0}, int64_t{1}}).view({1, 2});
+  const torch::Tensor prev = torch::tensor(std::vector<int64_t>{-1, 1, 1, 2, 0, 0, 1, 1}).view({1, 2, 4});
+  const torch::Tensor next = torch::tensor(std::vector<int64_t>{1, 1, 2, -1, 0, 1, 1, 0}).view({1, 2, 4});
+  const torch::Tensor w = departure_weights(prev, next, type, speed, 1.5, 3.0);
+  const std::vector<float> expected = {1, 1, 3, 1, 1, 3, 1, 3};
+  ASSERT_EQ(w.sizes(), next.sizes());
+  for (int i = 0; i < 8; ++i) EXPECT_FLOAT_EQ(w.view({-1})[i].item<float>(), expected[i]) << "step " << i;
+  // 2 -> 4 m/s is 4 m/s^2: a departure at 3.9, not at 4.1.
+  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 3.9, 3.0)[0][0][2].item<float>(), 3.0f);
+  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 4.1, 3.0)[0][0][2].item<float>(), 1.0f);
+}
+
+// The weighted, label-smoothed cross-entropy against a loop over its formula:
+// CE_i = -(1 - eps) log p(t_i) - eps / V sum_k log p(k), mean weighted by w_i.
+TEST(NextTokenLoss, WeightedAndPlainEqualTheNaiveFormula) {
+  torch::manual_seed(3);
+  const int B = 2, N = 2, T = 3, V = 5;
+  const double eps = 0.1;
+  const torch::Tensor logits = torch::randn({B, N, T, V}, torch::kFloat64);
+  const torch::Tensor target = torch::randint(0, V, {B, N, T}, torch::kInt64);
+  const torch::Tensor mask = torch::rand({B, N, T}) > 0.3;
+  const torch::Tensor weights = 1.0 + torch::randint(0, 3, {B, N, T}).to(torch::kFloat32);
+  double num = 0.0, den = 0.0, plain = 0.0;
+  int rows = 0;
+  for (int b = 0; b < B; ++b)
+    for (int n = 0; n < N; ++n)
+      for (int t = 0; t < T; ++t) {
+        if (!mask[b][n][t].item<bool>()) continue;
+        double z = 0.0;
+        for (int k = 0; k < V; ++k) z += std::exp(logits[b][n][t][k].item<double>());
+        double ce = -(1 - eps) * (logits[b][n][t][target[b][n][t].item<int64_t>()].item<double>() - std::log(z));
+        for (int k = 0; k < V; ++k) ce -= eps / V * (logits[b][n][t][k].item<double>() - std::log(z));
+        const double w = weights[b][n][t].item<double>();
+        num += w * ce;
+        den += w;
+        plain += ce;
+        ++rows;
+      }
+  ASSERT_GT(rows, 0);
+  EXPECT_NEAR(next_token_loss(logits, target, mask, eps, weights).item<double>(), num / den, 1e-9);
+  EXPECT_NEAR(next_token_loss(logits, target, mask, eps).item<double>(), plain / rows, 1e-9);
 }
 
 }  // namespace

@@ -243,6 +243,16 @@ TEST(Pretrain, CheckpointIntegrity) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(Pretrain, TokenSpeedsAreTheEndDisplacementsOverHalfASecond) {
+  TokenVocabulary vocab;
+  for (double l : {0.0, 1.0, 2.0, 5.0}) vocab.tokens[0].push_back(straight_token(l));
+  vocab.tokens[1].push_back(straight_token(0.5));
+  const torch::Tensor s = token_speeds(vocab);
+  ASSERT_EQ(s.sizes(), (torch::IntArrayRef{3, 4}));
+  const std::vector<float> expected = {0, 2, 4, 10, 1, 0, 0, 0, 0, 0, 0, 0};
+  for (int i = 0; i < 12; ++i) EXPECT_NEAR(s.view({-1})[i].item<float>(), expected[i], 1e-5) << "entry " << i;
+}
+
 }  // namespace
 }  // namespace awm
 

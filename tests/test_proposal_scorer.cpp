@@ -11,16 +11,16 @@
 namespace awm {
 namespace {
 
-// A straight one-lane road (+x, drivable |y| <= 3.5) with the ego at 10 m/s
-// and a vehicle standing 40 m ahead of it at the history end (x 40 and 80).
-Scene stopped_lead_scene() {
+// A straight one-lane road (+x, drivable |y| <= 3.5) with the ego at
+// `speed` (10 m/s: 40 m behind a standing vehicle at the history end, x 40 and 80).
+Scene stopped_lead_scene(double speed = 10.0, double lead_x = 80.0) {
   StraightRoad road;
   road.x_end = 600;
   road.num_steps = 200;
   road.on_route = true;
   Scene s = straight_road_scene(road);
-  Agent ego = straight_agent(20.0, 0.0, 10.0, s.num_steps);
-  Agent lead = straight_agent(80.0, 0.0, 0.0, s.num_steps);
+  Agent ego = straight_agent(20.0, 0.0, speed, s.num_steps);
+  Agent lead = straight_agent(lead_x, 0.0, 0.0, s.num_steps);
   ego.length = lead.length = 5.0f;
   ego.width = lead.width = 2.0f;
   s.agents = {ego, lead};
@@ -146,6 +146,33 @@ TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {
   EXPECT_THROW(TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1,
                             PlanCandidates{3, nullptr}),
                std::invalid_argument);
+}
+
+TEST(ProposalScorer, TheBrakeCandidateStopsInTimeWhereTheEmergencyBrakeIsTooLate) {
+  // At 20 m/s the brake needs about 55 m; the emergency rule fires once the
+  // constant-velocity plan meets the standing vehicle within 2 s (40 m), too
+  // late. Scored as a proposal, the brake wins as soon as the plan infracts
+  // within the 4 s horizon (80 m) and braking does not.
+  const Scene s = stopped_lead_scene(20.0, 220.0);
+  const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 150;
+  auto planner = [&](int candidates, bool brake) {
+    PlanCandidates c;
+    c.candidates = candidates;
+    c.stopping_check = brake;
+    if (candidates > 1) c.sampler = std::make_shared<ConstantVelocityTokenPolicy>(vocab);
+    return TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
+  };
+  TokenPlanner emergency_only = planner(2, false);
+  const ClosedLoopRun late = run_closed_loop(s, emergency_only, o);
+  EXPECT_LT(late.metrics.no_at_fault_collisions, 1.0);
+  TokenPlanner with_brake = planner(1, true);
+  const ClosedLoopRun kept = run_closed_loop(s, with_brake, o);
+  EXPECT_EQ(kept.metrics.no_at_fault_collisions, 1.0);
+  EXPECT_LT(kept.ego.back().x, 217.5 - 2.5);
+  EXPECT_LT(kept.ego.back().speed(), 2.0) << "x " << kept.ego.back().x;
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <torch/optim/adamw.h>
 
 #include "core/config_checks.h"
+#include "losses/next_token_loss.h"
 #include "models/checkpoint.h"
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
@@ -30,15 +31,6 @@ torch::Tensor scored(const TokenBatch& b, bool planner) {
   return m;
 }
 
-// Paper Eq. 1: teacher-forced next-token cross-entropy.
-torch::Tensor next_token_loss(const torch::Tensor& logits, const TokenBatch& b, const torch::Tensor& mask,
-                              double smoothing) {
-  const torch::Tensor rows = mask.reshape({-1}).nonzero().squeeze(-1);
-  const torch::Tensor l = logits.reshape({-1, logits.size(-1)}).index_select(0, rows);
-  const torch::Tensor t = b.target.reshape({-1}).index_select(0, rows);
-  return torch::nn::functional::cross_entropy(l, t, torch::nn::functional::CrossEntropyFuncOptions().label_smoothing(smoothing));
-}
-
 std::vector<const Scene*> batch_scenes(const std::vector<Scene>& scenes, uint64_t seed, int step, int count) {
   Rng rng(derive_seed(seed, static_cast<uint64_t>(step)));
   std::vector<const Scene*> out;
@@ -57,7 +49,7 @@ PretrainValidation validate(TokenModel& model, const std::vector<TokenBatch>& ba
     const int64_t n = mask.sum().item<int64_t>();
     if (n == 0) continue;
     const torch::Tensor logits = model->forward(b.inputs);
-    loss_sum += next_token_loss(logits, b, mask, smoothing).item<double>() * n;
+    loss_sum += next_token_loss(logits, b.target, mask, smoothing).item<double>() * n;
     rows += n;
     const torch::Tensor top5 = std::get<1>(logits.topk(5, -1));  // [B, N, T, 5]
     const torch::Tensor hit1 = top5.select(-1, 0) == b.target;
@@ -113,6 +105,8 @@ void validate(const PretrainConfig& c, const ModelConfig& m) {
     throw std::invalid_argument("pretrain.open_loop_top_k must be >= 0, got " + std::to_string(c.open_loop_top_k));
   if (c.ego_state_dropout < 0.0 || c.ego_state_dropout > 1.0)
     throw std::invalid_argument("pretrain.ego_state_dropout must be in [0, 1], got " + std::to_string(c.ego_state_dropout));
+  check.at_least("departure_weight", c.departure_weight, 1.0);
+  check.positive("departure_accel", c.departure_accel);
   if (c.val_every < 1 || c.checkpoint_every < 1)
     throw std::invalid_argument("pretrain.val_every and pretrain.checkpoint_every must be >= 1");
 }
@@ -149,6 +143,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     val_batches.push_back(make_token_batch(chunk, vocab, io));
   }
 
+  const torch::Tensor speeds = token_speeds(vocab);
   PretrainResult result;
   const Stopwatch watch;
   ProgressBar bar(std::string("pretrain ") + c.target, c.steps);
@@ -172,11 +167,14 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     noised.token_noise = {c.token_noise_top_k, derive_seed(derive_seed(c.seed, 0x70CE), static_cast<uint64_t>(step))};
     TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, noised);
     const torch::Tensor mask = scored(batch, planner);
+    const torch::Tensor weights =
+        c.departure_weight != 1.0 ? departure_weights(batch.inputs.agent_token, batch.target, batch.inputs.agent_type, speeds,
+                                                   c.departure_accel, c.departure_weight) : torch::Tensor();
     if (planner) drop_ego_state(&batch.inputs, c.ego_state_dropout, c.seed, step);
     if (mask.sum().item<int64_t>() == 0) continue;
     const double lr = warmup_cosine_lr(c.lr, step, c.warmup_steps, c.steps, c.min_lr_ratio);
     set_learning_rate(optimizer, lr);
-    const torch::Tensor loss = next_token_loss(model->forward(batch.inputs), batch, mask, c.label_smoothing);
+    const torch::Tensor loss = next_token_loss(model->forward(batch.inputs), batch.target, mask, c.label_smoothing, weights);
     clear_gradients(optimizer);
     loss.backward();
     const double grad_norm = torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip_norm);

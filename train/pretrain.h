@@ -40,6 +40,8 @@ struct PretrainConfig {
   bool map_along_ego_path = false;
   int token_noise_top_k = 0;
   double ego_state_dropout = 0.0;  ///< planner: share of training scenes whose ego inputs lose tokens and speed
+  double departure_weight = 1.0;   ///< loss weight of the steps whose target departs from the current motion
+  double departure_accel = 1.5;    ///< m/s^2: the speed change between two tokens that counts as a departure
   std::string nonfinite = "stop";  ///< a non-finite loss or gradient: "stop" the run or "skip" the step
 
   template <class V>
@@ -72,6 +74,10 @@ struct PretrainConfig {
       "training batches draw each token uniformly from the k nearest to the log, from the pose the drawn ones reached (SMART's rollout-aware targets: states off the log with targets back to it); <= 1 = the nearest token");
     v("ego_state_dropout", ego_state_dropout,
       "planner: share of training scenes whose ego is fed no motion tokens and zero speed (PlanTF-style state dropout against copying its own past); 0 = off");
+    v("departure_weight", departure_weight,
+      "cross-entropy weight of the steps whose target token changes speed by more than departure_accel against the token "
+      "before it (braking onsets, starts): the steps the scene decides, not the agent's own past; 1 = every step alike");
+    v("departure_accel", departure_accel, "m/s^2: the speed change between consecutive tokens that makes a step a departure");
   }
 };
 
