@@ -70,9 +70,9 @@ struct EvalConfig {
     v("candidate_top_k", candidate_top_k, "learned planners with candidates > 1: the sampled plans draw from the top k tokens (0: all)");
     v("candidate_temperature", candidate_temperature, "learned planners with candidates > 1: softmax temperature of the sampled plans");
     v("stopping_check", stopping_check,
-      "learned planners: PDM-Closed's emergency brake along the route is scored as one more plan and followed when best "
-      "(the ego brakes as soon as every plan infracts within 4 s and braking does not); with candidates = 1 the greedy "
-      "plan is scored against it");
+      "learned planners: brake at the last safe moment: when the chosen plan, followed for 1 s and braked from "
+      "there, meets a forecast agent and braking now does not, the ego brakes now (without it, only once every plan "
+      "infracts within 2 s); with candidates = 1 the greedy plan is checked so");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

@@ -56,7 +56,7 @@ int run_eval(const AwmConfig& cfg) {
   for (char& ch : label)
     if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
   if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
-  if (learned && ec.stopping_check) label += "_brake";
+  if (learned && ec.stopping_check) label += "_stopping_check";
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =
@@ -72,7 +72,7 @@ int run_eval(const AwmConfig& cfg) {
     Log::info("best of {} plans per replanning: the greedy one and {} sampled (top-k {}, temperature {}), scored as "
               "PDM-Closed scores its proposals",
               ec.candidates, ec.candidates - 1, ec.candidate_top_k, ec.candidate_temperature);
-  if (learned && ec.stopping_check) Log::info("the emergency brake along the route is scored as one more plan");
+  if (learned && ec.stopping_check) Log::info("stopping check: every plan leaves room to brake to a stop, else the ego brakes");
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

@@ -217,10 +217,11 @@ int best_proposal(const std::vector<ProposalScore>& scores) {
   return best;
 }
 
-PlannedTrajectory emergency_brake(const RoutePath& path, double s, double lateral, double v0, int steps, double dt) {
+PlannedTrajectory emergency_brake(const RoutePath& path, double s, double lateral, double v0, int steps, double dt,
+                                  double decel0) {
   PlannedTrajectory out;
   out.dt = dt;
-  double v = v0, a = 0.0;
+  double v = v0, a = -std::clamp(decel0, 0.0, 4.0);
   for (int k = 0; k < steps; ++k) {
     a = std::max(-4.0, a - 8.0 * dt);
     const double v_new = std::max(0.0, v + a * dt);

@@ -40,7 +40,9 @@ int best_proposal(const std::vector<ProposalScore>& scores);
 
 /// PDM-Closed's emergency brake: `steps` states along `path` from arc length
 /// `s` at offset `lateral`, from speed `v0`, the deceleration ramping at
-/// 8 m/s^3 to 4 m/s^2.
-PlannedTrajectory emergency_brake(const RoutePath& path, double s, double lateral, double v0, int steps, double dt);
+/// 8 m/s^3 to 4 m/s^2 from `decel0` (m/s^2, >= 0: an ego already braking
+/// goes on from its deceleration).
+PlannedTrajectory emergency_brake(const RoutePath& path, double s, double lateral, double v0, int steps, double dt,
+                                  double decel0 = 0.0);
 
 }  // namespace awm

@@ -78,7 +78,6 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   const int steps = candidates_.scored_steps;
   const AgentState& e = in.world.ego().states[in.now];
   const PolylineProjection here = route.line().project({e.x, e.y});
-  const int tail = candidates_.stopping_check ? candidates_.stop_steps : 0;
   std::vector<PlannedTrajectory> plans;
   std::vector<double> progress;
   auto add = [&](const std::vector<AgentState>& ego) {
@@ -86,32 +85,48 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
     p.dt = in.world.dt;
     p.states.assign(ego.begin() + skip + 1, ego.begin() + skip + 1 + steps);
     const AgentState& last = p.states.back();
-    const PolylineProjection end = route.line().project({last.x, last.y});
-    progress.push_back(end.s - here.s);
-    if (tail > 0) {
-      const PlannedTrajectory stop = emergency_brake(route, end.s, end.lateral, last.speed(), tail, in.world.dt);
-      p.states.insert(p.states.end(), stop.states.begin(), stop.states.end());
-    }
+    progress.push_back(route.line().project({last.x, last.y}).s - here.s);
     plans.push_back(std::move(p));
   };
   add(r->ego);
   for (const auto& c : sampled) add(c);
-  const PlannedTrajectory brake =
-      emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt);
-  const int brake_plan = static_cast<int>(plans.size());
-  if (candidates_.stopping_check) {
-    std::vector<AgentState> braked(r->ego.begin(), r->ego.begin() + skip + 1);
-    braked.insert(braked.end(), brake.states.begin(), brake.states.end());
-    add(braked);
-  }
-  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps, tail);
+  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps);
   const int best = best_proposal(scores);
   const ProposalScore& b = scores[best];
-  if (best == brake_plan || (b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc)) {
+  const Agent& ego = in.world.ego();
+  const double decel =
+      in.now > 0 && ego.valid[in.now - 1] ? (ego.states[in.now - 1].speed() - e.speed()) / in.world.dt : 0.0;
+  const PlannedTrajectory brake =
+      emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt, decel);
+  bool brake_now = b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc;
+  if (!brake_now && candidates_.stopping_check)
+    brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
+  if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
   } else if (best > 0) {
     r->ego = sampled[best - 1];
   }
+}
+
+bool TokenPlanner::must_brake_now(const PlannerInput& in, const RoutePath& route, const std::vector<AgentState>& plan,
+                                  int skip, const PlannedTrajectory& brake) const {
+  // The plan followed for two token steps (one replanning of slack) and
+  // braked from there, against the brake from now: at-fault contacts only
+  // (score_proposals' stop_steps), over the whole stop.
+  const int follow = 2 * kStepsPerToken;
+  PlannedTrajectory late;
+  late.dt = in.world.dt;
+  late.states.assign(plan.begin() + skip + 1, plan.begin() + skip + 1 + follow);
+  const AgentState& last = late.states.back();
+  const PolylineProjection from = route.line().project({last.x, last.y});
+  const PlannedTrajectory stop =
+      emergency_brake(route, from.s, from.lateral, last.speed(), candidates_.stop_steps, in.world.dt);
+  late.states.insert(late.states.end(), stop.states.begin(), stop.states.end());
+  PlannedTrajectory now = brake;
+  now.states.resize(std::min(now.states.size(), late.states.size()), now.states.back());
+  const std::vector<ProposalScore> s = score_proposals(in, {late, now}, {0.0, 0.0}, 0, follow + candidates_.stop_steps);
+  // Braking now is no worse when it stays clear or meets the agent later.
+  return s[0].multiplier <= 0.0 && (s[1].multiplier > 0.0 || s[1].first_infraction >= s[0].first_infraction);
 }
 
 std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<PlannerInput>& inputs,

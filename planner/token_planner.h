@@ -27,15 +27,14 @@ struct PlanCandidates {
   std::shared_ptr<TokenPolicy> sampler;  ///< draws candidates 2..K (required when candidates > 1)
   int scored_steps = 40;                 ///< 4 s, PDM-Closed's horizon
   double emergency_ttc = 2.0;
-  /// Every plan must leave room to stop: PDM-Closed's emergency brake from
-  /// its state at scored_steps, stop_steps long, is appended and checked for
-  /// at-fault contacts; and the brake from now is one more plan, followed
-  /// when it is the best. The ego then brakes as soon as no plan can stop
-  /// short of a forecast agent and braking now can (without it, only once
-  /// the first infraction is emergency_ttc away). Also with candidates = 1:
-  /// the greedy plan, scored against the brake.
+  /// Brakes at the last safe moment: when the chosen plan, followed for 1 s
+  /// (two token steps) and braked from there (PDM-Closed's emergency
+  /// brake, stop_steps long), meets a forecast agent at fault and the brake
+  /// from now does not, the ego brakes now. Without it the ego brakes only
+  /// once every plan infracts within emergency_ttc, too late from speed.
+  /// Also with candidates = 1: the greedy plan is checked so.
   bool stopping_check = false;
-  int stop_steps = 50;  ///< 5 s of braking: a stop from 18 m/s
+  int stop_steps = 60;  ///< 6 s of braking: a stop from 22 m/s
   /// Whether plans are scored at all (more than one proposal).
   bool scored() const { return candidates > 1 || stopping_check; }
 };
@@ -72,6 +71,10 @@ class TokenPlanner : public Planner {
   /// (each [5 * 17 + 1] from t0), as scored from `input`'s now.
   void choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
               Rollout* r) const;
+  /// PlanCandidates::stopping_check for `plan` (rollout states from the
+  /// token boundary, `skip` of them behind the ego) against `brake`.
+  bool must_brake_now(const PlannerInput& input, const RoutePath& route, const std::vector<AgentState>& plan, int skip,
+                      const PlannedTrajectory& brake) const;
 
   std::shared_ptr<TokenPolicy> policy_;
   std::shared_ptr<TokenPolicy> world_;

@@ -148,11 +148,11 @@ TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {
                std::invalid_argument);
 }
 
-TEST(ProposalScorer, TheBrakeCandidateStopsInTimeWhereTheEmergencyBrakeIsTooLate) {
+TEST(ProposalScorer, TheStoppingCheckBrakesInTimeWhereTheEmergencyRuleIsTooLate) {
   // At 20 m/s the brake needs about 55 m; the emergency rule fires once the
   // constant-velocity plan meets the standing vehicle within 2 s (40 m), too
-  // late. Scored as a proposal, the brake wins as soon as the plan infracts
-  // within the 4 s horizon (80 m) and braking does not.
+  // late. The stopping check brakes once the plan followed for 1 s more and
+  // braked from there would meet it.
   const Scene s = stopped_lead_scene(20.0, 220.0);
   const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
   ClosedLoopOptions o;
