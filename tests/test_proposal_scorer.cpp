@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "planner/planner_spec.h"
 #include "planner/proposal_scorer.h"
 #include "planner/token_planner.h"
 #include "scenario/synthetic_scenes.h"
@@ -173,6 +174,15 @@ TEST(ProposalScorer, TheStoppingCheckBrakesInTimeWhereTheEmergencyRuleIsTooLate)
   EXPECT_EQ(kept.metrics.no_at_fault_collisions, 1.0);
   EXPECT_LT(kept.ego.back().x, 217.5 - 2.5);
   EXPECT_LT(kept.ego.back().speed(), 2.0) << "x " << kept.ego.back().x;
+  // `eval.stopping_check` reaches the planner `awm eval` builds.
+  PlannerResources res;
+  res.vocab = &vocab;
+  res.max_agents = 8;
+  res.stopping_check = true;
+  const std::unique_ptr<Planner> from_spec = make_planner("tokens:constant-velocity", res);
+  EXPECT_EQ(run_closed_loop(s, *from_spec, o).metrics.no_at_fault_collisions, 1.0);
+  res.stopping_check = false;
+  EXPECT_LT(run_closed_loop(s, *make_planner("tokens:constant-velocity", res), o).metrics.no_at_fault_collisions, 1.0);
 }
 
 }  // namespace
