@@ -72,7 +72,7 @@ int run_eval(const AwmConfig& cfg) {
     Log::info("best of {} plans per replanning: the greedy one and {} sampled (top-k {}, temperature {}), scored as "
               "PDM-Closed scores its proposals",
               ec.candidates, ec.candidates - 1, ec.candidate_top_k, ec.candidate_temperature);
-  if (learned && ec.stopping_check) Log::info("stopping check: every plan leaves room to brake to a stop, else the ego brakes");
+  if (learned && ec.stopping_check) Log::info("stopping check: the chosen plan, followed 1 s and braked from there, must stay clear of forecast agents, else the ego brakes now");
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

@@ -18,7 +18,7 @@ torch::Tensor next_token_loss(const torch::Tensor& logits, const torch::Tensor& 
 }
 
 torch::Tensor departure_weights(const torch::Tensor& prev_token, const torch::Tensor& target,
-                                const torch::Tensor& agent_type, const torch::Tensor& token_speed, double accel,
+                                const torch::Tensor& agent_type, const torch::Tensor& token_speed, double speed_change,
                                 double weight) {
   const int64_t types = token_speed.size(0), vocab = token_speed.size(1);
   const torch::Tensor table = token_speed.reshape({-1});
@@ -27,7 +27,7 @@ torch::Tensor departure_weights(const torch::Tensor& prev_token, const torch::Te
     return table.index_select(0, (base + token.clamp(0, vocab - 1)).reshape({-1})).view(token.sizes());
   };
   const torch::Tensor both = (prev_token >= 0) & (target >= 0);
-  const torch::Tensor departs = both & ((speed(target) - speed(prev_token)).abs() > accel * 0.5);
+  const torch::Tensor departs = both & ((speed(target) - speed(prev_token)).abs() > speed_change);
   return torch::where(departs, torch::full({}, weight, token_speed.options()), torch::ones({}, token_speed.options()));
 }
 

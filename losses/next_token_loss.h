@@ -15,12 +15,12 @@ torch::Tensor next_token_loss(const torch::Tensor& logits, const torch::Tensor& 
 
 /// Per step, the weight of its cross-entropy: `weight` where the target
 /// token's mean speed differs from that of the token that reached the step
-/// by more than `accel` x 0.5 s (a braking onset or a start that the agent's
-/// own past does not announce), 1 elsewhere and where either token is -1.
-/// prev_token, target [B, N, T] int64; agent_type [B, N] int64;
+/// by more than `speed_change` m/s (a braking onset or a start that the
+/// agent's own past does not announce), 1 elsewhere and where either token
+/// is -1. prev_token, target [B, N, T] int64; agent_type [B, N] int64;
 /// token_speed [types, V] float, m/s -> [B, N, T] float.
 torch::Tensor departure_weights(const torch::Tensor& prev_token, const torch::Tensor& target,
-                                const torch::Tensor& agent_type, const torch::Tensor& token_speed, double accel,
+                                const torch::Tensor& agent_type, const torch::Tensor& token_speed, double speed_change,
                                 double weight);
 
 }  // namespace awm

@@ -93,14 +93,17 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps);
   const int best = best_proposal(scores);
   const ProposalScore& b = scores[best];
+  bool brake_now = b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc;
+  if (!brake_now && !candidates_.stopping_check) {
+    if (best > 0) r->ego = sampled[best - 1];
+    return;
+  }
   const Agent& ego = in.world.ego();
   const double decel =
       in.now > 0 && ego.valid[in.now - 1] ? (ego.states[in.now - 1].speed() - e.speed()) / in.world.dt : 0.0;
   const PlannedTrajectory brake =
       emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt, decel);
-  bool brake_now = b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc;
-  if (!brake_now && candidates_.stopping_check)
-    brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
+  if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
   if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
   } else if (best > 0) {
@@ -122,9 +125,7 @@ bool TokenPlanner::must_brake_now(const PlannerInput& in, const RoutePath& route
   const PlannedTrajectory stop =
       emergency_brake(route, from.s, from.lateral, last.speed(), candidates_.stop_steps, in.world.dt);
   late.states.insert(late.states.end(), stop.states.begin(), stop.states.end());
-  PlannedTrajectory now = brake;
-  now.states.resize(std::min(now.states.size(), late.states.size()), now.states.back());
-  const std::vector<ProposalScore> s = score_proposals(in, {late, now}, {0.0, 0.0}, 0, follow + candidates_.stop_steps);
+  const std::vector<ProposalScore> s = score_proposals(in, {late, brake}, {0.0, 0.0}, 0, follow + candidates_.stop_steps);
   // Braking now is no worse when it stays clear or meets the agent later.
   return s[0].multiplier <= 0.0 && (s[1].multiplier > 0.0 || s[1].first_infraction >= s[0].first_infraction);
 }

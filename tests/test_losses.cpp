@@ -272,20 +272,21 @@ TEST(CounterfactualCredit, SelectorAndPairTargetsAndTheCalibratorLoss) {
 }
 
 // Departures by hand: vehicle tokens of 0 / 2 / 4 / 10 m/s, pedestrian
-// tokens of 0 / 1 m/s. At 1.5 m/s^2 a step departs when the speed changes by
-// more than 0.75 m/s between the token that reached it and its target.
+// tokens of 0 / 1 m/s. A step departs when the speed changes by more than
+// 0.75 m/s (1.5 m/s^2 over a token) between the token that reached it and
+// its target.
 TEST(DepartureWeights, MarkTheStepsWhoseSpeedChanges) {
   const torch::Tensor speed = torch::tensor({0.f, 2.f, 4.f, 10.f, 0.f, 1.f, 0.f, 0.f}).view({2, 4});
   const torch::Tensor type = torch::tensor({int64_t{0}, int64_t{1}}).view({1, 2});
   const torch::Tensor prev = torch::tensor(std::vector<int64_t>{-1, 1, 1, 2, 0, 0, 1, 1}).view({1, 2, 4});
   const torch::Tensor next = torch::tensor(std::vector<int64_t>{1, 1, 2, -1, 0, 1, 1, 0}).view({1, 2, 4});
-  const torch::Tensor w = departure_weights(prev, next, type, speed, 1.5, 3.0);
+  const torch::Tensor w = departure_weights(prev, next, type, speed, 0.75, 3.0);
   const std::vector<float> expected = {1, 1, 3, 1, 1, 3, 1, 3};
   ASSERT_EQ(w.sizes(), next.sizes());
   for (int i = 0; i < 8; ++i) EXPECT_FLOAT_EQ(w.view({-1})[i].item<float>(), expected[i]) << "step " << i;
-  // 2 -> 4 m/s is 4 m/s^2: a departure at 3.9, not at 4.1.
-  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 3.9, 3.0)[0][0][2].item<float>(), 3.0f);
-  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 4.1, 3.0)[0][0][2].item<float>(), 1.0f);
+  // 2 -> 4 m/s is a change of 2 m/s: a departure at 1.95, not at 2.05.
+  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 1.95, 3.0)[0][0][2].item<float>(), 3.0f);
+  EXPECT_FLOAT_EQ(departure_weights(prev, next, type, speed, 2.05, 3.0)[0][0][2].item<float>(), 1.0f);
 }
 
 // The weighted, label-smoothed cross-entropy against a loop over its formula:

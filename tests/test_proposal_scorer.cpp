@@ -119,6 +119,12 @@ TEST(ProposalScorer, EmergencyBrakeRampsTheDecelerationAlongThePath) {
     EXPECT_NEAR(b.states[k].x, x, 1e-3) << k;
     EXPECT_NEAR(b.states[k].y, 0.0, 1e-4) << k;
   }
+  // Already braking at 4 m/s^2 there is no ramp: 10 - 0.4 (k + 1); beyond the
+  // cap the deceleration is 4 m/s^2 too.
+  for (double decel0 : {4.0, 6.0}) {
+    const PlannedTrajectory braking = emergency_brake(path, s0, 0.0, 10.0, 30, 0.1, decel0);
+    for (int k = 0; k < 30; ++k) EXPECT_NEAR(braking.states[k].speed(), std::max(0.0, 10.0 - 0.4 * (k + 1)), 1e-5) << k;
+  }
 }
 
 TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {

@@ -169,7 +169,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     const torch::Tensor mask = scored(batch, planner);
     const torch::Tensor weights =
         c.departure_weight != 1.0 ? departure_weights(batch.inputs.agent_token, batch.target, batch.inputs.agent_type, speeds,
-                                                   c.departure_accel, c.departure_weight) : torch::Tensor();
+                                                   c.departure_accel * kTokenSeconds, c.departure_weight) : torch::Tensor();
     if (planner) drop_ego_state(&batch.inputs, c.ego_state_dropout, c.seed, step);
     if (mask.sum().item<int64_t>() == 0) continue;
     const double lr = warmup_cosine_lr(c.lr, step, c.warmup_steps, c.steps, c.min_lr_ratio);
