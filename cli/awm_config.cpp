@@ -34,6 +34,11 @@ void validate(const AwmConfig& cfg) {
     eval.at_least("threads", cfg.eval.threads, 0);
     eval.in_range("batch_scenes", cfg.eval.batch_scenes, 1, 4096);
     eval.in_range("candidates", cfg.eval.candidates, 1, 256);
+    eval.in_range("plan_tokens", cfg.eval.plan_tokens, 1, 64);
+    if ((cfg.eval.candidates > 1 || cfg.eval.stopping_check) && cfg.eval.plan_tokens < 8)
+      throw config::ConfigError("eval.plan_tokens: " + std::to_string(cfg.eval.plan_tokens) +
+                                " tokens are shorter than the 4 s (8 tokens) that eval.candidates > 1 and "
+                                "eval.stopping_check score");
     eval.at_least("candidate_top_k", cfg.eval.candidate_top_k, 0);
     eval.positive("candidate_temperature", cfg.eval.candidate_temperature);
     SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);

@@ -38,6 +38,7 @@ struct EvalConfig {
   bool perfect_tracking = false;
   int threads = 0;
   int batch_scenes = 8;
+  int plan_tokens = 8;
   int candidates = 1;
   int candidate_top_k = 5;
   double candidate_temperature = 1.0;
@@ -65,6 +66,9 @@ struct EvalConfig {
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
     v("batch_scenes", batch_scenes,
       "learned planners: scenes a worker runs in lock-step, their plans in one batched rollout (1: one scene at a time)");
+    v("plan_tokens", plan_tokens,
+      "learned planners: tokens each plan rolls out ahead (8 = 4 s, the scored horizon; the tracker reads about 1 s, "
+      "and a longer plan gives the same first 4 s at more model steps); >= 8 with candidates > 1 or the stopping check");
     v("candidates", candidates,
       "learned planners: plans per replanning, the greedy one and candidates - 1 sampled; PDM-Closed's proposal scoring picks the one followed (1: the greedy plan, unscored)");
     v("candidate_top_k", candidate_top_k, "learned planners with candidates > 1: the sampled plans draw from the top k tokens (0: all)");

@@ -40,6 +40,7 @@ int run_eval(const AwmConfig& cfg) {
     if (ec.batch_scenes < 1)
       throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
     resources.batch_scenes = ec.batch_scenes;
+    resources.plan_tokens = ec.plan_tokens;
     resources.candidates = ec.candidates;
     resources.candidate_top_k = ec.candidate_top_k;
     resources.candidate_temperature = ec.candidate_temperature;

@@ -75,6 +75,7 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
     throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
   if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
   PlanCandidates candidates;
+  candidates.plan_tokens = res.plan_tokens;
   candidates.candidates = res.candidates;
   candidates.stopping_check = res.stopping_check;
   if (res.candidates > 1) {

@@ -21,6 +21,7 @@ struct PlannerResources {
   std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
   int max_agents = 32, max_polygons = 256;
   int batch_scenes = 1;                    ///< scenes per batched rollout (TokenPlanner::batch_size)
+  int plan_tokens = 8;                     ///< PlanCandidates::plan_tokens
   /// Learned planners: plans per replanning, the greedy one and candidates -
   /// 1 sampled at candidate_top_k / candidate_temperature, the best by
   /// PDM-Closed's proposal scoring followed (PlanCandidates).

@@ -10,11 +10,7 @@ namespace awm {
 
 namespace {
 
-constexpr int kPlanTokens = 16;
-// One token more than a plan needs, so that plans made between two token
-// boundaries (up to 4 steps after t0) still reach 8 s ahead.
-constexpr int kRolloutTokens = kPlanTokens + 1;
-constexpr int kRolloutStates = kRolloutTokens * kStepsPerToken + 1;
+constexpr int kFollowSteps = 2 * kStepsPerToken;  // the stopping check's slack: one replanning
 
 }  // namespace
 
@@ -27,15 +23,24 @@ TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr
       name_(std::move(name)),
       max_agents_(max_agents),
       batch_size_(std::max(1, batch_size)),
-      candidates_(std::move(candidates)) {
+      candidates_(std::move(candidates)),
+      rollout_tokens_(candidates_.plan_tokens + 1),
+      rollout_states_(rollout_tokens_ * kStepsPerToken + 1) {
+  if (candidates_.plan_tokens < 1)
+    throw std::invalid_argument("TokenPlanner: plan_tokens must be >= 1, got " +
+                                std::to_string(candidates_.plan_tokens));
   if (candidates_.candidates < 1)
     throw std::invalid_argument("TokenPlanner: candidates must be >= 1, got " + std::to_string(candidates_.candidates));
   if (candidates_.candidates > 1 && !candidates_.sampler)
     throw std::invalid_argument("TokenPlanner: " + std::to_string(candidates_.candidates) +
                                 " candidates need a sampling policy");
-  if (candidates_.scored_steps < 1 || candidates_.scored_steps > kPlanTokens * kStepsPerToken)
-    throw std::invalid_argument("TokenPlanner: scored_steps must be in [1, 80], got " +
-                                std::to_string(candidates_.scored_steps));
+  const int plan_steps = candidates_.plan_tokens * kStepsPerToken;
+  if (candidates_.scored() && (candidates_.scored_steps < 1 || candidates_.scored_steps > plan_steps))
+    throw std::invalid_argument("TokenPlanner: scored_steps must be in [1, " + std::to_string(plan_steps) +
+                                "] (plan_tokens x 5), got " + std::to_string(candidates_.scored_steps));
+  if (candidates_.stopping_check && plan_steps < kFollowSteps)
+    throw std::invalid_argument("TokenPlanner: the stopping check follows the plan " + std::to_string(kFollowSteps) +
+                                " steps: plan_tokens must be >= 2, got " + std::to_string(candidates_.plan_tokens));
   if (candidates_.stop_steps < 0)
     throw std::invalid_argument("TokenPlanner: stop_steps must be >= 0, got " + std::to_string(candidates_.stop_steps));
 }
@@ -102,7 +107,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   const double decel =
       in.now > 0 && ego.valid[in.now - 1] ? (ego.states[in.now - 1].speed() - e.speed()) / in.world.dt : 0.0;
   const PlannedTrajectory brake =
-      emergency_brake(route, here.s, here.lateral, e.speed(), kRolloutStates - skip - 1, in.world.dt, decel);
+      emergency_brake(route, here.s, here.lateral, e.speed(), rollout_states_ - skip - 1, in.world.dt, decel);
   if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
   if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
@@ -116,7 +121,7 @@ bool TokenPlanner::must_brake_now(const PlannerInput& in, const RoutePath& route
   // The plan followed for two token steps (one replanning of slack) and
   // braked from there, against the brake from now: at-fault contacts only
   // (score_proposals' stop_steps), over the whole stop.
-  const int follow = 2 * kStepsPerToken;
+  const int follow = kFollowSteps;
   PlannedTrajectory late;
   late.dt = in.world.dt;
   late.states.assign(plan.begin() + skip + 1, plan.begin() + skip + 1 + follow);
@@ -144,14 +149,14 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     const int t0 = in.now - in.now % kStepsPerToken;
     const Rollout& r = rolled_[slot];
     if (r.world == &in.world && r.seed == in.world.seed && r.t0 == t0) continue;
-    views.push_back(view(in, t0, kRolloutTokens));
+    views.push_back(view(in, t0, rollout_tokens_));
     stale.push_back(i);
   }
   if (!stale.empty()) {
     std::vector<const Scene*> scenes;
     for (const Scene& v : views) scenes.push_back(&v);
     const RolloutBatch batch = RolloutBatch::make(scenes, 1);
-    const RolloutRecord rec = rollout(batch, vocab_, *policy_, *world_, kRolloutTokens, 0);
+    const RolloutRecord rec = rollout(batch, vocab_, *policy_, *world_, rollout_tokens_, 0);
     // The sampled candidates: rollout b * (K - 1) + c of one batch, random
     // numbers keyed by the token boundary (a pure function of the scene).
     const int sampled = candidates_.candidates - 1;
@@ -159,7 +164,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     if (sampled > 0) {
       const int t0 = inputs[stale.front()].now - inputs[stale.front()].now % kStepsPerToken;
       const RolloutBatch many = RolloutBatch::make(scenes, sampled);
-      candidates = rollout(many, vocab_, *candidates_.sampler, *world_, kRolloutTokens,
+      candidates = rollout(many, vocab_, *candidates_.sampler, *world_, rollout_tokens_,
                            derive_seed(0xCA4D1DA7E5ULL, static_cast<uint64_t>(t0)));
     }
     for (size_t b = 0; b < stale.size(); ++b) {
@@ -169,7 +174,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.seed = in.world.seed;
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
-      for (int k = 0; k < kRolloutStates; ++k) r.ego.push_back(rec.state(int(b), 0, k));
+      for (int k = 0; k < rollout_states_; ++k) r.ego.push_back(rec.state(int(b), 0, k));
       if (!candidates_.scored()) continue;
       if (slots[stale[b]] >= static_cast<int>(routes_.size()))
         throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
@@ -177,7 +182,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       if (routes_[slots[stale[b]]].empty()) continue;
       std::vector<std::vector<AgentState>> drawn(sampled);
       for (int c = 0; c < sampled; ++c)
-        for (int k = 0; k < kRolloutStates; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
+        for (int k = 0; k < rollout_states_; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
       choose(in, routes_[slots[stale[b]]], drawn, &r);
     }
   }
@@ -186,7 +191,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     const Rollout& r = rolled_[slots[i]];
     const int skip = inputs[i].now - r.t0;
     out[i].dt = inputs[i].world.dt;
-    out[i].states.assign(r.ego.begin() + skip + 1, r.ego.begin() + skip + 1 + kPlanTokens * kStepsPerToken);
+    out[i].states.assign(r.ego.begin() + skip + 1, r.ego.begin() + skip + 1 + candidates_.plan_tokens * kStepsPerToken);
   }
   return out;
 }

@@ -1,5 +1,5 @@
 // The learned planner in the closed loop (paper Sec. 2.1, App. B.4): every
-// replanning it rolls out 16 tokens (8 s) from the last token boundary, the
+// replanning it rolls out plan_tokens (4 s) from the last token boundary, the
 // planner model driving the ego and a world policy the other agents, and
 // hands the ego's rolled-out states to the tracker. Scenes in lock-step
 // (run_closed_loop_batch) share one batched rollout per replanning. With
@@ -23,6 +23,10 @@ namespace awm {
 /// route); the best is followed, and when every one ends in an infraction
 /// nearer than `emergency_ttc` seconds, the ego brakes along its route.
 struct PlanCandidates {
+  /// Tokens each plan reaches ahead (8: 4 s, the scored horizon). The tracker
+  /// reads at most 1 s of it and the models are causal, so a longer plan only
+  /// costs model steps: its first 4 s are the same.
+  int plan_tokens = 8;
   int candidates = 1;                    ///< 1: the greedy plan alone, unscored
   std::shared_ptr<TokenPolicy> sampler;  ///< draws candidates 2..K (required when candidates > 1)
   int scored_steps = 40;                 ///< 4 s, PDM-Closed's horizon
@@ -64,12 +68,12 @@ class TokenPlanner : public Planner {
     const Scene* world = nullptr;
     uint64_t seed = 0;
     int t0 = -1;
-    std::vector<AgentState> ego;  ///< [5 * 17 + 1]
+    std::vector<AgentState> ego;  ///< [5 * (plan_tokens + 1) + 1]
   };
   /// The world up to t0 as the models see it, extended past the log's end.
   Scene view(const PlannerInput& input, int t0, int tokens) const;
   /// Replaces r.ego by the best of the greedy plan (r.ego) and `sampled`
-  /// (each [5 * 17 + 1] from t0), as scored from `input`'s now.
+  /// (each [5 * (plan_tokens + 1) + 1] from t0), as scored from `input`'s now.
   void choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
               Rollout* r) const;
   /// PlanCandidates::stopping_check for `plan` (rollout states from the
@@ -84,6 +88,9 @@ class TokenPlanner : public Planner {
   int max_agents_;
   int batch_size_;
   PlanCandidates candidates_;
+  /// One token more than a plan needs, so that plans made between two token
+  /// boundaries (up to 4 steps after t0) still reach plan_tokens ahead.
+  int rollout_tokens_, rollout_states_;
   std::vector<Rollout> rolled_;  ///< [scene slots]
   std::vector<RoutePath> routes_;  ///< [scene slots], with candidates
 };

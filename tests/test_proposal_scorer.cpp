@@ -150,8 +150,9 @@ TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {
   EXPECT_EQ(kept.metrics.no_at_fault_collisions, 1.0);
   EXPECT_LT(kept.ego.back().x, 77.5 - 2.5);
   EXPECT_GT(kept.ego.back().x, 45.0);
-  EXPECT_THROW(TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1,
-                            PlanCandidates{3, nullptr}),
+  PlanCandidates no_sampler;
+  no_sampler.candidates = 3;
+  EXPECT_THROW(TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, no_sampler),
                std::invalid_argument);
 }
 

@@ -52,10 +52,11 @@ std::shared_ptr<TokenPolicy> greedy_policy(const TokenModel& model) {
 }
 
 std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr<TokenPolicy> planner = nullptr,
-                                                 int candidates = 1) {
+                                                 int candidates = 1, int plan_tokens = 8) {
   const Models& m = models();
   PlanCandidates c;
   c.candidates = candidates;
+  c.plan_tokens = plan_tokens;
   if (candidates > 1) {
     SamplingOptions top5;
     top5.top_k = 5;
@@ -66,7 +67,7 @@ std::unique_ptr<TokenPlanner> make_token_planner(int batch_size, std::shared_ptr
 }
 
 TEST(TokenPlanner, RuleTokenPoliciesDriveThroughThePipeline) {
-  // tokens:idm plans 8 s token rollouts of IdmTokenPolicy: the ego moves
+  // tokens:idm plans 4 s token rollouts of IdmTokenPolicy: the ego moves
   // along its lane and the scene is scored; an unknown rule is named.
   const Models& m = models();
   PlannerResources res;
@@ -154,12 +155,48 @@ TEST(TokenPlanner, PlansBetweenTokenBoundariesAreWindowsOfOneRollout) {
       }
       ++checked;
     }
-    ASSERT_EQ(plan.states.size(), 80u);
+    ASSERT_EQ(plan.states.size(), 40u);  // 8 tokens: 4 s
     episode.set_plan(plan, planner->name());
     episode.step();
   }
   EXPECT_EQ(checked, 24);
   EXPECT_EQ(counting->rollouts, 6);  // 3 s of 0.5 s boundaries
+}
+
+TEST(TokenPlanner, ALongerPlanBeginsWithTheShorterOne) {
+  // The models are causal: a 16-token plan's first 4 s are the 8-token plan
+  // (up to float rounding of longer attention rows), so the closed loop
+  // needs only what the tracker and the scoring read.
+  torch::NoGradGuard no_grad;
+  const Models& m = models();
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 20;
+  ClosedLoopEpisode episode(m.scenes[1], o);
+  auto short_plan = make_token_planner(1, nullptr, 1, 8), long_plan = make_token_planner(1, nullptr, 1, 16);
+  short_plan->reset(m.scenes[1]);
+  long_plan->reset(m.scenes[1]);
+  const PlannerInput in = episode.planner_input();
+  const PlannedTrajectory a = short_plan->plan(in), b = long_plan->plan(in);
+  ASSERT_EQ(a.states.size(), 40u);
+  ASSERT_EQ(b.states.size(), 80u);
+  double travelled = 0.0;
+  for (size_t k = 0; k < a.states.size(); ++k) {
+    EXPECT_NEAR(a.states[k].x, b.states[k].x, 1e-3) << k;
+    EXPECT_NEAR(a.states[k].y, b.states[k].y, 1e-3) << k;
+    EXPECT_NEAR(a.states[k].heading, b.states[k].heading, 1e-4) << k;
+    if (k > 0) travelled += std::hypot(a.states[k].x - a.states[k - 1].x, a.states[k].y - a.states[k - 1].y);
+  }
+  EXPECT_GT(travelled, 0.5);  // a plan that moves, so that equal positions say something
+
+  PlanCandidates none;
+  none.plan_tokens = 0;
+  EXPECT_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, none), std::invalid_argument);
+  PlanCandidates checked;
+  checked.plan_tokens = 4;  // 2 s: shorter than the 4 s the stopping check scores
+  checked.stopping_check = true;
+  EXPECT_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, checked),
+               std::invalid_argument);
 }
 
 TEST(TokenPlanner, AFailingSceneOfABatchIsNamed) {
