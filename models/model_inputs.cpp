@@ -105,8 +105,8 @@ void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const Toke
     const int k = t * kStepsPerToken;
     if (!agent.valid[k]) continue;
     const Pose2& pose = log.reconstructed[k];
-    step(b, n, t - first, pose, agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1, signals.at(pose, k, ego),
-         signals.lane_at(pose, ego));
+    const auto [signal, lane] = signals.read(pose, k, ego);
+    step(b, n, t - first, pose, agent.states[k].speed(), t > 0 ? log.tokens[t - 1] : -1, signal, lane);
   }
 }
 
@@ -304,8 +304,8 @@ ModelInputs RolloutInputs::state(const RolloutState& s) const {
       const size_t slot = size_t(b) * batch_.N + n;
       if (!s.alive[slot] || token_type_index(s.type[slot]) < 0) continue;
       const int32_t token = s.token_step == 0 ? entry_token(b, n) : s.last_token[slot];
-      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token, signals(b).at(s.pose[slot], s.scene_step, n == 0),
-                  signals(b).lane_at(s.pose[slot], n == 0));
+      const auto [signal, lane] = signals(b).read(s.pose[slot], s.scene_step, n == 0);
+      writer.step(b, n, 0, s.pose[slot], s.velocity[slot].norm(), token, signal, lane);
     }
   }
   return in;
@@ -330,8 +330,8 @@ ModelInputs RolloutInputs::record(const RolloutRecord& rec, int reach, int* hist
         const AgentState& st = rec.states[slot * K + size_t(kStepsPerToken) * t];
         const int32_t token = t == 0 ? entry_token(b, n) : rec.tokens[slot * T + t - 1];
         const int step = batch_.scenes[0]->history_steps + kStepsPerToken * t;
-        writer.step(b, n, H + t, st.pose(), st.speed(), token, signals(b).at(st.pose(), step, n == 0),
-                    signals(b).lane_at(st.pose(), n == 0));
+        const auto [signal, lane] = signals(b).read(st.pose(), step, n == 0);
+        writer.step(b, n, H + t, st.pose(), st.speed(), token, signal, lane);
       }
     }
   }

@@ -35,7 +35,19 @@ int SignalLocator::next_lane(int lane, bool follow_route, bool signalised_only) 
 
 SignalAhead SignalLocator::at(const Pose2& pose, int step, bool follow_route) const {
   if (!has_signals_) return {};
+  return signal_on(index_.locate(pose), step, follow_route);
+}
+
+LaneFrame SignalLocator::lane_at(const Pose2& pose, bool follow_route) const {
+  return frame_on(index_.locate(pose), pose, follow_route);
+}
+
+std::pair<SignalAhead, LaneFrame> SignalLocator::read(const Pose2& pose, int step, bool follow_route) const {
   const LaneMatch m = index_.locate(pose);
+  return {has_signals_ ? signal_on(m, step, follow_route) : SignalAhead{}, frame_on(m, pose, follow_route)};
+}
+
+SignalAhead SignalLocator::signal_on(const LaneMatch& m, int step, bool follow_route) const {
   if (m.lane < 0) return {};
   auto status_of = [&](int lane) {
     const std::vector<uint8_t>& status = scene_.traffic_lights[light_of_lane_[lane]].status;
@@ -67,8 +79,7 @@ double SignalLocator::heading_ahead(int lane, double s, double ahead, bool follo
   return index_.centerlines()[lane].heading_at(target);
 }
 
-LaneFrame SignalLocator::lane_at(const Pose2& pose, bool follow_route) const {
-  const LaneMatch m = index_.locate(pose);
+LaneFrame SignalLocator::frame_on(const LaneMatch& m, const Pose2& pose, bool follow_route) const {
   if (m.lane < 0) return {};
   return {true, m.lateral, m.heading_error,
           wrap_angle(heading_ahead(m.lane, m.s, kLaneTurnNear, follow_route) - pose.heading),

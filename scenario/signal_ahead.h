@@ -3,6 +3,7 @@
 // learned driver needs the same cue as an input (DESIGN.md 4.5).
 #pragma once
 
+#include <utility>
 #include <vector>
 
 #include "scenario/map_index.h"
@@ -45,8 +46,13 @@ class SignalLocator {
   SignalAhead at(const Pose2& pose, int step, bool follow_route) const;
   /// The lane `pose` is on (MapIndex::locate) and its direction ahead.
   LaneFrame lane_at(const Pose2& pose, bool follow_route) const;
+  /// at() and lane_at() of one pose from one map lookup (what the model
+  /// inputs read at every agent step).
+  std::pair<SignalAhead, LaneFrame> read(const Pose2& pose, int step, bool follow_route) const;
 
  private:
+  SignalAhead signal_on(const LaneMatch& m, int step, bool follow_route) const;
+  LaneFrame frame_on(const LaneMatch& m, const Pose2& pose, bool follow_route) const;
   /// The successor of `lane` to follow: on the route, else the straightest.
   int next_lane(int lane, bool follow_route, bool signalised_only) const;
 

@@ -108,5 +108,27 @@ TEST(SignalLocator, LaneFrameGivesThePlaceOnTheLaneAndItsTurnAhead) {
   EXPECT_EQ(SignalLocator(unsignalled).lane_at(Pose2(45, 1, 0.1), true), route);
 }
 
+TEST(SignalLocator, ReadGivesBothFromOneLookup) {
+  // read() is at() and lane_at() of the same pose: on the approach, inside
+  // the junction, on the unsignalled lane, off every lane, and on a map
+  // without signals.
+  const Scene s = junction();
+  Scene unsignalled = s;
+  unsignalled.traffic_lights.clear();
+  const SignalLocator signals(s), none(unsignalled);
+  const std::vector<Pose2> poses = {Pose2(10, 0, 0),   Pose2(45, 1, 0.1), Pose2(55, 0, 0),
+                                    Pose2(40, 50, 0),  Pose2(20, 30, 0),  Pose2(-20, 0.5, 0)};
+  for (const Pose2& p : poses)
+    for (int step : {0, 12})
+      for (bool route : {true, false})
+        for (const SignalLocator* l : {&signals, &none}) {
+          const auto [signal, lane] = l->read(p, step, route);
+          EXPECT_EQ(signal, l->at(p, step, route)) << p.x << " " << p.y << " step " << step;
+          EXPECT_EQ(lane, l->lane_at(p, route)) << p.x << " " << p.y;
+        }
+  EXPECT_EQ(signals.read(Pose2(45, 1, 0.1), 12, false).first.status, kRed);  // so the loop compares states that differ
+  EXPECT_TRUE(signals.read(Pose2(45, 1, 0.1), 12, false).second.on_lane);
+}
+
 }  // namespace
 }  // namespace awm
