@@ -51,5 +51,8 @@ find_package(Python3 COMPONENTS Interpreter REQUIRED)
 add_test(NAME include_direction
          COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_include_direction.py ${PROJECT_SOURCE_DIR})
 
+# scripts/seed_table.py (the over-seeds tables of docs/models.md) on hand-made CSVs.
+add_test(NAME seed_table COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/test_seed_table.py)
+
 # README's tree listing is every file git tracks (no build output committed).
 add_test(NAME readme_tree_listing COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/tree_listing.py --check)

@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""scripts/seed_table.py on hand-made per-scenario CSVs: the mean over
+scenarios per run, the runs' labels merged through <run>, and the 95 %
+t-interval written from its formula (mean +- t_{0.975, n-1} s / sqrt(n))."""
+import csv
+import math
+import os
+import subprocess
+import sys
+import tempfile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "scripts", "seed_table.py")
+HEADER = ["seed", "scenario_type", "score", "no_at_fault_collisions", "drivable_area_compliance",
+          "driving_direction_compliance", "making_progress", "progress", "ttc", "speed_limit", "comfort"]
+
+
+def write_eval(run, fname, scores):
+    os.makedirs(os.path.join(run, "eval"), exist_ok=True)
+    with open(os.path.join(run, "eval", fname), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(HEADER)
+        for i, s in enumerate(scores):
+            w.writerow([i, "changing_lane", s, 1, 1, 1, 1, s, 1, 1, 0])
+
+
+def run(*args):
+    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True)
+
+
+def main():
+    failures = []
+
+    def check(cond, what):
+        if not cond:
+            failures.append(what)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [os.path.join(tmp, f"exp-s{s}") for s in (1, 2, 3)]
+        # Per-run means 60, 80, 70 (x 100 of the scenario scores).
+        for r, scores in zip(runs, ([0.5, 0.7], [0.8, 0.8], [0.6, 0.8])):
+            name = os.path.basename(r)
+            write_eval(r, f"eval_test14-random_nr_ckpt_runs_{name}_planner_checkpoint_pt_stopping_check.csv", scores)
+        write_eval(runs[0], "eval_val14_r_idm.csv", [0.9, 1.0, 0.95])
+        with open(os.path.join(runs[0], "eval", "notes.csv"), "w") as f:  # not an eval CSV: ignored
+            f.write("x\n1\n")
+        out = os.path.join(tmp, "table.csv")
+        p = run(*runs, "--out", out)
+        check(p.returncode == 0, f"exit {p.returncode}: {p.stderr}")
+        with open(out, newline="") as f:
+            rows = {(r["planner"], r["split"], r["mode"]): r for r in csv.DictReader(f)}
+        key = ("ckpt:<run>/planner_checkpoint_pt_stopping_check", "test14-random", "nr")
+        check(key in rows, f"the three runs' planner is one row: {sorted(rows)}")
+        if key in rows:
+            r = rows[key]
+            values = [60.0, 80.0, 70.0]
+            mean = sum(values) / 3
+            sd = math.sqrt(sum((v - mean) ** 2 for v in values) / 2)
+            check(r["seeds"] == "3", f"seeds {r['seeds']}")
+            check(abs(float(r["score_mean"]) - mean) < 1e-4, f"mean {r['score_mean']} != {mean}")
+            check(abs(float(r["score_ci95"]) - 4.303 * sd / math.sqrt(3)) < 1e-3, f"ci {r['score_ci95']}")
+            check(abs(float(r["comfort_mean"])) < 1e-9, "comfort 0 in every scenario")
+            check(r["scenarios"] == "2/2/2", f"scenarios {r['scenarios']}")
+        idm = rows.get(("idm", "val14", "r"))
+        check(idm is not None and abs(float(idm["score_mean"]) - 95.0) < 1e-4 and float(idm["score_ci95"]) == 0.0,
+              f"one run: its value, no interval: {idm}")
+        check("70.00 +- 24.84 (3)" in p.stdout, f"the Markdown cell: {p.stdout}")
+        # A CSV without the metric columns is named, not averaged.
+        bad = os.path.join(runs[1], "eval", "eval_val14_nr_idm.csv")
+        with open(bad, "w") as f:
+            f.write("seed,score\n1,0.5\n")
+        p = run(*runs)
+        check(p.returncode != 0 and bad in p.stderr and "no column" in p.stderr, f"bad file: {p.stderr}")
+        p = run(os.path.join(tmp, "missing"))
+        check(p.returncode != 0 and "no eval/ directory" in p.stderr, f"missing run: {p.stderr}")
+    for f in failures:
+        print("FAIL:", f)
+    print("seed_table:", "FAILED" if failures else "ok")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
