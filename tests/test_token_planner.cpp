@@ -197,6 +197,16 @@ TEST(TokenPlanner, ALongerPlanBeginsWithTheShorterOne) {
   checked.stopping_check = true;
   EXPECT_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, checked),
                std::invalid_argument);
+  // A one-token plan scored over its 5 steps is too short for the check's
+  // 1 s of following (it would read past the rollout).
+  PlanCandidates one_token;
+  one_token.plan_tokens = 1;
+  one_token.scored_steps = 5;
+  one_token.stopping_check = true;
+  EXPECT_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, one_token),
+               std::invalid_argument);
+  one_token.stopping_check = false;  // without the check the same plan is fine
+  EXPECT_NO_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, one_token));
 }
 
 TEST(TokenPlanner, AFailingSceneOfABatchIsNamed) {
