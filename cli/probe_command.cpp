@@ -87,15 +87,16 @@ void report_branch_utilities(const AwmConfig& cfg, const std::vector<Scene>& sce
             v.collision_normal, v.collision_adversarial, v.kinematic_pred, v.kinematic_attacker, v.offroad_attacker);
   Log::info("  pairs {:.1f}%, p_s {:.3f} vs label {:.3f} (calibration gap {:.3f}), |P_s| {:.2f}, |R_s| {:.2f}",
             100 * v.pair_fraction, v.p_pair, v.pair_label, v.calibration_gap, v.pool_size, v.runner_ups);
+  Log::info("  worst scene U_adversarial {:.3f}; attackers per scene {:.2f}; pair gain predicted {:.3f}, oracle {:.3f}",
+            v.worst_adversarial, v.attackers_per_scene, v.gain_predicted, v.gain_oracle);
+  Log::info("  attackers against their logs: ADE {:.2f} m, FDE {:.2f} m, diversity {:.2f} m "
+            "(the same agents under pi_pred: {:.2f} / {:.2f} / {:.2f})",
+            v.attacker_ade, v.attacker_fde, v.attacker_diversity, v.attacker_ade_pred, v.attacker_fde_pred,
+            v.attacker_diversity_pred);
   write_file_atomic(run.file("branches_" + pc.split + ".csv"), per_scene_csv(v));
-  run.log_metrics("branches", {{"scenes", double(v.scenes)}, {"samples", double(pc.samples)}, {"u_normal", v.u_normal}, {"tail_cvar", v.tail_cvar},
-                               {"u_top1", v.u_top1}, {"u_pair", v.u_pair}, {"u_adversarial", v.u_adversarial},
-                               {"drop", v.drop}, {"drop_ci95", v.drop_ci95}, {"worst_drop", v.worst_drop},
-                               {"tail_drop", v.tail_drop}, {"collision_normal", v.collision_normal},
-                               {"collision_adversarial", v.collision_adversarial}, {"kinematic_pred", v.kinematic_pred},
-                               {"kinematic_attacker", v.kinematic_attacker}, {"offroad_attacker", v.offroad_attacker},
-                               {"pair_fraction", v.pair_fraction}, {"p_pair", v.p_pair}, {"pair_label", v.pair_label},
-                               {"calibration_gap", v.calibration_gap}});
+  auto metrics = validation_metrics(v);
+  metrics.push_back({"samples", double(pc.samples)});
+  run.log_metrics("branches", metrics);
   Log::info("per-scene utilities: {}", run.file("branches_" + pc.split + ".csv"));
   if (pc.save_worst > 0) save_worst_attacks(cfg, v, ptrs, actors, run);
 }

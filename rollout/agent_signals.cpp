@@ -132,4 +132,40 @@ AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& rec, 
   return out;
 }
 
+TrackDeviation& TrackDeviation::operator+=(const TrackDeviation& o) {
+  ade += o.ade, fde += o.fde, tracks += o.tracks, spread += o.spread, pairs += o.pairs;
+  return *this;
+}
+
+TrackDeviation track_deviation(const RolloutBatch& batch, const RolloutRecord& record, const std::vector<int>& rollouts,
+                               const std::vector<int>& slots) {
+  TrackDeviation d;
+  const int K = 5 * record.T;
+  for (const int i : slots) {
+    std::vector<const AgentState*> finals;
+    for (const int b : rollouts) {
+      if (i >= record.N || !record.alive[size_t(b) * record.N + i]) continue;
+      const Scene& scene = *batch.scenes.at(b);
+      const Agent& log = scene.agents.at(i);
+      double sum = 0.0, last = 0.0;
+      int n = 0;
+      for (int k = 1; k <= K && scene.history_steps + k < scene.num_steps; ++k) {
+        if (!log.valid[scene.history_steps + k]) continue;
+        const AgentState& s = record.state(b, i, k);
+        const AgentState& l = log.states[scene.history_steps + k];
+        last = std::hypot(double(s.x) - l.x, double(s.y) - l.y);
+        sum += last, ++n;
+      }
+      if (n > 0) d.ade += sum / n, d.fde += last, ++d.tracks;
+      finals.push_back(&record.state(b, i, K));
+    }
+    for (size_t a = 0; a < finals.size(); ++a)
+      for (size_t c = a + 1; c < finals.size(); ++c) {
+        d.spread += std::hypot(double(finals[a]->x) - finals[c]->x, double(finals[a]->y) - finals[c]->y);
+        ++d.pairs;
+      }
+  }
+  return d;
+}
+
 }  // namespace awm

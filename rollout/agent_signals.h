@@ -62,4 +62,23 @@ double constant_velocity_ttc(const OrientedBox& a, const Vec2& va, const Oriente
 /// The signals of every non-ego agent of `record` (played on `batch`).
 AgentSignals agent_signals(const RolloutBatch& batch, const RolloutRecord& record, const AgentSignalOptions& options = {});
 
+/// How far some slots' rolled-out tracks are from their logs, and from one
+/// another: the attackers' ADE / FDE and diversity of paper Table 6. Sums,
+/// so calls add up with +=; divide by the counts for the means.
+struct TrackDeviation {
+  double ade = 0.0;     ///< sum over tracks of the mean distance to the log over the steps the log is valid, m
+  double fde = 0.0;     ///< sum over tracks of the distance at the last step the log is valid, m
+  int tracks = 0;       ///< (slot, rollout) pairs with at least one valid logged step
+  double spread = 0.0;  ///< sum over slots and pairs of rollouts of the distance between their final states, m
+  int pairs = 0;
+  TrackDeviation& operator+=(const TrackDeviation& o);
+};
+
+/// The deviation of `slots` over `rollouts` (rollouts of one scene, e.g. the
+/// samples of one branch) of `record` against their scene's log; state k of
+/// a rollout is log step history_steps + k. A slot absent at the start of a
+/// rollout is skipped there.
+TrackDeviation track_deviation(const RolloutBatch& batch, const RolloutRecord& record, const std::vector<int>& rollouts,
+                               const std::vector<int>& slots);
+
 }  // namespace awm

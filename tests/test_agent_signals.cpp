@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <functional>
 
 #include "rollout/agent_signals.h"
@@ -102,6 +103,46 @@ TEST(AgentSignals, HandCases) {
   EXPECT_EQ(at(s.collision, 8, 1), 1.f);
   EXPECT_EQ(at(s.ttc_indicator, 8, 0), 1.f);
   EXPECT_NEAR(at(s.ttc, 8, 0), 0.4, 1e-4);  // gap 23 - 2.25 - 15 - 2.25 = 3.5 m at 10 m/s
+}
+
+// Two rollouts of one scene whose logged agents stand still: agent 1 drives
+// off at 10 m/s in rollout 0 and stands 3 m to the side in rollout 1; agent
+// 2's log ends a step early; agent 3 is absent from rollout 1.
+TEST(TrackDeviation, MeasuresTheTracksAgainstTheLogAndEachOther) {
+  Hand h;
+  for (int i = 0; i < 4; ++i) h.add(AgentType::kVehicle, [i](int) { return Vec2(40.0 * i, 0); });
+  h.scene.agents[2].valid[h.scene.history_steps + 10] = 0;
+  const RolloutBatch batch = RolloutBatch::make({&h.scene}, 2);
+  RolloutRecord rec;
+  rec.B = 2, rec.N = batch.N, rec.T = 2;
+  const int K = 11;
+  rec.states.assign(size_t(rec.B) * rec.N * K, AgentState{});
+  rec.alive.assign(size_t(rec.B) * rec.N, 1);
+  rec.alive[1 * rec.N + 3] = 0;
+  for (int b = 0; b < 2; ++b)
+    for (int i = 0; i < rec.N; ++i)
+      for (int k = 0; k < K; ++k) {
+        AgentState& s = rec.states[(size_t(b) * rec.N + i) * K + k];
+        s.x = 40.f * i + (b == 0 ? float(k) : 0.f);
+        s.y = b == 1 ? 3.f : 0.f;
+      }
+  const TrackDeviation one = track_deviation(batch, rec, {0, 1}, {1});
+  EXPECT_EQ(one.tracks, 2);
+  EXPECT_NEAR(one.ade, 5.5 + 3.0, 1e-9);  // mean of 1 .. 10 m, and 3 m throughout
+  EXPECT_NEAR(one.fde, 10.0 + 3.0, 1e-9);
+  EXPECT_EQ(one.pairs, 1);
+  EXPECT_NEAR(one.spread, std::hypot(10.0, 3.0), 1e-6);
+  const TrackDeviation early = track_deviation(batch, rec, {0}, {2});
+  EXPECT_NEAR(early.ade, 5.0, 1e-9);  // mean of 1 .. 9 m: the log's last step is invalid
+  EXPECT_NEAR(early.fde, 9.0, 1e-9);
+  EXPECT_EQ(early.pairs, 0);
+  const TrackDeviation absent = track_deviation(batch, rec, {0, 1}, {3});
+  EXPECT_EQ(absent.tracks, 1);
+  EXPECT_EQ(absent.pairs, 0) << "one present rollout has no pair";
+  TrackDeviation sum = one;
+  sum += early;
+  EXPECT_EQ(sum.tracks, 3);
+  EXPECT_NEAR(sum.ade, 13.5, 1e-9);
 }
 
 }  // namespace

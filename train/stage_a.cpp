@@ -23,12 +23,21 @@ namespace awm {
 
 namespace {
 
-std::vector<std::pair<std::string, double>> validation_metrics(int iteration, const StageAValidation& v) {
-  return {{"iteration", iteration},
+// Stage I's selection rule: realistic enough, then the largest tail drop.
+bool realistic(const StageAValidation& v) {
+  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= 1.5 * v.kinematic_pred + 1e-9;
+}
+
+
+}  // namespace
+
+std::vector<std::pair<std::string, double>> validation_metrics(const StageAValidation& v) {
+  return {{"scenes", v.scenes},
           {"u_normal", v.u_normal},
           {"u_top1", v.u_top1},
           {"u_pair", v.u_pair},
           {"u_adversarial", v.u_adversarial},
+          {"worst_adversarial", v.worst_adversarial},
           {"drop", v.drop},
           {"drop_ci95", v.drop_ci95},
           {"worst_drop", v.worst_drop},
@@ -40,21 +49,22 @@ std::vector<std::pair<std::string, double>> validation_metrics(int iteration, co
           {"kinematic_attacker", v.kinematic_attacker},
           {"offroad_attacker", v.offroad_attacker},
           {"attacked", v.attacked},
+          {"attackers_per_scene", v.attackers_per_scene},
           {"pair_fraction", v.pair_fraction},
           {"pool_size", v.pool_size},
           {"runner_ups", v.runner_ups},
           {"p_pair", v.p_pair},
           {"pair_label", v.pair_label},
-          {"calibration_gap", v.calibration_gap}};
+          {"calibration_gap", v.calibration_gap},
+          {"gain_predicted", v.gain_predicted},
+          {"gain_oracle", v.gain_oracle},
+          {"attacker_ade", v.attacker_ade},
+          {"attacker_fde", v.attacker_fde},
+          {"attacker_diversity", v.attacker_diversity},
+          {"attacker_ade_pred", v.attacker_ade_pred},
+          {"attacker_fde_pred", v.attacker_fde_pred},
+          {"attacker_diversity_pred", v.attacker_diversity_pred}};
 }
-
-// Stage I's selection rule: realistic enough, then the largest tail drop.
-bool realistic(const StageAValidation& v) {
-  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= 1.5 * v.kinematic_pred + 1e-9;
-}
-
-
-}  // namespace
 
 std::string per_scene_csv(const StageAValidation& v) {
   std::ostringstream csv;
@@ -152,7 +162,9 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
               "collisions {:.2f} -> {:.2f}; attacked {:.0f}%, pairs {:.0f}%; kinematic violations pi_pred {:.3f}, attackers {:.3f}",
               iteration, v.u_normal, v.u_adversarial, v.drop, v.drop_ci95, v.tail_drop, v.collision_normal, v.collision_adversarial,
               100 * v.attacked, 100 * v.pair_fraction, v.kinematic_pred, v.kinematic_attacker);
-    run.log_metrics("val", validation_metrics(iteration, v));
+    auto metrics = validation_metrics(v);
+    metrics.insert(metrics.begin(), {"iteration", double(iteration)});
+    run.log_metrics("val", metrics);
     if (stage_one && realistic(v) && (result.best_iteration < 0 || v.tail_drop > best_tail)) {
       best_tail = v.tail_drop;
       result.best_iteration = iteration;

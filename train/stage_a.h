@@ -123,6 +123,14 @@ struct StageAValidation {
   double attacked = 0.0, pair_fraction = 0.0, pool_size = 0.0, runner_ups = 0.0;
   double p_pair = 0.0, pair_label = 0.0;  ///< mean p_s and share of G_pair > 0 over scenes with a partner
   double calibration_gap = 0.0;           ///< |p_pair - pair_label|
+  double worst_adversarial = 0.0;         ///< Worst R: the smallest scene U_adversarial
+  double attackers_per_scene = 0.0;       ///< selected per scene: mean coalition size, unattacked scenes 0
+  double gain_predicted = 0.0, gain_oracle = 0.0;  ///< the ranker's g^ and U_top1 - U_pair, scenes with a partner
+  /// The attackers' tracks (every attacked branch, its members) against their
+  /// logs over the horizon, and the mean distance between two samples' final
+  /// states (diversity); `_pred` the same slots driven by pi_pred (normal branch).
+  double attacker_ade = 0.0, attacker_fde = 0.0, attacker_diversity = 0.0;
+  double attacker_ade_pred = 0.0, attacker_fde_pred = 0.0, attacker_diversity_pred = 0.0;
 
   /// One validation scene: its coalition and the planner's utilities.
   struct SceneResult {
@@ -134,6 +142,9 @@ struct StageAValidation {
   };
   std::vector<SceneResult> per_scene;
 };
+
+/// Every figure of `v` by name, as metrics.jsonl and the probe report them.
+std::vector<std::pair<std::string, double>> validation_metrics(const StageAValidation& v);
 
 /// The per-scene results as CSV: seed, scenario_type, primary, partner,
 /// p_pair, u_normal, u_top1, u_pair.

@@ -399,6 +399,7 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
   const std::string mode = config.coalition.coalition;
   std::vector<double> drops;
   double kin_pred = 0, kin_pred_n = 0, kin_atk = 0, kin_atk_n = 0, off_atk = 0, attacked = 0, with_partner = 0;
+  TrackDeviation dev_atk, dev_pred;
   const size_t chunk = batch_scenes > 0 ? static_cast<size_t>(batch_scenes) : all_scenes.size();
   for (size_t first = 0; first < all_scenes.size(); first += chunk) {
     const std::vector<const Scene*> scenes(all_scenes.begin() + first,
@@ -456,6 +457,17 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
           }
         }
       }
+      for (size_t c = 1; c < br.coalitions[s].size(); ++c) {
+        std::vector<int> attacked_rollouts, normal_rollouts;
+        for (int g = 0; g < br.samples; ++g) {
+          attacked_rollouts.push_back(br.index(s, static_cast<int>(c), g));
+          normal_rollouts.push_back(br.index(s, 0, g));
+        }
+        dev_atk += track_deviation(br.batch, br.record, attacked_rollouts, br.coalitions[s][c]);
+        dev_pred += track_deviation(br.batch, br.record, normal_rollouts, br.coalitions[s][c]);
+      }
+      const bool plays_pair = f.partner >= 0 && (mode == "k2" || (mode == "adaptive" && f.pair_admitted));
+      v.attackers_per_scene += (f.primary >= 0 ? 1.0 + plays_pair : 0.0) / v.scenes;
       if (f.primary >= 0) {
         attacked += 1;
         v.u_top1 += top1;
@@ -468,6 +480,8 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
         v.u_pair += pair;
         v.p_pair += f.p_pair;
         v.pair_label += top1 - pair > 0.0;
+        v.gain_predicted += f.pair_gain;
+        v.gain_oracle += top1 - pair;
       }
     }
   }
@@ -482,11 +496,18 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
     v.u_pair /= with_partner;
     v.p_pair /= with_partner;
     v.pair_label /= with_partner;
+    v.gain_predicted /= with_partner;
+    v.gain_oracle /= with_partner;
     v.calibration_gap = std::abs(v.p_pair - v.pair_label);
   }
   v.kinematic_pred = kin_pred_n > 0 ? kin_pred / kin_pred_n : 0.0;
   v.kinematic_attacker = kin_atk_n > 0 ? kin_atk / kin_atk_n : 0.0;
   v.offroad_attacker = kin_atk_n > 0 ? off_atk / kin_atk_n : 0.0;
+  auto mean = [](double sum, int n) { return n > 0 ? sum / n : 0.0; };
+  v.attacker_ade = mean(dev_atk.ade, dev_atk.tracks), v.attacker_fde = mean(dev_atk.fde, dev_atk.tracks);
+  v.attacker_diversity = mean(dev_atk.spread, dev_atk.pairs);
+  v.attacker_ade_pred = mean(dev_pred.ade, dev_pred.tracks), v.attacker_fde_pred = mean(dev_pred.fde, dev_pred.tracks);
+  v.attacker_diversity_pred = mean(dev_pred.spread, dev_pred.pairs);
   v.drop = std::accumulate(drops.begin(), drops.end(), 0.0) / drops.size();
   if (drops.size() > 1) {
     double ss = 0.0;
@@ -500,6 +521,7 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
   std::vector<double> adversarial;
   for (const auto& e : v.per_scene) adversarial.push_back(e.u_adversarial);
   std::sort(adversarial.begin(), adversarial.end());
+  v.worst_adversarial = adversarial.front();
   v.tail_cvar = std::accumulate(adversarial.begin(), adversarial.begin() + tail, 0.0) / tail;
   return v;
 }
