@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Tabulates closed-loop results over training seeds: mean and 95 % t-interval.
 
-    seed_table.py RUN [RUN ...] [--metrics] [--out table.csv]
+    seed_table.py RUN [RUN ...] [--metrics] [--out table.csv] [--versus BASE OTHER]
 
 Each RUN is an experiment directory (runs/<run.name>, one training seed).
 Every per-scenario CSV its `awm eval` runs wrote (RUN/eval/eval_<split>_<mode>_<label>.csv)
@@ -11,6 +11,12 @@ one row. A score is the mean over the file's scenarios (x 100), as `awm eval`
 reports it. Prints the scores (rows: planners, columns: split / mode) as
 Markdown, with --metrics also every sub-metric per split and mode, and
 writes every cell as CSV (mean, half-width of the interval, seeds).
+
+--versus BASE OTHER (two labels as the table prints them) adds the paired
+difference OTHER - BASE per split and mode: per run over the scenarios both
+CSVs hold (matched by their seed column), with its 95 % interval over
+scenarios (1.96 standard errors), and over the runs the mean with its
+t-interval.
 """
 import argparse
 import csv
@@ -39,6 +45,23 @@ def interval(values):
     sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
     t = T975[n - 1] if n - 1 < len(T975) else 1.960
     return mean, t * sd / math.sqrt(n)
+
+
+def scenario_scores(path):
+    """{scenario seed: score x 100} of one per-scenario CSV."""
+    with open(path, newline="") as f:
+        return {r["seed"]: 100.0 * float(r["score"]) for r in csv.DictReader(f)}
+
+
+def paired(base_path, other_path):
+    """Mean of other - base over the scenarios both hold, its 95 % normal half-width, their number."""
+    a, b = scenario_scores(base_path), scenario_scores(other_path)
+    d = [b[k] - a[k] for k in a if k in b]
+    if not d:
+        sys.exit(f"{base_path} and {other_path} share no scenario")
+    mean = sum(d) / len(d)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1)) if len(d) > 1 else 0.0
+    return mean, 1.960 * sd / math.sqrt(len(d)), len(d)
 
 
 def file_means(path):
@@ -70,8 +93,9 @@ def collect(runs):
                 continue
             split, mode, label = m.groups()
             label = label.replace(f"ckpt_runs_{name}_", "ckpt:<run>/").replace(name, "<run>")
-            means, n = file_means(os.path.join(d, fname))
-            cells.setdefault((label, split, mode), []).append((name, means, n))
+            path = os.path.join(d, fname)
+            means, n = file_means(path)
+            cells.setdefault((label, split, mode), []).append((name, means, n, path))
     return cells
 
 
@@ -85,6 +109,8 @@ def main():
     ap.add_argument("runs", nargs="+", help="experiment directories, one per training seed")
     ap.add_argument("--metrics", action="store_true", help="also every sub-metric, one table per split and mode")
     ap.add_argument("--out", default="", help="CSV of every cell (default: none)")
+    ap.add_argument("--versus", nargs=2, metavar=("BASE", "OTHER"), default=None,
+                    help="paired difference OTHER - BASE of two planner labels, per run and over runs")
     args = ap.parse_args()
     cells = collect(args.runs)
     if not cells:
@@ -106,6 +132,33 @@ def main():
             for label in labels:
                 if (label, s, m) in cells:
                     print(f"| {label} | " + " | ".join(cell_text(cells[(label, s, m)], x) for x in METRICS) + " |")
+    if args.versus:
+        base, other = args.versus
+        for lab in (base, other):
+            if lab not in labels:
+                sys.exit(f"--versus: no planner '{lab}'; the planners are: " + ", ".join(labels))
+        print(f"\n{other} - {base}, paired over scenarios: per run the mean +- 95 % interval over scenarios "
+              "(scenarios), over runs the mean +- 95 % t-interval\n")
+        print("| split | " + " | ".join(os.path.basename(os.path.normpath(r)) for r in args.runs) + " | over runs |")
+        print("|---" * (len(args.runs) + 2) + "|")
+        for s, m in columns:
+            if (base, s, m) not in cells or (other, s, m) not in cells:
+                continue
+            by_run = {e[0]: e[3] for e in cells[(base, s, m)]}
+            diffs, row = [], []
+            for r in args.runs:
+                name = os.path.basename(os.path.normpath(r))
+                o = [e[3] for e in cells[(other, s, m)] if e[0] == name]
+                if name not in by_run or not o:
+                    row.append("")
+                    continue
+                mean, half, n = paired(by_run[name], o[0])
+                diffs.append(mean)
+                row.append(f"{mean:+.2f} +- {half:.2f} ({n})")
+            if diffs:
+                mean, half = interval(diffs)
+                over = f"{mean:+.2f} +- {half:.2f} ({len(diffs)})" if len(diffs) > 1 else f"{mean:+.2f}"
+                print(f"| {s} {m.upper()} | " + " | ".join(row) + f" | {over} |")
     if args.out:
         with open(args.out, "w", newline="") as f:
             w = csv.writer(f)

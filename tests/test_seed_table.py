@@ -15,12 +15,12 @@ HEADER = ["seed", "scenario_type", "score", "no_at_fault_collisions", "drivable_
           "driving_direction_compliance", "making_progress", "progress", "ttc", "speed_limit", "comfort"]
 
 
-def write_eval(run, fname, scores):
+def write_eval(run, fname, scores, seeds=None):
     os.makedirs(os.path.join(run, "eval"), exist_ok=True)
     with open(os.path.join(run, "eval", fname), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(HEADER)
-        for i, s in enumerate(scores):
+        for i, s in zip(seeds or range(len(scores)), scores):
             w.writerow([i, "changing_lane", s, 1, 1, 1, 1, s, 1, 1, 0])
 
 
@@ -65,6 +65,25 @@ def main():
         check(idm is not None and abs(float(idm["score_mean"]) - 95.0) < 1e-4 and float(idm["score_ci95"]) == 0.0,
               f"one run: its value, no interval: {idm}")
         check("70.00 +- 24.84 (3)" in p.stdout, f"the Markdown cell: {p.stdout}")
+        # --versus: per run the paired difference over the scenarios both
+        # files hold (by seed, whatever their order; scenario 7 only in
+        # one), over runs the t-interval. Differences +10 / +20, 0 / +20,
+        # +10 / +10 points.
+        others = ([0.9, 0.6, 0.3], [0.8, 1.0], [0.7, 0.9])
+        orders = ([1, 0, 7], [0, 1], [0, 1])
+        for r, scores, seeds in zip(runs, others, orders):
+            write_eval(r, f"eval_test14-random_nr_ckpt_runs_{os.path.basename(r)}_stage-b_best_pt.csv", scores, seeds)
+        p = run(*runs, "--versus", "ckpt:<run>/planner_checkpoint_pt_stopping_check", "ckpt:<run>/stage-b_best_pt")
+        check(p.returncode == 0, f"--versus exit {p.returncode}: {p.stderr}")
+        half1 = 1.960 * math.sqrt(50.0) / math.sqrt(2)
+        check(f"+15.00 +- {half1:.2f} (2)" in p.stdout, f"seed 1's paired difference: {p.stdout}")
+        check("+10.00 +- 0.00 (2)" in p.stdout, f"seed 3's: {p.stdout}")
+        diffs = [15.0, 10.0, 10.0]
+        mean = sum(diffs) / 3
+        sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / 2)
+        check(f"+{mean:.2f} +- {4.303 * sd / math.sqrt(3):.2f} (3)" in p.stdout, f"over the runs: {p.stdout}")
+        p = run(*runs, "--versus", "ckpt:<run>/planner_checkpoint_pt_stopping_check", "nobody")
+        check(p.returncode != 0 and "no planner 'nobody'" in p.stderr, f"unknown label: {p.stderr}")
         # A CSV without the metric columns is named, not averaged.
         bad = os.path.join(runs[1], "eval", "eval_val14_nr_idm.csv")
         with open(bad, "w") as f:

@@ -165,6 +165,8 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
   ASSERT_GT(st.attacked, 0) << "no scene was attacked: the test exercises nothing";
   EXPECT_GT(st.rollouts, 0);
   EXPECT_TRUE(std::isfinite(st.policy_loss) && std::isfinite(st.selector_loss) && std::isfinite(st.kl_background));
+  for (const double p : {st.coalition_seconds, st.rollout_seconds, st.credit_seconds, st.update_seconds}) EXPECT_GT(p, 0.0);
+  EXPECT_LE(st.coalition_seconds + st.rollout_seconds + st.credit_seconds + st.update_seconds, st.seconds);
   const auto old = before->named_parameters();
   bool atk_moved = false;
   for (const auto& p : world->named_parameters()) {

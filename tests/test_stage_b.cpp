@@ -117,6 +117,14 @@ TEST(StageBTrainer, RollsNormalTopOneAndPairBranchesOfPlannerAndReference) {
   double sum = 0.0;
   for (const double l : st.multipliers) sum += l;
   EXPECT_NEAR(sum, 1.0, 1e-5);
+  // The phases are disjoint parts of the iteration; the rollouts take time.
+  const double phases[] = {st.coalition_seconds, st.rollout_seconds, st.reward_seconds, st.advantage_seconds,
+                           st.update_seconds, st.dual_seconds};
+  double phase_sum = 0.0;
+  for (const double p : phases) EXPECT_GE(p, 0.0), phase_sum += p;
+  EXPECT_GT(st.rollout_seconds, 0.0);
+  EXPECT_GT(st.update_seconds, 0.0);
+  EXPECT_LE(phase_sum, st.seconds);
 }
 
 TEST(StageBTrainer, AtTheStartRegretsAndMarginsAreZeroAndAGreedyReferenceShowsTheCostOfSampling) {

@@ -177,6 +177,8 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
 
   const Stopwatch watch;
   ProgressBar bar("stage-a", total);
+  StageAStats cost;  // Stage I phase seconds summed over this process's iterations
+  int timed = 0;
   if (!resume) result.initial = validate_at(0, true);
   for (; step < c.iterations; ++step) {
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, step, c.scenes_per_iteration, m.max_agents);
@@ -198,12 +200,23 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
                               {"realism", st.realism}, {"policy_loss", st.policy_loss}, {"kl_background", st.kl_background},
                               {"kl_attacker", st.kl_attacker}, {"selector_loss", st.selector_loss},
                               {"ranker_loss", st.ranker_loss}, {"selector_hit", st.selector_hit},
-                              {"rollouts", st.rollouts}, {"seconds", st.seconds}});
+                              {"rollouts", st.rollouts}, {"coalition_seconds", st.coalition_seconds},
+                              {"rollout_seconds", st.rollout_seconds}, {"credit_seconds", st.credit_seconds},
+                              {"update_seconds", st.update_seconds}, {"seconds", st.seconds}});
+    for (auto [sum, x] : {std::pair{&cost.coalition_seconds, st.coalition_seconds},
+                          {&cost.rollout_seconds, st.rollout_seconds}, {&cost.credit_seconds, st.credit_seconds},
+                          {&cost.update_seconds, st.update_seconds}, {&cost.seconds, st.seconds}})
+      *sum += x;
+    ++timed;
     bar.update(done);
     if (done % c.val_every == 0 || done == c.iterations) result.final = validate_at(done, true);
     if (done % c.checkpoint_every == 0 || done == c.iterations) save(result.checkpoint, done, true);
   }
   result.iterations_done = std::min(step, c.iterations);
+  if (timed > 0)
+    Log::info("a Stage I iteration's cost (mean of {}): coalitions {:.2f} s, branch rollouts {:.2f} s, credit {:.2f} s, "
+              "update {:.2f} s; {:.2f} s in all", timed, cost.coalition_seconds / timed, cost.rollout_seconds / timed,
+              cost.credit_seconds / timed, cost.update_seconds / timed, cost.seconds / timed);
 
   // Stage II starts from Stage I's best host and search.
   if (step == c.iterations && result.best_iteration >= 0 && std::filesystem::exists(result.best_checkpoint)) {

@@ -102,6 +102,11 @@ struct StageAStats {
   double selector_loss = 0.0, ranker_loss = 0.0, calibrator_loss = 0.0;
   double selector_hit = 0.0;            ///< scenes whose argmax f_pri is the agent of largest observed y_pri
   double calibrator_label = 0.0;        ///< Stage II: share of pairs with G_pair > 0
+  /// Stage I's wall time by phase: the coalitions (probe, pool, selector,
+  /// ranker), the branch rollouts with their utilities, the credit (signals,
+  /// counterfactual credit, advantages) and the update (host, selector,
+  /// ranker); `seconds` is their sum and the rest.
+  double coalition_seconds = 0.0, rollout_seconds = 0.0, credit_seconds = 0.0, update_seconds = 0.0;
   double seconds = 0.0;
 };
 

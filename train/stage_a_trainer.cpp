@@ -197,6 +197,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
 
   // Coalitions: the probe, the pool, i* and the runner-ups of every scene.
   const bool pairs = c.coalition.coalition != "k1";
+  Stopwatch phase;
   const std::vector<Coalition> found = actors_.coalitions(scenes, seed, learned_selector, pairs ? "k2" : "k1");
   std::vector<const Scene*> attacked;
   std::vector<const Coalition*> coalition;
@@ -215,14 +216,18 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
     branches.push_back(std::move(b));
   }
   st.attacked = static_cast<int>(attacked.size());
+  st.coalition_seconds = phase.seconds();
   if (attacked.empty()) {
     st.seconds = watch.seconds();
     return st;
   }
 
   // Branch rollouts and the planner's utility in each.
+  phase.restart();
   const BranchRollouts br = actors_.roll(attacked, branches, seed);
   st.rollouts = br.batch.B;
+  st.rollout_seconds = phase.seconds();
+  phase.restart();
   const AgentSignals signals = agent_signals(br.batch, br.record, c.coalition.signals);
 
   // Credit: every attacked branch's members against their counterfactuals,
@@ -247,6 +252,8 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
   for (int m = 0; m < M; ++m)
     for (size_t k = 0; k < ac.members[m].size(); ++k) slot_advantage[ac.rollout[m]][ac.members[m][k]] = advantage[m][k];
   const torch::Tensor tokens = torch::tensor(br.record.tokens, torch::kInt32).to(torch::kInt64).reshape({B, N, T});
+  st.credit_seconds = phase.seconds();
+  phase.restart();
 
   // Update: one teacher-forced pass over the branches with gradients into
   // the atk rows; pi_pred's logits on the same inputs with atk read as bg.
@@ -349,6 +356,7 @@ StageAStats StageATrainer::iterate(const std::vector<const Scene*>& scenes, uint
   st.kl_attacker = kl_atk_sum;
   st.selector_loss = selector_loss.item<double>();
   st.ranker_loss = ranker_loss.item<double>();
+  st.update_seconds = phase.seconds();
   st.seconds = watch.seconds();
   return st;
 }

@@ -149,9 +149,11 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
   } else {
     csv << "iteration,score_nr,score_r,selection,progress_nr,u_normal,u_adversarial,tail_cvar,collision_adversarial\n";
   }
+  double validation_seconds = 0.0;
   auto validate_at = [&](int iteration) {
     StageBValidation v;
     if (val_scenes.empty()) return v;
+    const Stopwatch validating;
     TokenModel snap = clone_model(planner);
     ClosedLoopOptions vo = val_options;
     vo.mode = agent_mode_from_name("nr");
@@ -181,12 +183,15 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
       save_checkpoint(result.best_checkpoint, snap, nullptr, iteration);
       write_best_record(best_file, iteration, v.selection);
     }
+    validation_seconds += validating.seconds();
     return v;
   };
 
   const Stopwatch watch;
   if (!resume || result.best_iteration < 0) result.reference = validate_at(it);
   ProgressBar bar("stage-b", c.iterations);
+  StageBStats cost;  // phase seconds summed over this process's iterations
+  int timed = 0;
   for (; it < c.iterations; ++it) {
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
     std::vector<const Scene*> ptrs;
@@ -219,7 +224,16 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
         {"margin", st.margin}, {"margin_active", st.margin_active}, {"penalty", st.penalty}, {"w_pair", st.w_pair},
         {"loss", st.loss}, {"robust_loss", st.robust_loss}, {"normal_loss", st.normal_loss}, {"kl", st.kl},
         {"grad_norm", st.grad_norm}, {"clip_fraction", st.clip_fraction}, {"dual_objective", st.dual_objective},
-        {"rollouts", st.rollouts}, {"awm_seconds", st.awm_seconds}, {"seconds", st.seconds}};
+        {"rollouts", st.rollouts}, {"awm_seconds", st.awm_seconds}, {"coalition_seconds", st.coalition_seconds},
+        {"rollout_seconds", st.rollout_seconds}, {"reward_seconds", st.reward_seconds},
+        {"advantage_seconds", st.advantage_seconds}, {"update_seconds", st.update_seconds},
+        {"dual_seconds", st.dual_seconds}, {"seconds", st.seconds}};
+    for (auto [sum, x] : {std::pair{&cost.awm_seconds, st.awm_seconds}, {&cost.coalition_seconds, st.coalition_seconds},
+                          {&cost.rollout_seconds, st.rollout_seconds}, {&cost.reward_seconds, st.reward_seconds},
+                          {&cost.advantage_seconds, st.advantage_seconds}, {&cost.update_seconds, st.update_seconds},
+                          {&cost.dual_seconds, st.dual_seconds}, {&cost.seconds, st.seconds}})
+      *sum += x;
+    ++timed;
     metrics.push_back({"lambda_progress", st.multipliers[0]});
     for (int k = 0; k < kNumSafetyCosts; ++k) {
       metrics.push_back({std::string("lambda_") + safety_cost_name(k), st.multipliers[1 + k]});
@@ -238,6 +252,14 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     }
   }
   bar.finish();
+  if (timed > 0) {
+    const double n = timed;
+    Log::info("an iteration's cost (mean of {}): coalitions {:.2f} s, rollouts {:.2f} s, reward {:.2f} s, advantages "
+              "{:.2f} s, update {:.2f} s, duals {:.2f} s, AWM update {:.2f} s; {:.2f} s in all; validations {:.0f} s in all",
+              timed, cost.coalition_seconds / n, cost.rollout_seconds / n, cost.reward_seconds / n,
+              cost.advantage_seconds / n, cost.update_seconds / n, cost.dual_seconds / n,
+              (cost.awm_seconds) / n, (cost.seconds + cost.awm_seconds) / n, validation_seconds);
+  }
   result.iterations_done = it;
   result.seconds = watch.seconds();
   return result;

@@ -158,6 +158,12 @@ struct StageBStats {
   std::vector<double> violation;    ///< E_s vbar_m
   std::vector<double> reference_violation;  ///< pi_ref's E_s vbar_m (kappa_mode reference)
   double awm_seconds = 0.0;         ///< alternating paradigms: the Stage A update
+  /// The iteration's wall time by phase: the coalitions of the frozen AWM
+  /// (0 when cached), the rollouts of pi_theta and pi_ref, their utilities
+  /// (reward), regrets / CVaR weights / advantages, the teacher-forced
+  /// update and the dual step; `seconds` is their sum and the rest.
+  double coalition_seconds = 0.0, rollout_seconds = 0.0, reward_seconds = 0.0, advantage_seconds = 0.0,
+         update_seconds = 0.0, dual_seconds = 0.0;
   double seconds = 0.0;
 };
 

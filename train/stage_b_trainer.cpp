@@ -54,8 +54,9 @@ double discount_sum(double gamma, int T) {
 GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampling, TokenModel awm,
                           const std::vector<const Scene*>& scenes, const std::vector<Group>& groups, int samples,
                           const StageBConfig& c, const UtilityConfig& utility, const TokenVocabulary& vocab,
-                          const InputOptions& inputs, uint64_t seed) {
+                          const InputOptions& inputs, uint64_t seed, double* rollout_seconds, double* reward_seconds) {
   torch::NoGradGuard no_grad;
+  const Stopwatch rolling;
   GroupRollouts r;
   r.samples = samples;
   std::vector<RolloutBatch::Branch> branches;
@@ -69,6 +70,8 @@ GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampl
   attack.top_k = c.attacker_top_k;
   background.greedy = true;
   r.record = roll_with_awm(r.batch, ego_model, ego_sampling, awm, attack, background, vocab, inputs, c.horizon_tokens, seed);
+  *rollout_seconds += rolling.seconds();
+  const Stopwatch rewarding;
   r.terms = step_terms(r.batch, r.record);
   r.step_utility = step_utility(r.terms, utility);
   r.utility = scene_utility(r.terms, utility);
@@ -77,6 +80,7 @@ GroupRollouts roll_groups(TokenModel ego_model, const SamplingOptions& ego_sampl
   r.ego_tokens = r.record.ego_tokens();
   r.mask.resize(r.ego_tokens.size());
   for (size_t i = 0; i < r.mask.size(); ++i) r.mask[i] = r.ego_tokens[i] >= 0 ? 1.f : 0.f;
+  *reward_seconds += rewarding.seconds();
   return r;
 }
 
@@ -181,7 +185,9 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   // normal (every agent bg), top-1 {i*}, pair {i*, j^}. A scene without an
   // attack has only its normal branch, which then also stands for top-1.
   const bool robust = c.paradigm != "planner_only";
+  Stopwatch phase;
   const std::vector<SceneAttack> attack = robust ? attacks(scenes, seed) : std::vector<SceneAttack>(S);
+  st.coalition_seconds = phase.seconds();
   std::vector<Group> groups;
   std::vector<int> normal_of(S, -1), top1_of(S, -1), pair_of(S, -1);
   std::vector<double> p(S, 0.0);
@@ -218,8 +224,11 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   reference_sampling = ps;
   reference_sampling.greedy = c.reference_sampling == "greedy";
   const int R = c.reference_sampling == "greedy" ? 1 : c.reference_samples;
-  const GroupRollouts mine = roll_groups(planner_, ps, awm_, scenes, groups, G, c, u, vocab_, inputs_, seed);
-  const GroupRollouts ref = roll_groups(reference_, reference_sampling, awm_, scenes, groups, R, c, u, vocab_, inputs_, seed);
+  const GroupRollouts mine = roll_groups(planner_, ps, awm_, scenes, groups, G, c, u, vocab_, inputs_, seed,
+                                         &st.rollout_seconds, &st.reward_seconds);
+  const GroupRollouts ref = roll_groups(reference_, reference_sampling, awm_, scenes, groups, R, c, u, vocab_, inputs_,
+                                        seed, &st.rollout_seconds, &st.reward_seconds);
+  phase.restart();
   st.rollouts = mine.batch.B + ref.batch.B;
   const int K = static_cast<int>(groups.size()), B = mine.batch.B;
 
@@ -297,6 +306,9 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
     if (is_normal[k] && c.lambda_kl > 0.0) weight_kl.narrow(0, int64_t(k) * G, G).copy_(m * (c.lambda_kl / (S * count)));
   }
 
+  st.advantage_seconds = phase.seconds();
+  phase.restart();
+
   // Update: teacher-forced passes over pi_theta's rollouts, in chunks.
   const RolloutInputs feed(mine.batch, vocab_, planner_view(inputs_));
   int H = 0;
@@ -352,6 +364,8 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
     st.clip_fraction = clipped / std::max(1.0, mask.sum().item<double>());
   }
   planner_->eval();
+  st.update_seconds = phase.seconds();
+  phase.restart();
 
   // Dual ascent on the branch-mixed violation rates of this iteration's
   // rollouts; under kappa_mode reference the thresholds are pi_ref's own
@@ -388,6 +402,7 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
   const torch::Tensor lambda = duals_->multipliers();
   for (int64_t i = 0; i < lambda.numel(); ++i) st.multipliers.push_back(lambda[i].item<double>());
   for (int m = 0; m < kNumSafetyCosts; ++m) st.violation.push_back(mean_violation[m].item<double>());
+  st.dual_seconds = phase.seconds();
 
   // Figures.
   int normals = 0, top1s = 0;
