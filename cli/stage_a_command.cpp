@@ -45,7 +45,9 @@ int run_stage_a(const AwmConfig& given, bool resume) {
               "pair admission predicted {:.3f}, label {:.3f} (calibration gap {:.3f}); |P_s| {:.2f}, |R_s| {:.2f}",
               r.final.kinematic_pred, r.final.kinematic_attacker, r.final.p_pair, r.final.pair_label,
               r.final.calibration_gap, r.final.pool_size, r.final.runner_ups);
-  Log::info("{:.0f} s; the AWM bundle: {} (checkpoints {}, {})", r.seconds, r.awm_checkpoint, r.checkpoint, r.best_checkpoint);
+  Log::info("{:.0f} s; the AWM bundle: {} (checkpoints {}, {})", r.seconds, r.awm_checkpoint, r.checkpoint,
+            r.best_iteration >= 0 ? r.best_checkpoint
+                                  : "no best.pt: no validation's attackers stayed within 1.5x pi_pred's kinematic violations");
   return 0;
 }
 
