@@ -206,6 +206,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result stage_a = run("stage-a " + pt + " --set stage_a.iterations=1 --set stage_a.calibrator_iterations=0");
   ASSERT_EQ(stage_a.code, 0) << stage_a.output;
   EXPECT_NE(stage_a.output.find("U normal"), std::string::npos) << stage_a.output;
+  EXPECT_NE(stage_a.output.find("a Stage I iteration's cost (mean of 1): coalitions"), std::string::npos) << stage_a.output;
   const fs::path sa_dir = experiment / "stage-a";
   EXPECT_TRUE(fs::exists(sa_dir / "awm.pt"));
   EXPECT_NE(slurp(sa_dir / "config.yaml").find("planner: " + (ft_dir / "best.pt").string()), std::string::npos);
@@ -224,6 +225,8 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(slurp(experiment / "probe" / "branches_val14.csv").find("seed,scenario_type,primary,partner,p_pair"),
             std::string::npos);
   EXPECT_NE(learned_probe.output.find("scenes the AWM hurts most"), std::string::npos) << learned_probe.output;
+  EXPECT_NE(learned_probe.output.find("attackers against their logs: ADE"), std::string::npos) << learned_probe.output;
+  EXPECT_NE(slurp(experiment / "probe" / "metrics.jsonl").find("\"gain_oracle\": "), std::string::npos);
   EXPECT_TRUE(fs::exists(experiment / "probe" / "branches_val14.h5"));
   const Result branches_info = run("dataset info " + (experiment / "probe" / "branches_val14.h5").string());
   EXPECT_EQ(branches_info.code, 0) << branches_info.output;
@@ -268,6 +271,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   ASSERT_EQ(stage_b.code, 0) << stage_b.output;
   EXPECT_NE(stage_b.output.find("Tail-CVaR"), std::string::npos) << stage_b.output;
   EXPECT_NE(stage_b.output.find("reference planner (the start)"), std::string::npos) << stage_b.output;
+  EXPECT_NE(stage_b.output.find("an iteration's cost (mean of 1): coalitions"), std::string::npos) << stage_b.output;
   const fs::path sb_dir = experiment / "stage-b";
   EXPECT_TRUE(fs::exists(sb_dir / "best.pt"));
   EXPECT_NE(slurp(sb_dir / "config.yaml").find("awm: " + (sa_dir / "awm.pt").string()), std::string::npos);
