@@ -144,20 +144,22 @@ TrackDeviation track_deviation(const RolloutBatch& batch, const RolloutRecord& r
   for (const int i : slots) {
     std::vector<const AgentState*> finals;
     for (const int b : rollouts) {
-      if (i >= record.N || !record.alive[size_t(b) * record.N + i]) continue;
+      const size_t slot = size_t(b) * record.N + i;
+      if (i >= record.N || !record.alive[slot]) continue;
+      const auto present = [&](int k) { return record.present[slot * record.T + (k - 1) / 5] != 0; };
       const Scene& scene = *batch.scenes.at(b);
       const Agent& log = scene.agents.at(i);
       double sum = 0.0, last = 0.0;
       int n = 0;
       for (int k = 1; k <= K && scene.history_steps + k < scene.num_steps; ++k) {
-        if (!log.valid[scene.history_steps + k]) continue;
+        if (!log.valid[scene.history_steps + k] || !present(k)) continue;
         const AgentState& s = record.state(b, i, k);
         const AgentState& l = log.states[scene.history_steps + k];
         last = std::hypot(double(s.x) - l.x, double(s.y) - l.y);
         sum += last, ++n;
       }
       if (n > 0) d.ade += sum / n, d.fde += last, ++d.tracks;
-      finals.push_back(&record.state(b, i, K));
+      if (present(K)) finals.push_back(&record.state(b, i, K));
     }
     for (size_t a = 0; a < finals.size(); ++a)
       for (size_t c = a + 1; c < finals.size(); ++c) {

@@ -77,7 +77,8 @@ struct TrackDeviation {
 /// The deviation of `slots` over `rollouts` (rollouts of one scene, e.g. the
 /// samples of one branch) of `record` against their scene's log; state k of
 /// a rollout is log step history_steps + k. A slot absent at the start of a
-/// rollout is skipped there.
+/// rollout is skipped there; the steps after it left the scene
+/// (`record.present`) count neither for ADE / FDE nor for the spread.
 TrackDeviation track_deviation(const RolloutBatch& batch, const RolloutRecord& record, const std::vector<int>& rollouts,
                                const std::vector<int>& slots);
 

@@ -107,10 +107,11 @@ TEST(AgentSignals, HandCases) {
 
 // Two rollouts of one scene whose logged agents stand still: agent 1 drives
 // off at 10 m/s in rollout 0 and stands 3 m to the side in rollout 1; agent
-// 2's log ends a step early; agent 3 is absent from rollout 1.
+// 2's log ends a step early; agent 3 is absent from rollout 1; agent 4
+// leaves rollout 0 after the first token, its state held 100 m off.
 TEST(TrackDeviation, MeasuresTheTracksAgainstTheLogAndEachOther) {
   Hand h;
-  for (int i = 0; i < 4; ++i) h.add(AgentType::kVehicle, [i](int) { return Vec2(40.0 * i, 0); });
+  for (int i = 0; i < 5; ++i) h.add(AgentType::kVehicle, [i](int) { return Vec2(40.0 * i, 0); });
   h.scene.agents[2].valid[h.scene.history_steps + 10] = 0;
   const RolloutBatch batch = RolloutBatch::make({&h.scene}, 2);
   RolloutRecord rec;
@@ -119,12 +120,15 @@ TEST(TrackDeviation, MeasuresTheTracksAgainstTheLogAndEachOther) {
   rec.states.assign(size_t(rec.B) * rec.N * K, AgentState{});
   rec.alive.assign(size_t(rec.B) * rec.N, 1);
   rec.alive[1 * rec.N + 3] = 0;
+  rec.present.assign(size_t(rec.B) * rec.N * rec.T, 1);
+  rec.present[(0 * rec.N + 4) * rec.T + 1] = 0;
   for (int b = 0; b < 2; ++b)
     for (int i = 0; i < rec.N; ++i)
       for (int k = 0; k < K; ++k) {
         AgentState& s = rec.states[(size_t(b) * rec.N + i) * K + k];
         s.x = 40.f * i + (b == 0 ? float(k) : 0.f);
         s.y = b == 1 ? 3.f : 0.f;
+        if (b == 0 && i == 4 && k > 5) s.x = 40.f * i + 100.f;
       }
   const TrackDeviation one = track_deviation(batch, rec, {0, 1}, {1});
   EXPECT_EQ(one.tracks, 2);
@@ -139,6 +143,11 @@ TEST(TrackDeviation, MeasuresTheTracksAgainstTheLogAndEachOther) {
   const TrackDeviation absent = track_deviation(batch, rec, {0, 1}, {3});
   EXPECT_EQ(absent.tracks, 1);
   EXPECT_EQ(absent.pairs, 0) << "one present rollout has no pair";
+  const TrackDeviation gone = track_deviation(batch, rec, {0, 1}, {4});
+  EXPECT_EQ(gone.tracks, 2);
+  EXPECT_NEAR(gone.ade, 3.0 + 3.0, 1e-9) << "rollout 0: the mean of 1 .. 5 m while it was in the scene";
+  EXPECT_NEAR(gone.fde, 5.0 + 3.0, 1e-9) << "rollout 0: its last step in the scene";
+  EXPECT_EQ(gone.pairs, 0) << "no final state in rollout 0";
   TrackDeviation sum = one;
   sum += early;
   EXPECT_EQ(sum.tracks, 3);

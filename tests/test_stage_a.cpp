@@ -4,6 +4,7 @@
 // that reaches the parameters of an uninterrupted run.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -242,6 +243,67 @@ TEST(StageATrainer, BranchesFollowTheCoalitionMode) {
       EXPECT_EQ(st.runner_ups, 0.0);
     } else {
       EXPECT_GT(st.runner_ups, 0.0) << mode << ": the test exercises no pair";
+    }
+  }
+}
+
+TEST(StageATrainer, ValidationAggregatesFollowTheScenesAndTheCoalitionMode) {
+  // Every aggregate of a validation recomputed by hand from its per-scene
+  // record: p_s is 0 under k1, 1 under k2 and the calibrator's under adaptive.
+  const testing::TrainingData& d = data();
+  std::vector<Scene> cut;
+  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : cut) scenes.push_back(&s);
+  for (const std::string mode : {"k1", "k2", "adaptive"}) {
+    TokenModel world = random_model(31), planner = random_model(32);
+    world->init_attacker_from_background();
+    StageAConfig c = short_run(1, 0);
+    c.coalition.coalition = mode;
+    StageAValidation v = StageATrainer(world, planner, d.vocab, c, input_options(tiny_model())).validate(scenes, 7, false);
+    ASSERT_EQ(v.per_scene.size(), scenes.size()) << mode;
+    if (mode == "adaptive") {  // the threshold between the pairs' p_s, so that one is admitted and one is not
+      std::vector<double> p;
+      for (const auto& e : v.per_scene)
+        if (e.partner >= 0) p.push_back(e.p_pair);
+      std::sort(p.begin(), p.end());
+      ASSERT_GE(p.size(), 2u);
+      ASSERT_LT(p.front(), p.back());
+      c.coalition.admission = 0.5 * (p.front() + p.back());
+      v = StageATrainer(world, planner, d.vocab, c, input_options(tiny_model())).validate(scenes, 7, false);
+    }
+    const double n = double(scenes.size());
+    double u_normal = 0, u_adv = 0, coalition_size = 0, partners = 0, label = 0, oracle = 0, p_mean = 0;
+    std::vector<double> drops, adversarial;
+    for (const auto& e : v.per_scene) {
+      const double p = e.primary < 0 || mode == "k1" ? 0.0 : mode == "k2" ? 1.0 : e.p_pair;
+      const double adv = (1 - p) * e.u_top1 + p * e.u_pair;
+      EXPECT_NEAR(e.u_adversarial, adv, 1e-9) << mode;
+      u_normal += e.u_normal / n, u_adv += adv / n;
+      drops.push_back(e.u_normal - adv), adversarial.push_back(adv);
+      const bool pair_played = e.partner >= 0 && (mode == "k2" || (mode == "adaptive" && e.p_pair >= c.coalition.admission));
+      coalition_size += (e.primary >= 0 ? 1.0 + pair_played : 0.0) / n;
+      if (e.partner >= 0) partners += 1, label += e.u_top1 > e.u_pair, oracle += e.u_top1 - e.u_pair, p_mean += e.p_pair;
+    }
+    if (mode == "k1") EXPECT_EQ(partners, 0) << "k1 rolls no pair";
+    if (mode != "k1") ASSERT_GT(partners, 0) << mode << ": the test exercises no pair";
+    EXPECT_NEAR(v.u_normal, u_normal, 1e-9) << mode;
+    EXPECT_NEAR(v.u_adversarial, u_adv, 1e-9) << mode;
+    EXPECT_NEAR(v.drop, u_normal - u_adv, 1e-9) << mode;
+    EXPECT_NEAR(v.attackers_per_scene, coalition_size, 1e-12) << mode;
+    std::sort(drops.begin(), drops.end());
+    std::sort(adversarial.begin(), adversarial.end());
+    const int tail = int(std::ceil(0.2 * n));
+    double tail_drop = 0, tail_adv = 0;
+    for (int k = 0; k < tail; ++k) tail_drop += drops[drops.size() - 1 - k] / tail, tail_adv += adversarial[k] / tail;
+    EXPECT_NEAR(v.worst_drop, drops.back(), 1e-9) << mode;
+    EXPECT_NEAR(v.tail_drop, tail_drop, 1e-9) << mode;
+    EXPECT_NEAR(v.worst_adversarial, adversarial.front(), 1e-9) << mode;
+    EXPECT_NEAR(v.tail_cvar, tail_adv, 1e-9) << mode;
+    if (partners > 0) {
+      EXPECT_NEAR(v.gain_oracle, oracle / partners, 1e-9) << mode;
+      EXPECT_NEAR(v.pair_label, label / partners, 1e-12) << mode;
+      EXPECT_NEAR(v.calibration_gap, std::abs(p_mean / partners - label / partners), 1e-9) << mode;
     }
   }
 }
