@@ -28,6 +28,18 @@ ModelConfig tiny_model() { return testing::tiny_model_config(); }
 
 TokenModel random_model(uint64_t seed) { return testing::random_role_model(tiny_model(), seed); }
 
+/// The training scenes cut to the tiny model's agent budget (kept for the process).
+std::vector<const Scene*> cut_train_scenes() {
+  static const std::vector<Scene> cut = [] {
+    std::vector<Scene> c;
+    for (const Scene& s : data().train) c.push_back(with_nearest_agents(s, tiny_model().max_agents));
+    return c;
+  }();
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : cut) scenes.push_back(&s);
+  return scenes;
+}
+
 StageAConfig short_run(int iterations, int calibrator_iterations) {
   StageAConfig c;
   c.iterations = iterations;
@@ -157,10 +169,7 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
   c.lr_host = 0.1;  // a visible step
   InputOptions io = input_options(tiny_model());
   StageATrainer trainer(world, planner, d.vocab, c, io);
-  std::vector<Scene> cut;
-  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
-  std::vector<const Scene*> scenes;
-  for (const Scene& s : cut) scenes.push_back(&s);
+  const std::vector<const Scene*> scenes = cut_train_scenes();
   const BranchRollouts normal_before = trainer.roll(scenes, std::vector<std::vector<std::vector<int>>>(scenes.size(), {{}}), 9);
   const StageAStats st = trainer.iterate(scenes, 17, true);
   ASSERT_GT(st.attacked, 0) << "no scene was attacked: the test exercises nothing";
@@ -191,10 +200,7 @@ TEST(StageATrainer, AnIterationMovesOnlyTheAttackerRowsAndKeepsTheNormalBranch) 
 
 TEST(StageATrainer, AnUpdateInChunksEqualsOnePass) {
   const testing::TrainingData& d = data();
-  std::vector<Scene> cut;
-  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
-  std::vector<const Scene*> scenes;
-  for (const Scene& s : cut) scenes.push_back(&s);
+  const std::vector<const Scene*> scenes = cut_train_scenes();
   std::vector<TokenModel> after;
   std::vector<StageAStats> stats;
   for (const int chunk : {1000, 5}) {
@@ -224,10 +230,7 @@ TEST(StageATrainer, BranchesFollowTheCoalitionMode) {
   // Per attacked scene: the empty coalition, every single of P_s and (not
   // with k1) every pair {i*, j}, j in R_s, each `samples` times.
   const testing::TrainingData& d = data();
-  std::vector<Scene> cut;
-  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
-  std::vector<const Scene*> scenes;
-  for (const Scene& s : cut) scenes.push_back(&s);
+  const std::vector<const Scene*> scenes = cut_train_scenes();
   for (const char* mode : {"k1", "k2", "adaptive"}) {
     TokenModel world = random_model(31), planner = random_model(32);
     world->init_attacker_from_background();
@@ -251,10 +254,7 @@ TEST(StageATrainer, ValidationAggregatesFollowTheScenesAndTheCoalitionMode) {
   // Every aggregate of a validation recomputed by hand from its per-scene
   // record: p_s is 0 under k1, 1 under k2 and the calibrator's under adaptive.
   const testing::TrainingData& d = data();
-  std::vector<Scene> cut;
-  for (const Scene& s : d.train) cut.push_back(with_nearest_agents(s, tiny_model().max_agents));
-  std::vector<const Scene*> scenes;
-  for (const Scene& s : cut) scenes.push_back(&s);
+  const std::vector<const Scene*> scenes = cut_train_scenes();
   for (const std::string mode : {"k1", "k2", "adaptive"}) {
     TokenModel world = random_model(31), planner = random_model(32);
     world->init_attacker_from_background();
