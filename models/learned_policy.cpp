@@ -1,5 +1,6 @@
 #include "models/learned_policy.h"
 
+#include <c10/core/InferenceMode.h>
 #include <torch/types.h>
 
 #include "models/export.h"
@@ -34,7 +35,7 @@ TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const Sampl
 
 void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed,
                            std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;  // nothing made here leaves act: no autograd bookkeeping at all
   const RolloutBatch& rb = *s.batch;
   if (s.token_step == 0 && !(batch_ == s.batch && token_step_ == 0)) {
     batch_ = s.batch;
