@@ -1,4 +1,6 @@
 #include "cli/commands.h"
+#include <fmt/format.h>
+
 #include "cli/experiment.h"
 #include "core/config.h"
 #include "core/progress.h"
@@ -47,7 +49,8 @@ int run_stage_a(const AwmConfig& given, bool resume) {
               r.final.calibration_gap, r.final.pool_size, r.final.runner_ups);
   Log::info("{:.0f} s; the AWM bundle: {} (checkpoints {}, {})", r.seconds, r.awm_checkpoint, r.checkpoint,
             r.best_iteration >= 0 ? r.best_checkpoint
-                                  : "no best.pt: no validation's attackers stayed within 1.5x pi_pred's kinematic violations");
+                                  : fmt::format("no best.pt: no validation's attackers stayed within {}x the {} reference's "
+                                                "kinematic violations", sc.realism_ratio, sc.realism_reference));
   return 0;
 }
 

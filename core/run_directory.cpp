@@ -79,7 +79,7 @@ bool read_best_record(const std::string& path, int* iteration, double* value) {
 }
 
 void write_best_record(const std::string& path, int iteration, double value) {
-  write_file_atomic(path, std::to_string(iteration) + " " + std::to_string(value) + "\n");
+  write_file_atomic(path, fmt::format("{} {:.17g}\n", iteration, value));  // exact: a resumed run compares the same
 }
 
 RunDirectory::RunDirectory(const std::string& root, const std::string& name, const std::string& config_yaml)

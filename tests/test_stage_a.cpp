@@ -308,6 +308,25 @@ TEST(StageATrainer, ValidationAggregatesFollowTheScenesAndTheCoalitionMode) {
   }
 }
 
+TEST(StageA, TheRealismGateComparesWithTheUntrainedAttackersOrPiPred) {
+  StageAValidation v;
+  v.tail_drop = 1.0, v.kinematic_pred = 0.0001, v.kinematic_attacker = 0.002;
+  StageAConfig c;  // untrained reference, ratio 1.5
+  EXPECT_TRUE(passes_realism_gate(v, 0.0015, c)) << "0.002 <= 1.5 x 0.0015";
+  EXPECT_FALSE(passes_realism_gate(v, 0.001, c)) << "0.002 > 1.5 x 0.001";
+  EXPECT_FALSE(passes_realism_gate(v, -1.0, c)) << "unknown untrained rate: pi_pred's 0.0001 alone";
+  v.kinematic_attacker = 0.00015;
+  EXPECT_TRUE(passes_realism_gate(v, 0.0, c)) << "an untrained rate of 0 leaves pi_pred's";
+  v.kinematic_attacker = 0.002;
+  c.realism_ratio = 2.0;
+  EXPECT_TRUE(passes_realism_gate(v, 0.001, c)) << "at the bound";
+  c.realism_reference = "pi_pred";
+  EXPECT_FALSE(passes_realism_gate(v, 0.0015, c)) << "pi_pred's greedy agents: 0.002 > 2 x 0.0001";
+  v.tail_drop = std::nan("");
+  c.realism_reference = "untrained";
+  EXPECT_FALSE(passes_realism_gate(v, 0.0015, c)) << "a non-finite validation never qualifies";
+}
+
 TEST(StageA, ResumingGivesTheBundleOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_a_resume";

@@ -23,13 +23,13 @@ namespace awm {
 
 namespace {
 
-// Stage I's selection rule: realistic enough, then the largest tail drop.
-bool realistic(const StageAValidation& v) {
-  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= 1.5 * v.kinematic_pred + 1e-9;
-}
-
-
 }  // namespace
+
+bool passes_realism_gate(const StageAValidation& v, double untrained_rate, const StageAConfig& c) {
+  double reference = v.kinematic_pred;
+  if (c.realism_reference == "untrained") reference = std::max(reference, untrained_rate);
+  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= c.realism_ratio * reference + 1e-9;
+}
 
 std::vector<std::pair<std::string, double>> validation_metrics(const StageAValidation& v) {
   return {{"scenes", v.scenes},
@@ -105,6 +105,7 @@ void validate(const StageAConfig& c) {
   const SectionChecks check("stage_a");
   check.at_least("top_k", c.top_k, 0);
   check.at_least("threads", c.threads, 0);
+  check.positive("realism_ratio", c.realism_ratio);
 }
 
 StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
@@ -130,14 +131,17 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   StageATrainer trainer(awm, planner, vocab, c, io);
   const int total = c.iterations + c.calibrator_iterations;
 
-  const std::string best_file = run.file("best.txt");
-  double best_tail = 0.0;
+  const std::string best_file = run.file("best.txt"), realism_file = run.file("realism_reference.txt");
+  double best_tail = 0.0, untrained_rate = -1.0;
   int step = 0;
   if (resume) {
     step = static_cast<int>(load_checkpoint(result.checkpoint, awm));
     CheckpointExtras state = trainer.training_state();
     load_checkpoint_extras(result.checkpoint, &state);
     read_best_record(best_file, &result.best_iteration, &best_tail);
+    int at = 0;
+    if (!read_best_record(realism_file, &at, &untrained_rate))
+      Log::info("{} is missing: best.pt's realism gate compares with pi_pred's greedy agents alone", realism_file);
     Log::info("resumed {} at step {} of {} (best tail drop {:.3f} at iteration {})", result.checkpoint, step, total,
               best_tail, result.best_iteration);
   }
@@ -165,7 +169,12 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
     auto metrics = validation_metrics(v);
     metrics.insert(metrics.begin(), {"iteration", double(iteration)});
     run.log_metrics("val", metrics);
-    if (stage_one && realistic(v) && (result.best_iteration < 0 || v.tail_drop > best_tail)) {
+    if (iteration == 0 && stage_one) {  // the untrained AWM: the realism gate's reference (Stage I's selection rule)
+      untrained_rate = v.kinematic_attacker;
+      write_best_record(realism_file, 0, untrained_rate);
+    }
+    if (stage_one && passes_realism_gate(v, untrained_rate, c) &&
+        (result.best_iteration < 0 || v.tail_drop > best_tail)) {
       best_tail = v.tail_drop;
       result.best_iteration = iteration;
       result.best = v;

@@ -46,6 +46,8 @@ struct StageAConfig {
   int update_batch = 32;           ///< rollouts per teacher-forced pass of the update (gradients accumulated)
   int val_every = 20;
   int val_scenes = 28;
+  double realism_ratio = 1.5;      ///< best.pt: attackers' kinematic-violation rate <= this x the reference's
+  std::string realism_reference = "untrained";
   int checkpoint_every = 10;
   int threads = 0;
   uint64_t seed = 1;
@@ -81,6 +83,11 @@ struct StageAConfig {
     v("update_batch", update_batch, "rollouts per teacher-forced pass of the update, gradients accumulated (bounds its memory)");
     v("val_every", val_every, "iterations between validations on val14 (also before the first and at each stage's end)");
     v("val_scenes", val_scenes, "val14 scenes of the validation, spread evenly over the split");
+    v("realism_ratio", realism_ratio,
+      "best.pt: a validation qualifies when its attackers violate the kinematic bounds at most this many times as often as the reference");
+    v.choice("realism_reference", realism_reference, {"untrained", "pi_pred"},
+             "the gate's reference rate: untrained = the iteration-0 validation's sampled attackers (the AWM before "
+             "training, i.e. pi_pred sampled; at least pi_pred's greedy rate), pi_pred = the greedy background agents");
     v("checkpoint_every", checkpoint_every, "iterations between checkpoints (and at each stage's end)");
     v("threads", threads, "torch threads; 0 = one per core");
     v("seed", seed, "seed of the scene order and of the sampling");
@@ -91,6 +98,15 @@ struct StageAConfig {
 
 /// Throws std::invalid_argument naming the first key with a value out of range.
 void validate(const StageAConfig& config);
+
+struct StageAValidation;
+
+/// Stage I's realism gate of best.pt: `v`'s attackers violate the kinematic
+/// bounds at most `config.realism_ratio` times as often as the reference:
+/// pi_pred's greedy agents of `v`, and under `realism_reference: untrained`
+/// at least `untrained_rate` (the iteration-0 validation's attackers; < 0:
+/// unknown, pi_pred's alone).
+bool passes_realism_gate(const StageAValidation& v, double untrained_rate, const StageAConfig& config);
 
 /// One Stage I iteration's figures (means over its scenes and samples).
 struct StageAStats {
