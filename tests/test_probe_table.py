@@ -1,8 +1,14 @@
 #!/usr/bin/env python3
 """scripts/probe_table.py on hand-made probe metrics: the row is the last
 "branches" event, the cells are its values, a label names the row, and a
-file without the event or without a column's field is an error naming it."""
+file without the event or without a column's field is an error naming it.
+--versus: the paired differences over the scenes both probes hold, written
+from their formulas (mean +- 1.96 s / sqrt(n); Tail-CVaR the mean of the
+worst ceil(0.2 n) scenes), and U adversarial rebuilt with --mode where the
+CSV predates its column."""
+import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -28,6 +34,15 @@ def branches(base):
     e = {"event": "branches"}
     e.update({k: base + i for i, k in enumerate(FIELDS)})
     return e
+
+
+def write_branches(run, rows, with_adversarial=True):
+    header = ["seed", "scenario_type", "primary", "partner", "p_pair", "u_normal", "u_top1", "u_pair"]
+    with open(os.path.join(run, "probe", "branches_val14.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header + (["u_adversarial"] if with_adversarial else []))
+        for r in rows:
+            w.writerow(r if with_adversarial else r[:-1])
 
 
 def run(*args):
@@ -79,6 +94,41 @@ def main():
         check(r.returncode != 0 and "attacker_ade" in r.stderr, f"missing field: {r.stderr}")
         r = run(os.path.join(tmp, "nowhere"))
         check(r.returncode != 0 and "nowhere" in r.stderr, f"missing path: {r.stderr}")
+
+        # --versus: five scenes in common (seed 1-5), scene 9 only in the other probe.
+        base_u = [(10.0, 8.0), (0.0, -4.0), (5.0, 5.0), (-20.0, -30.0), (2.0, 1.0)]
+        other_u = [(12.0, 9.0), (1.0, -1.0), (5.0, 6.0), (-18.0, -22.0), (3.0, 1.0)]
+        write_branches(a, [[i + 1, "changing_lane", 1, -1, 0.0, n, adv, adv, adv] for i, (n, adv) in enumerate(base_u)])
+        write_branches(b, [[i + 1, "changing_lane", 1, -1, 0.0, n, adv, adv, adv] for i, (n, adv) in enumerate(other_u)]
+                       + [[9, "changing_lane", 1, -1, 0.0, 100.0, 100.0, 100.0, 100.0]])
+        r = run(a, "hybrid=" + b, "--versus", "exp-a", "hybrid")
+        check(r.returncode == 0, f"--versus failed: {r.stderr}")
+        dn = [o[0] - x[0] for o, x in zip(other_u, base_u)]
+        da = [o[1] - x[1] for o, x in zip(other_u, base_u)]
+
+        def ci(d):
+            m = sum(d) / len(d)
+            return m, 1.96 * math.sqrt(sum((x - m) ** 2 for x in d) / (len(d) - 1) / len(d))
+
+        m, h = ci(dn)
+        check(f"U normal      {m:+.2f} +- {h:.2f}" in r.stdout, f"U normal line: {r.stdout}")
+        m, h = ci(da)
+        check(f"U adversarial {m:+.2f} +- {h:.2f}" in r.stdout, f"U adversarial line: {r.stdout}")
+        check("paired over 5 scenes" in r.stdout, "scene 9 is not in both probes")
+        # ceil(0.2 x 5) = 1 scene: the worst U adversarial, -22 against -30.
+        check("Tail-CVaR     +8.00 [" in r.stdout, f"Tail-CVaR line: {r.stdout}")
+        again = run(a, "hybrid=" + b, "--versus", "exp-a", "hybrid")
+        check(again.stdout == r.stdout, "the bootstrap is not deterministic")
+        # A CSV from before the u_adversarial column: k2 takes U_pair.
+        write_branches(b, [[i + 1, "changing_lane", 1, 2, 0.3, n, 0.0, adv, 0.0] for i, (n, adv) in enumerate(other_u)],
+                       with_adversarial=False)
+        r = run(a, "hybrid=" + b, "--versus", "exp-a", "hybrid")
+        check(r.returncode != 0 and "--mode" in r.stderr, f"no column, no mode: {r.stderr}")
+        r = run(a, "hybrid=" + b, "--versus", "exp-a", "hybrid", "--mode", "k2")
+        m, h = ci(da)
+        check(r.returncode == 0 and f"U adversarial {m:+.2f} +- {h:.2f}" in r.stdout, f"--mode k2: {r.stdout} {r.stderr}")
+        r = run(a, "--versus", "exp-a", "nobody")
+        check(r.returncode != 0 and "nobody" in r.stderr, f"unknown label: {r.stderr}")
 
     for f in failures:
         print("FAIL:", f)

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 
 #include "awm/awm_checkpoint.h"
 #include "core/run_directory.h"
@@ -300,6 +301,15 @@ TEST(StageATrainer, ValidationAggregatesFollowTheScenesAndTheCoalitionMode) {
     EXPECT_NEAR(v.tail_drop, tail_drop, 1e-9) << mode;
     EXPECT_NEAR(v.worst_adversarial, adversarial.front(), 1e-9) << mode;
     EXPECT_NEAR(v.tail_cvar, tail_adv, 1e-9) << mode;
+    std::istringstream csv(per_scene_csv(v));
+    std::string line;
+    std::getline(csv, line);
+    EXPECT_EQ(line, "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair,u_adversarial");
+    for (const auto& e : v.per_scene) {
+      ASSERT_TRUE(std::getline(csv, line)) << mode;
+      const double written = std::stod(line.substr(line.rfind(',') + 1));
+      EXPECT_NEAR(written, e.u_adversarial, 1e-4 * (1.0 + std::abs(e.u_adversarial))) << mode << ": " << line;
+    }
     if (partners > 0) {
       EXPECT_NEAR(v.gain_oracle, oracle / partners, 1e-9) << mode;
       EXPECT_NEAR(v.pair_label, label / partners, 1e-12) << mode;

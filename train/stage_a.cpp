@@ -68,10 +68,10 @@ std::vector<std::pair<std::string, double>> validation_metrics(const StageAValid
 
 std::string per_scene_csv(const StageAValidation& v) {
   std::ostringstream csv;
-  csv << "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair\n";
+  csv << "seed,scenario_type,primary,partner,p_pair,u_normal,u_top1,u_pair,u_adversarial\n";
   for (const StageAValidation::SceneResult& e : v.per_scene)
     csv << e.seed << ',' << e.type << ',' << e.primary << ',' << e.partner << ',' << e.p_pair << ',' << e.u_normal << ','
-        << e.u_top1 << ',' << e.u_pair << '\n';
+        << e.u_top1 << ',' << e.u_pair << ',' << e.u_adversarial << '\n';
   return csv.str();
 }
 

@@ -168,7 +168,8 @@ struct StageAValidation {
 std::vector<std::pair<std::string, double>> validation_metrics(const StageAValidation& v);
 
 /// The per-scene results as CSV: seed, scenario_type, primary, partner,
-/// p_pair, u_normal, u_top1, u_pair.
+/// p_pair, u_normal, u_top1, u_pair, u_adversarial (with the coalition
+/// mode's p: 0 for k1, 1 for k2, p_pair for adaptive).
 std::string per_scene_csv(const StageAValidation& v);
 
 struct StageAResult {
