@@ -21,10 +21,6 @@
 
 namespace awm {
 
-namespace {
-
-}  // namespace
-
 bool passes_realism_gate(const StageAValidation& v, double untrained_rate, const StageAConfig& c) {
   double reference = v.kinematic_pred;
   if (c.realism_reference == "untrained") reference = std::max(reference, untrained_rate);
@@ -140,7 +136,7 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
     load_checkpoint_extras(result.checkpoint, &state);
     read_best_record(best_file, &result.best_iteration, &best_tail);
     int at = 0;
-    if (!read_best_record(realism_file, &at, &untrained_rate))
+    if (!read_best_record(realism_file, &at, &untrained_rate) && c.realism_reference == "untrained")
       Log::info("{} is missing: best.pt's realism gate compares with pi_pred's greedy agents alone", realism_file);
     Log::info("resumed {} at step {} of {} (best tail drop {:.3f} at iteration {})", result.checkpoint, step, total,
               best_tail, result.best_iteration);
