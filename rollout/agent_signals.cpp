@@ -142,10 +142,11 @@ TrackDeviation track_deviation(const RolloutBatch& batch, const RolloutRecord& r
   TrackDeviation d;
   const int K = 5 * record.T;
   for (const int i : slots) {
+    if (i >= record.N) continue;
     std::vector<const AgentState*> finals;
     for (const int b : rollouts) {
       const size_t slot = size_t(b) * record.N + i;
-      if (i >= record.N || !record.alive[slot]) continue;
+      if (!record.alive[slot]) continue;
       const auto present = [&](int k) { return record.present[slot * record.T + (k - 1) / 5] != 0; };
       const Scene& scene = *batch.scenes.at(b);
       const Agent& log = scene.agents.at(i);

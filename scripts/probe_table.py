@@ -151,8 +151,9 @@ def main():
     rows, dirs = [], {}
     for entry in args.entries:
         label, _, path = entry.rpartition("=")
+        label = label or default_label(path)
         file = metrics_file(path)
-        dirs[label or default_label(path)] = os.path.dirname(file)
+        dirs[label] = os.path.dirname(file)
         event = last_branches(file)
         event["pair_fraction_pct"] = 100.0 * event.get("pair_fraction", 0.0)
         cells = []
@@ -161,7 +162,7 @@ def main():
                 cells.append(fmt.format(**event))
             except KeyError as e:
                 raise SystemExit(f"probe_table: {file} lacks {e} (column '{name}'): a probe of an older binary?")
-        rows.append([label or default_label(path)] + cells)
+        rows.append([label] + cells)
     header = ["AWM" if args.table == "6" else "planner"] + [name for name, _ in columns]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))

@@ -10,12 +10,12 @@ import csv
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCRIPT = os.path.join(ROOT, "scripts", "probe_table.py")
+from script_checks import Checks, run_script, script
+
+SCRIPT = script("probe_table.py")
 FIELDS = ["u_normal", "u_adversarial", "worst_adversarial", "tail_cvar", "drop", "drop_ci95", "worst_drop", "tail_drop",
           "attackers_per_scene", "pair_fraction", "p_pair", "pair_label", "calibration_gap", "gain_predicted",
           "gain_oracle", "pool_size", "runner_ups", "attacker_ade", "attacker_fde", "attacker_ade_pred",
@@ -46,7 +46,7 @@ def write_branches(run, rows, with_adversarial=True):
 
 
 def run(*args):
-    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True)
+    return run_script(SCRIPT, *args)
 
 
 def cells(stdout, row):
@@ -54,11 +54,7 @@ def cells(stdout, row):
 
 
 def main():
-    failures = []
-
-    def check(cond, what):
-        if not cond:
-            failures.append(what)
+    check = Checks("probe_table")
 
     with tempfile.TemporaryDirectory() as tmp:
         a, b = os.path.join(tmp, "exp-a"), os.path.join(tmp, "exp-b")
@@ -130,10 +126,7 @@ def main():
         r = run(a, "--versus", "exp-a", "nobody")
         check(r.returncode != 0 and "nobody" in r.stderr, f"unknown label: {r.stderr}")
 
-    for f in failures:
-        print("FAIL:", f)
-    print(f"{len(failures)} failure(s)")
-    return 1 if failures else 0
+    return check.report()
 
 
 if __name__ == "__main__":

@@ -5,12 +5,12 @@ t-interval written from its formula (mean +- t_{0.975, n-1} s / sqrt(n))."""
 import csv
 import math
 import os
-import subprocess
 import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCRIPT = os.path.join(ROOT, "scripts", "seed_table.py")
+from script_checks import Checks, run_script, script
+
+SCRIPT = script("seed_table.py")
 HEADER = ["seed", "scenario_type", "score", "no_at_fault_collisions", "drivable_area_compliance",
           "driving_direction_compliance", "making_progress", "progress", "ttc", "speed_limit", "comfort"]
 
@@ -25,15 +25,11 @@ def write_eval(run, fname, scores, seeds=None):
 
 
 def run(*args):
-    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True)
+    return run_script(SCRIPT, *args)
 
 
 def main():
-    failures = []
-
-    def check(cond, what):
-        if not cond:
-            failures.append(what)
+    check = Checks("seed_table")
 
     with tempfile.TemporaryDirectory() as tmp:
         runs = [os.path.join(tmp, f"exp-s{s}") for s in (1, 2, 3)]
@@ -92,10 +88,7 @@ def main():
         check(p.returncode != 0 and bad in p.stderr and "no column" in p.stderr, f"bad file: {p.stderr}")
         p = run(os.path.join(tmp, "missing"))
         check(p.returncode != 0 and "no eval/ directory" in p.stderr, f"missing run: {p.stderr}")
-    for f in failures:
-        print("FAIL:", f)
-    print("seed_table:", "FAILED" if failures else "ok")
-    return 1 if failures else 0
+    return check.report()
 
 
 if __name__ == "__main__":
