@@ -76,7 +76,8 @@ struct EvalConfig {
     v("stopping_check", stopping_check,
       "learned planners: brake at the last safe moment: when the chosen plan, followed for 1 s and braked from "
       "there, meets a forecast agent and braking now does not, the ego brakes now (without it, only once every plan "
-      "infracts within 2 s); with candidates = 1 the greedy plan is checked so");
+      "infracts within 2 s); with candidates = 1 the greedy plan is checked so. The closed-loop validations of "
+      "finetune and stage-b plan as eval does (plan_tokens, candidates, stopping_check)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

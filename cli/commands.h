@@ -7,6 +7,7 @@
 #include "cli/awm_config.h"
 #include "core/config.h"
 #include "sim/closed_loop.h"
+#include "train/validation_options.h"
 
 namespace awm {
 
@@ -31,6 +32,10 @@ int run_eval(const AwmConfig& cfg);
 /// The closed-loop protocol and metric switches of `eval` (tracking,
 /// replanning, nuPlan-metric options); the agent mode is the caller's.
 ClosedLoopOptions closed_loop_options(const EvalConfig& ec);
+/// The closed-loop validation of `awm finetune` and `awm stage-b`: the
+/// protocol and the learned planner's planning (plan length, candidates,
+/// stopping check, batch) as `awm eval` runs it.
+ValidationOptions validation_options(const EvalConfig& ec);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or

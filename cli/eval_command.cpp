@@ -23,6 +23,18 @@ ClosedLoopOptions closed_loop_options(const EvalConfig& ec) {
   return options;
 }
 
+ValidationOptions validation_options(const EvalConfig& ec) {
+  ValidationOptions v;
+  v.loop = closed_loop_options(ec);
+  v.plan_tokens = ec.plan_tokens;
+  v.candidates = ec.candidates;
+  v.candidate_top_k = ec.candidate_top_k;
+  v.candidate_temperature = ec.candidate_temperature;
+  v.stopping_check = ec.stopping_check;
+  v.batch_scenes = ec.batch_scenes;
+  return v;
+}
+
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
   const std::string file = suite_file(cfg, ec.split, ec.file);

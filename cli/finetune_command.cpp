@@ -23,7 +23,7 @@ int run_finetune(const AwmConfig& given, bool resume) {
   RunDirectory run = open_stage(cfg, "grpo");
   Log::info("awm finetune: {} iterations of {} scenes x {} samples from {}; planner {}, world model {}", fc.iterations,
             fc.scenes_per_iteration, fc.group_size, train_file, fc.planner, fc.world_model);
-  const ClosedLoopOptions val_options = closed_loop_options(cfg.eval);
+  const ValidationOptions val_options = validation_options(cfg.eval);
   FinetuneResult r;
   try {
     r = run_finetuning(fc, cfg.model, vocab, train, val, val_options, run, resume);

@@ -27,7 +27,7 @@ int run_stage_b(const AwmConfig& given, bool resume) {
             bc.duals ? "on" : "off", bc.paradigm, bc.planner, bc.awm);
   StageBResult r;
   try {
-    r = run_stage_b(bc, cfg.stage_a, cfg.model, vocab, train, val, closed_loop_options(cfg.eval), run, resume);
+    r = run_stage_b(bc, cfg.stage_a, cfg.model, vocab, train, val, validation_options(cfg.eval), run, resume);
   } catch (const std::invalid_argument& e) {
     throw config::ConfigError(e.what());
   }

@@ -52,10 +52,11 @@ stage_a:    # reads the seed's world/ and grpo/best.pt
   checkpoint_every: 10
 eval:
   replan_interval: 5
+  stopping_check: true  # the learned planners' reported form; validations plan so too
 stage_b:    # reads the seed's grpo/best.pt, stage-a/awm.pt and world/
   iterations: 40
   scenes_per_iteration: 4
   group_size: 4
   val_every: 20
-  val_scenes: 28
+  val_scenes: 56  # best.pt: 28 scenes kept the reference where iteration 40 gained
   checkpoint_every: 10

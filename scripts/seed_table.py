@@ -7,7 +7,9 @@ Each RUN is an experiment directory (runs/<run.name>, one training seed).
 Every per-scenario CSV its `awm eval` runs wrote (RUN/eval/eval_<split>_<mode>_<label>.csv)
 gives one value per seed; the run's own name in the label becomes <run>, so
 `ckpt:runs/std-s1/planner/checkpoint.pt` of seed 1 and that of seed 2 are
-one row. A score is the mean over the file's scenarios (x 100), as `awm eval`
+one row (`ckpt:<run>/planner_checkpoint_pt`), and a checkpoint of a run
+whose name extends the seed's (`runs/std-s1-noret/stage-b/best.pt`) is
+`ckpt:<run>-noret/stage-b_best_pt`. A score is the mean over the file's scenarios (x 100), as `awm eval`
 reports it. Prints the scores (rows: planners, columns: split / mode) as
 Markdown, with --metrics also every sub-metric per split and mode, and
 writes every cell as CSV (mean, half-width of the interval, seeds).
@@ -33,6 +35,8 @@ MODES = ("nr", "r", "host")
 # Student's t, two-sided 95 %, by degrees of freedom.
 T975 = [None, 12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+# A checkpoint's stage folder (the label after the run's name).
+STAGES = "(world|planner|grpo|stage-a|stage-b)_"
 FILE = re.compile(r"^eval_([^_]+)_(" + "|".join(MODES) + r")_(.+)\.csv$")
 
 
@@ -92,7 +96,9 @@ def collect(runs):
             if not m:
                 continue
             split, mode, label = m.groups()
-            label = label.replace(f"ckpt_runs_{name}_", "ckpt:<run>/").replace(name, "<run>")
+            # runs/<run>/... and runs/<run><suffix>/... (another run of the same seed, e.g. std-s1-noret)
+            label = re.sub("^ckpt_runs_" + re.escape(name) + "(.*?)_" + STAGES, r"ckpt:<run>\1/\2_", label)
+            label = label.replace(name, "<run>")
             path = os.path.join(d, fname)
             means, n = file_means(path)
             cells.setdefault((label, split, mode), []).append((name, means, n, path))

@@ -10,6 +10,9 @@
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "models/token_log_probs.h"
+#include "planner/planner_spec.h"
+#include "sim/evaluation.h"
+#include "train/closed_loop_validation.h"
 #include "train/finetune.h"
 #include "train/grpo_trainer.h"
 #include "train/pretrain.h"
@@ -245,6 +248,57 @@ TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {
     moved |= !torch::equal(p.value(), planner->named_parameters()[p.key()]);
   }
   EXPECT_TRUE(moved);
+  std::filesystem::remove_all(root);
+}
+
+// best.pt is chosen on what `awm eval` reports: the validation plans as the
+// eval section says (stopping check, best of K), not greedy and unchecked.
+TEST(ClosedLoopValidation, ScoresThePlannerAsAwmEvalRunsIt) {
+  const Data& d = data();
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_validation_as_eval";
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  TokenModel planner = random_model(3), world = random_model(4);
+  const std::string planner_file = (root / "planner.pt").string(), world_file = (root / "world.pt").string();
+  save_checkpoint(planner_file, planner, nullptr, 0);
+  save_checkpoint(world_file, world, nullptr, 0);
+  std::vector<const Scene*> scenes;
+  for (const Scene& s : d.train) scenes.push_back(&s);
+  ValidationOptions unchecked;
+  unchecked.loop.replan_interval = 5;
+  unchecked.loop.horizon_steps = 40;
+  unchecked.batch_scenes = 2;
+  ValidationOptions checked = unchecked, best_of_two = unchecked;
+  checked.stopping_check = true;
+  best_of_two.candidates = 2;
+  best_of_two.candidate_top_k = 3;
+  auto eval_score = [&](const ValidationOptions& v) {
+    PlannerResources r;
+    r.vocab = &d.vocab;
+    r.world_model = world_file;
+    r.max_agents = tiny_model().max_agents;
+    r.max_polygons = tiny_model().max_polygons;
+    r.batch_scenes = v.batch_scenes;
+    r.plan_tokens = v.plan_tokens;
+    r.candidates = v.candidates;
+    r.candidate_top_k = v.candidate_top_k;
+    r.candidate_temperature = v.candidate_temperature;
+    r.stopping_check = v.stopping_check;
+    return summarize_split(evaluate_planner(scenes, planner_factory("ckpt:" + planner_file, r), v.loop, 1));
+  };
+  std::vector<double> scores;
+  for (const ValidationOptions* v : {&unchecked, &checked, &best_of_two}) {
+    const SplitSummary want = eval_score(*v);
+    const SplitSummary got = closed_loop_validation(planner, world, d.vocab, inputs(), scenes, *v, 1, "validated");
+    EXPECT_EQ(got.scenarios, want.scenarios);
+    EXPECT_NEAR(got.score, want.score, 1e-9);
+    EXPECT_NEAR(got.progress, want.progress, 1e-9);
+    EXPECT_NEAR(got.no_at_fault_collisions, want.no_at_fault_collisions, 1e-9);
+    scores.push_back(got.score);
+  }
+  // The planning options reach the closed loop: each gives another score here.
+  EXPECT_NE(scores[0], scores[1]);
+  EXPECT_NE(scores[0], scores[2]);
   std::filesystem::remove_all(root);
 }
 

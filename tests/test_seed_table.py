@@ -78,6 +78,20 @@ def main():
         mean = sum(diffs) / 3
         sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / 2)
         check(f"+{mean:.2f} +- {4.303 * sd / math.sqrt(3):.2f} (3)" in p.stdout, f"over the runs: {p.stdout}")
+        # A run whose name extends the seed's (exp-s1-noret beside exp-s1): its
+        # checkpoints are one row over the seeds, the suffix kept.
+        for r, score in zip(runs, (0.2, 0.4, 0.6)):
+            name = os.path.basename(r)
+            write_eval(r, f"eval_test14-hard_nr_ckpt_runs_{name}-noret_stage-b_best_pt.csv", [score])
+            write_eval(r, f"eval_test14-hard_nr_ckpt_runs_{name}-expected_regret_stage-b_best_pt.csv", [score])
+        p = run(*runs, "--out", out)
+        with open(out, newline="") as f:
+            rows = {(r["planner"], r["split"], r["mode"]): r for r in csv.DictReader(f)}
+        noret = rows.get(("ckpt:<run>-noret/stage-b_best_pt", "test14-hard", "nr"))
+        check(noret is not None and noret["seeds"] == "3" and abs(float(noret["score_mean"]) - 40.0) < 1e-4,
+              f"extended run names: {sorted(rows)}")
+        check(("ckpt:<run>-expected_regret/stage-b_best_pt", "test14-hard", "nr") in rows,
+              f"an underscore in the run's name: {sorted(rows)}")
         p = run(*runs, "--versus", "ckpt:<run>/planner_checkpoint_pt_stopping_check", "nobody")
         check(p.returncode != 0 and "no planner 'nobody'" in p.stderr, f"unknown label: {p.stderr}")
         # A CSV without the metric columns is named, not averaged.

@@ -1,22 +1,24 @@
 // Closed-loop validation of a learned planner during fine-tuning (GRPO
-// reference and Stage B): the planner (greedy) drives the ego with pi_pred
-// inside its plans, scenes in parallel, one torch thread each.
+// reference and Stage B): the planner drives the ego with pi_pred inside its
+// plans, planned as `awm eval` plans it (the eval section: plan length,
+// candidates, stopping check), scenes in parallel, one torch thread each.
 #pragma once
 
 #include <string>
 #include <vector>
 
 #include "models/learned_policy.h"
-#include "sim/closed_loop.h"
 #include "sim/nuplan_metrics.h"
+#include "train/validation_options.h"
 
 namespace awm {
 
-/// The split summary of `planner` on `scenes` under `options` (its mode
-/// included), `workers` scenes at a time. Leaves torch with one thread: the
-/// caller sets its own afterwards.
+/// The split summary of `planner` on `scenes` under `options` (its loop mode
+/// included; candidates 2..K sampled from `planner` itself), `workers`
+/// scenes at a time. Leaves torch with one thread: the caller sets its own
+/// afterwards.
 SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const TokenVocabulary& vocab,
                                     const InputOptions& inputs, const std::vector<const Scene*>& scenes,
-                                    const ClosedLoopOptions& options, int workers, const std::string& name);
+                                    const ValidationOptions& options, int workers, const std::string& name);
 
 }  // namespace awm

@@ -52,7 +52,7 @@ void validate(const FinetuneConfig& c) {
 
 FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
                               const std::vector<Scene>& train, const std::vector<Scene>& val,
-                              const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume) {
+                              const ValidationOptions& val_options, const RunDirectory& run, bool resume) {
   validate(c);
   if (train.empty()) throw std::invalid_argument("finetune: the training split has no scenes");
   FinetuneResult result;
@@ -83,8 +83,8 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   std::vector<const Scene*> val_scenes;
   const size_t nv = std::min<size_t>(val.size(), std::max(0, c.val_scenes));
   for (size_t i = 0; i < nv; ++i) val_scenes.push_back(&val[i * val.size() / nv]);
-  ClosedLoopOptions vo = val_options;
-  vo.mode = agent_mode_from_name(c.val_mode);
+  ValidationOptions vo = val_options;
+  vo.loop.mode = agent_mode_from_name(c.val_mode);
   // Closed-loop validation of a snapshot, scenes in parallel (one torch
   // thread each); the best snapshot is kept.
   auto closed_loop_score = [&](int iteration) {

@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "sim/closed_loop.h"
 #include "scenario/scene.h"
+#include "train/validation_options.h"
 
 namespace awm {
 
@@ -140,6 +140,6 @@ struct FinetuneResult {
 /// from checkpoint.pt and reaches the parameters of an uninterrupted run.
 FinetuneResult run_finetuning(const FinetuneConfig& config, const ModelConfig& model, const TokenVocabulary& vocab,
                               const std::vector<Scene>& train, const std::vector<Scene>& val,
-                              const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume);
+                              const ValidationOptions& val_options, const RunDirectory& run, bool resume);
 
 }  // namespace awm

@@ -68,7 +68,7 @@ void validate(const StageBConfig& c) {
 
 StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training, const ModelConfig& m,
                          const TokenVocabulary& vocab, const std::vector<Scene>& train, const std::vector<Scene>& val,
-                         const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume) {
+                         const ValidationOptions& val_options, const RunDirectory& run, bool resume) {
   validate(c);
   if (train.empty()) throw std::invalid_argument("stage_b: the training split has no scenes");
   StageBResult result;
@@ -155,10 +155,10 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
     if (val_scenes.empty()) return v;
     const Stopwatch validating;
     TokenModel snap = clone_model(planner);
-    ClosedLoopOptions vo = val_options;
-    vo.mode = agent_mode_from_name("nr");
+    ValidationOptions vo = val_options;
+    vo.loop.mode = agent_mode_from_name("nr");
     const SplitSummary nr = closed_loop_validation(snap, world, vocab, io, val_scenes, vo, threads, "stage-b");
-    vo.mode = agent_mode_from_name("r");
+    vo.loop.mode = agent_mode_from_name("r");
     const SplitSummary r = closed_loop_validation(snap, world, vocab, io, val_scenes, vo, threads, "stage-b");
     configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
     v = robust_validation(snap, bundle.host, *search, vocab, c, io, val_cut_ptrs, val_seed);

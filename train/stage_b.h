@@ -20,7 +20,7 @@
 #include "awm/coalition_options.h"
 #include "rollout/utility.h"
 #include "scenario/scene.h"
-#include "sim/closed_loop.h"
+#include "train/validation_options.h"
 
 namespace awm {
 
@@ -196,6 +196,6 @@ struct StageBResult {
 /// alternating paradigms.
 StageBResult run_stage_b(const StageBConfig& config, const StageAConfig& awm_training, const ModelConfig& model,
                          const TokenVocabulary& vocab, const std::vector<Scene>& train, const std::vector<Scene>& val,
-                         const ClosedLoopOptions& val_options, const RunDirectory& run, bool resume);
+                         const ValidationOptions& val_options, const RunDirectory& run, bool resume);
 
 }  // namespace awm
