@@ -50,7 +50,8 @@ int run_stage_a(const AwmConfig& given, bool resume) {
   Log::info("{:.0f} s; the AWM bundle: {} (checkpoints {}, {})", r.seconds, r.awm_checkpoint, r.checkpoint,
             r.best_iteration >= 0 ? r.best_checkpoint
                                   : fmt::format("no best.pt: no validation's attackers stayed within {}x the {} reference's "
-                                                "kinematic violations", sc.realism_ratio, sc.realism_reference));
+                                                "kinematic violations (Poisson test at {})", sc.realism_ratio, sc.realism_reference,
+                                                sc.realism_alpha));
   return 0;
 }
 

@@ -337,6 +337,46 @@ TEST(StageA, TheRealismGateComparesWithTheUntrainedAttackersOrPiPred) {
   EXPECT_FALSE(passes_realism_gate(v, 0.0015, c)) << "a non-finite validation never qualifies";
 }
 
+TEST(StageA, TheRealismGateLetsThroughExcessesWithinPoissonNoise) {
+  // P(X >= k), X ~ Poisson(lambda), from the formula 1 - sum_{i<k} e^-lambda lambda^i / i!.
+  auto tail = [](int k, double lambda) {
+    double below = 0.0, factorial = 1.0;
+    for (int i = 0; i < k; ++i) {
+      if (i > 0) factorial *= i;
+      below += std::exp(-lambda) * std::pow(lambda, i) / factorial;
+    }
+    return 1.0 - below;
+  };
+  EXPECT_DOUBLE_EQ(poisson_upper_tail(0, 2.0), 1.0);
+  EXPECT_NEAR(poisson_upper_tail(1, 2.0), 1.0 - std::exp(-2.0), 1e-12);
+  EXPECT_NEAR(poisson_upper_tail(3, 1.5), 1.0 - std::exp(-1.5) * 3.625, 1e-12);
+  for (int k : {2, 5, 12})
+    for (double lambda : {0.3, 1.5, 7.0}) EXPECT_NEAR(poisson_upper_tail(k, lambda), tail(k, lambda), 1e-10) << k << " " << lambda;
+  EXPECT_DOUBLE_EQ(poisson_upper_tail(1, 0.0), 0.0);
+  // Large counts (lambda^i / i! overflows a plain product); values from the
+  // same formula summed in log space in Python.
+  EXPECT_NEAR(poisson_upper_tail(400, 300.0), 2.2066569682621662e-08, 1e-9);
+  EXPECT_NEAR(poisson_upper_tail(290, 300.0), 0.7257879194478529, 1e-9);
+
+  // Stage A seed 1 at the standard config: 1 violation in 960 attacker
+  // steps untrained, 2 in 960 after training: twice the rate, but
+  // P(X >= 2 | 1.5) = 0.44.
+  StageAValidation v;
+  v.tail_drop = 1.0, v.kinematic_pred = 0.0001, v.kinematic_attacker = 2.0 / 960, v.attacker_steps = 960;
+  StageAConfig c;  // untrained reference, ratio 1.5, alpha 0.05
+  EXPECT_TRUE(passes_realism_gate(v, 1.0 / 960, c)) << "2 of 960 against 1.5 expected: noise";
+  c.realism_alpha = 0.0;
+  EXPECT_FALSE(passes_realism_gate(v, 1.0 / 960, c)) << "alpha 0: the ratio alone";
+  c.realism_alpha = 0.05;
+  v.kinematic_attacker = 10.0 / 960;
+  EXPECT_LT(tail(10, 1.5), 0.05);
+  EXPECT_FALSE(passes_realism_gate(v, 1.0 / 960, c)) << "10 of 960 against 1.5 expected: an excess";
+  v.kinematic_attacker = 0.002, v.attacker_steps = 96000;  // 192 against 144 expected
+  EXPECT_FALSE(passes_realism_gate(v, 0.001, c)) << "the same rates over 100x the steps are significant";
+  v.attacker_steps = 0;
+  EXPECT_FALSE(passes_realism_gate(v, 0.001, c)) << "no step count: the ratio alone";
+}
+
 TEST(StageA, ResumingGivesTheBundleOfAnUninterruptedRun) {
   const testing::TrainingData& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_stage_a_resume";

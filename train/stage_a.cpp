@@ -21,10 +21,23 @@
 
 namespace awm {
 
+double poisson_upper_tail(long k, double lambda) {
+  if (k <= 0) return 1.0;
+  if (lambda <= 0.0) return 0.0;
+  double below = 0.0;  // P(X < k), summed in log space (no underflow of e^-lambda)
+  for (long i = 0; i < k; ++i) below += std::exp(-lambda + double(i) * std::log(lambda) - std::lgamma(double(i) + 1.0));
+  return std::max(0.0, 1.0 - below);
+}
+
 bool passes_realism_gate(const StageAValidation& v, double untrained_rate, const StageAConfig& c) {
+  if (!std::isfinite(v.tail_drop)) return false;
   double reference = v.kinematic_pred;
   if (c.realism_reference == "untrained") reference = std::max(reference, untrained_rate);
-  return std::isfinite(v.tail_drop) && v.kinematic_attacker <= c.realism_ratio * reference + 1e-9;
+  const double allowed = c.realism_ratio * reference;
+  if (v.kinematic_attacker <= allowed + 1e-9) return true;
+  if (c.realism_alpha <= 0.0 || v.attacker_steps <= 0) return false;
+  const long violations = std::lround(v.kinematic_attacker * double(v.attacker_steps));
+  return poisson_upper_tail(violations, allowed * double(v.attacker_steps)) > c.realism_alpha;
 }
 
 std::vector<std::pair<std::string, double>> validation_metrics(const StageAValidation& v) {
@@ -43,6 +56,7 @@ std::vector<std::pair<std::string, double>> validation_metrics(const StageAValid
           {"collision_adversarial", v.collision_adversarial},
           {"kinematic_pred", v.kinematic_pred},
           {"kinematic_attacker", v.kinematic_attacker},
+          {"attacker_steps", static_cast<double>(v.attacker_steps)},
           {"offroad_attacker", v.offroad_attacker},
           {"attacked", v.attacked},
           {"attackers_per_scene", v.attackers_per_scene},
@@ -102,6 +116,7 @@ void validate(const StageAConfig& c) {
   check.at_least("top_k", c.top_k, 0);
   check.at_least("threads", c.threads, 0);
   check.positive("realism_ratio", c.realism_ratio);
+  check.in_range("realism_alpha", c.realism_alpha, 0.0, 1.0);
 }
 
 StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,

@@ -47,6 +47,7 @@ struct StageAConfig {
   int val_every = 20;
   int val_scenes = 28;
   double realism_ratio = 1.5;      ///< best.pt: attackers' kinematic-violation rate <= this x the reference's
+  double realism_alpha = 0.05;     ///< ... or not significantly above it (one-sided Poisson test); 0: the ratio alone
   std::string realism_reference = "untrained";
   int checkpoint_every = 10;
   int threads = 0;
@@ -85,6 +86,9 @@ struct StageAConfig {
     v("val_scenes", val_scenes, "val14 scenes of the validation, spread evenly over the split");
     v("realism_ratio", realism_ratio,
       "best.pt: a validation qualifies when its attackers violate the kinematic bounds at most this many times as often as the reference");
+    v("realism_alpha", realism_alpha,
+      "best.pt: ... or when their violation count is not significantly above realism_ratio x the reference rate "
+      "(one-sided Poisson test at this level: a few violations in a validation are noise); 0: the ratio alone");
     v.choice("realism_reference", realism_reference, {"untrained", "pi_pred"},
              "the gate's reference rate: untrained = the iteration-0 validation's sampled attackers (the AWM before "
              "training, i.e. pi_pred sampled; at least pi_pred's greedy rate), pi_pred = the greedy background agents");
@@ -105,8 +109,13 @@ struct StageAValidation;
 /// bounds at most `config.realism_ratio` times as often as the reference:
 /// pi_pred's greedy agents of `v`, and under `realism_reference: untrained`
 /// at least `untrained_rate` (the iteration-0 validation's attackers; < 0:
-/// unknown, pi_pred's alone).
+/// unknown, pi_pred's alone). With `config.realism_alpha` > 0 a higher rate
+/// passes too when its count k over the attackers' n steps is no
+/// significant excess: P(X >= k) > alpha for X ~ Poisson(ratio x reference x n).
 bool passes_realism_gate(const StageAValidation& v, double untrained_rate, const StageAConfig& config);
+
+/// P(X >= k) for X ~ Poisson(lambda) (1 for k <= 0).
+double poisson_upper_tail(long k, double lambda);
 
 /// One Stage I iteration's figures (means over its scenes and samples).
 struct StageAStats {
@@ -140,6 +149,7 @@ struct StageAValidation {
   double tail_cvar = 0.0;         ///< Tail-CVaR: mean U_adversarial of the worst 20 % of scenes
   double collision_normal = 0.0, collision_adversarial = 0.0;  ///< ego collision rate
   double kinematic_pred = 0.0, kinematic_attacker = 0.0;  ///< steps with c_kin > 0: pi_pred's agents / the attackers
+  long attacker_steps = 0;  ///< the attackers' steps kinematic_attacker is a share of
   double offroad_attacker = 0.0;
   double attacked = 0.0, pair_fraction = 0.0, pool_size = 0.0, runner_ups = 0.0;
   double p_pair = 0.0, pair_label = 0.0;  ///< mean p_s and share of G_pair > 0 over scenes with a partner

@@ -510,6 +510,7 @@ StageAValidation AwmActors::evaluate(const std::vector<const Scene*>& all_scenes
   }
   v.kinematic_pred = kin_pred_n > 0 ? kin_pred / kin_pred_n : 0.0;
   v.kinematic_attacker = kin_atk_n > 0 ? kin_atk / kin_atk_n : 0.0;
+  v.attacker_steps = static_cast<long>(kin_atk_n);
   v.offroad_attacker = kin_atk_n > 0 ? off_atk / kin_atk_n : 0.0;
   auto mean = [](double sum, int n) { return n > 0 ? sum / n : 0.0; };
   v.attacker_ade = mean(dev_atk.ade, dev_atk.tracks), v.attacker_fde = mean(dev_atk.fde, dev_atk.tracks);
