@@ -36,6 +36,9 @@ ClosedLoopOptions closed_loop_options(const EvalConfig& ec);
 /// protocol and the learned planner's planning (plan length, candidates,
 /// stopping check, batch) as `awm eval` runs it.
 ValidationOptions validation_options(const EvalConfig& ec);
+/// The learned planner's planning keys of `eval` (batch, plan length,
+/// candidates, stopping check), for `awm eval` and the validations.
+PlanningOptions planning_options(const EvalConfig& ec);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or

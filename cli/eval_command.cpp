@@ -23,15 +23,21 @@ ClosedLoopOptions closed_loop_options(const EvalConfig& ec) {
   return options;
 }
 
+PlanningOptions planning_options(const EvalConfig& ec) {
+  PlanningOptions p;
+  p.batch_scenes = ec.batch_scenes;
+  p.plan_tokens = ec.plan_tokens;
+  p.candidates = ec.candidates;
+  p.candidate_top_k = ec.candidate_top_k;
+  p.candidate_temperature = ec.candidate_temperature;
+  p.stopping_check = ec.stopping_check;
+  return p;
+}
+
 ValidationOptions validation_options(const EvalConfig& ec) {
   ValidationOptions v;
   v.loop = closed_loop_options(ec);
-  v.plan_tokens = ec.plan_tokens;
-  v.candidates = ec.candidates;
-  v.candidate_top_k = ec.candidate_top_k;
-  v.candidate_temperature = ec.candidate_temperature;
-  v.stopping_check = ec.stopping_check;
-  v.batch_scenes = ec.batch_scenes;
+  v.planning = planning_options(ec);
   return v;
 }
 
@@ -51,12 +57,7 @@ int run_eval(const AwmConfig& cfg) {
     resources.max_polygons = cfg.model.max_polygons;
     if (ec.batch_scenes < 1)
       throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
-    resources.batch_scenes = ec.batch_scenes;
-    resources.plan_tokens = ec.plan_tokens;
-    resources.candidates = ec.candidates;
-    resources.candidate_top_k = ec.candidate_top_k;
-    resources.candidate_temperature = ec.candidate_temperature;
-    resources.stopping_check = ec.stopping_check;
+    resources.planning = planning_options(ec);
     configure_torch_threads(1);  // the scenarios run in parallel instead
   }
   try {

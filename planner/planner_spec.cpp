@@ -74,19 +74,14 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   if (rule_tokens && !ego)
     throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
   if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
-  PlanCandidates candidates;
-  candidates.plan_tokens = res.plan_tokens;
-  candidates.candidates = res.candidates;
-  candidates.stopping_check = res.stopping_check;
-  if (res.candidates > 1) {
+  std::shared_ptr<TokenPolicy> sampler;
+  if (res.planning.candidates > 1) {
     if (rule_tokens) throw std::invalid_argument("planner '" + name + "' is deterministic: candidates need a token model");
-    SamplingOptions s;
-    s.top_k = res.candidate_top_k;
-    s.temperature = res.candidate_temperature;
-    candidates.sampler = load_token_policy(name, *res.vocab, planner_view(io), &s);
+    const SamplingOptions s = candidate_sampling(res.planning);
+    sampler = load_token_policy(name, *res.vocab, planner_view(io), &s);
   }
-  return std::make_unique<TokenPlanner>(ego, world, *res.vocab, name, res.max_agents, res.batch_scenes,
-                                        std::move(candidates));
+  return std::make_unique<TokenPlanner>(ego, world, *res.vocab, name, res.max_agents, res.planning.batch_scenes,
+                                        plan_candidates(res.planning, std::move(sampler)));
 }
 
 PlannerFactory planner_factory(const std::string& spec, const PlannerResources& resources) {

@@ -9,6 +9,7 @@
 
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
+#include "planner/planning_options.h"
 #include "sim/evaluation.h"
 
 namespace awm {
@@ -20,15 +21,7 @@ struct PlannerResources {
   const TokenVocabulary* vocab = nullptr;  ///< required for "ckpt:" planners
   std::string world_model;                 ///< world model inside plans (ckpt or ts file); empty: constant velocity
   int max_agents = 32, max_polygons = 256;
-  int batch_scenes = 1;                    ///< scenes per batched rollout (TokenPlanner::batch_size)
-  int plan_tokens = 8;                     ///< PlanCandidates::plan_tokens
-  /// Learned planners: plans per replanning, the greedy one and candidates -
-  /// 1 sampled at candidate_top_k / candidate_temperature, the best by
-  /// PDM-Closed's proposal scoring followed (PlanCandidates).
-  int candidates = 1;
-  int candidate_top_k = 5;
-  double candidate_temperature = 1.0;
-  bool stopping_check = false;  ///< PlanCandidates::stopping_check
+  PlanningOptions planning;                ///< learned planners: batch, plan length, candidates, stopping check
 };
 
 /// The token policy of "ckpt:PATH" (a native checkpoint, KV cache) or

@@ -14,6 +14,22 @@ constexpr int kFollowSteps = 2 * kStepsPerToken;  // the stopping check's slack:
 
 }  // namespace
 
+PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler) {
+  PlanCandidates c;
+  c.plan_tokens = planning.plan_tokens;
+  c.candidates = planning.candidates;
+  c.stopping_check = planning.stopping_check;
+  c.sampler = std::move(sampler);
+  return c;
+}
+
+SamplingOptions candidate_sampling(const PlanningOptions& planning) {
+  SamplingOptions s;
+  s.top_k = planning.candidate_top_k;
+  s.temperature = planning.candidate_temperature;
+  return s;
+}
+
 TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world,
                            const TokenVocabulary& vocab, std::string name, int max_agents, int batch_size,
                            PlanCandidates candidates)

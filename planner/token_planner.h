@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "models/learned_policy.h"
+#include "planner/planning_options.h"
 #include "planner/route_path.h"
 #include "sim/closed_loop.h"
 
@@ -43,6 +44,12 @@ struct PlanCandidates {
   /// stopping check on the greedy plan).
   bool scored() const { return candidates > 1 || stopping_check; }
 };
+
+/// The PlanCandidates of `planning` (plan length, candidates, stopping
+/// check), candidates 2..K drawn by `sampler` (needed when candidates > 1).
+PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler);
+/// How those candidates are sampled: planning's top-k and temperature.
+SamplingOptions candidate_sampling(const PlanningOptions& planning);
 
 class TokenPlanner : public Planner {
  public:

@@ -267,23 +267,18 @@ TEST(ClosedLoopValidation, ScoresThePlannerAsAwmEvalRunsIt) {
   ValidationOptions unchecked;
   unchecked.loop.replan_interval = 5;
   unchecked.loop.horizon_steps = 40;
-  unchecked.batch_scenes = 2;
+  unchecked.planning.batch_scenes = 2;
   ValidationOptions checked = unchecked, best_of_two = unchecked;
-  checked.stopping_check = true;
-  best_of_two.candidates = 2;
-  best_of_two.candidate_top_k = 3;
+  checked.planning.stopping_check = true;
+  best_of_two.planning.candidates = 2;
+  best_of_two.planning.candidate_top_k = 3;
   auto eval_score = [&](const ValidationOptions& v) {
     PlannerResources r;
     r.vocab = &d.vocab;
     r.world_model = world_file;
     r.max_agents = tiny_model().max_agents;
     r.max_polygons = tiny_model().max_polygons;
-    r.batch_scenes = v.batch_scenes;
-    r.plan_tokens = v.plan_tokens;
-    r.candidates = v.candidates;
-    r.candidate_top_k = v.candidate_top_k;
-    r.candidate_temperature = v.candidate_temperature;
-    r.stopping_check = v.stopping_check;
+    r.planning = v.planning;
     return summarize_split(evaluate_planner(scenes, planner_factory("ckpt:" + planner_file, r), v.loop, 1));
   };
   std::vector<double> scores;

@@ -185,10 +185,10 @@ TEST(ProposalScorer, TheStoppingCheckBrakesInTimeWhereTheEmergencyRuleIsTooLate)
   PlannerResources res;
   res.vocab = &vocab;
   res.max_agents = 8;
-  res.stopping_check = true;
+  res.planning.stopping_check = true;
   const std::unique_ptr<Planner> from_spec = make_planner("tokens:constant-velocity", res);
   EXPECT_EQ(run_closed_loop(s, *from_spec, o).metrics.no_at_fault_collisions, 1.0);
-  res.stopping_check = false;
+  res.planning.stopping_check = false;
   EXPECT_LT(run_closed_loop(s, *make_planner("tokens:constant-velocity", res), o).metrics.no_at_fault_collisions, 1.0);
 }
 

@@ -18,19 +18,13 @@ SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const 
   const auto results = evaluate_planner(
       scenes,
       [&] {
-        PlanCandidates planning;
-        planning.plan_tokens = options.plan_tokens;
-        planning.candidates = options.candidates;
-        planning.stopping_check = options.stopping_check;
-        if (options.candidates > 1) {
-          SamplingOptions s;
-          s.top_k = options.candidate_top_k;
-          s.temperature = options.candidate_temperature;
-          planning.sampler = std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, s);
-        }
+        const PlanningOptions& p = options.planning;
+        std::shared_ptr<TokenPolicy> sampler;
+        if (p.candidates > 1)
+          sampler = std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, candidate_sampling(p));
         return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, greedy),
                                               std::make_shared<LearnedTokenPolicy>(world, vocab, inputs, greedy), vocab,
-                                              name, inputs.max_agents, options.batch_scenes, std::move(planning));
+                                              name, inputs.max_agents, p.batch_scenes, plan_candidates(p, sampler));
       },
       options.loop, workers);
   return summarize_split(results);

@@ -3,6 +3,7 @@
 // on the figure that is reported. Torch-free, for the trainers' headers.
 #pragma once
 
+#include "planner/planning_options.h"
 #include "sim/closed_loop.h"
 
 namespace awm {
@@ -11,12 +12,7 @@ namespace awm {
 /// from the eval section (cli: validation_options).
 struct ValidationOptions {
   ClosedLoopOptions loop;
-  int plan_tokens = 8;                ///< PlanCandidates::plan_tokens
-  int candidates = 1;                 ///< PlanCandidates::candidates (the greedy plan and K - 1 sampled)
-  int candidate_top_k = 5;            ///< the sampled plans' top-k
-  double candidate_temperature = 1.0; ///< and temperature
-  bool stopping_check = false;        ///< PlanCandidates::stopping_check
-  int batch_scenes = 8;               ///< scenes per batched rollout
+  PlanningOptions planning{8};  ///< 8 scenes per batched rollout unless the eval section says otherwise
 };
 
 }  // namespace awm
