@@ -223,7 +223,7 @@ const std::vector<TokenizedAgent>& RolloutInputs::logs(int b) const {
   const Scene* scene = batch_.scenes[b];
   auto [it, fresh] = logs_.try_emplace(scene);
   if (fresh)
-    for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab_, a, 0));
+    for (const Agent& a : scene->agents) it->second.push_back(tokenize_agent(vocab_, a, 0, {}, scene->history_steps));
   return it->second;
 }
 

@@ -180,26 +180,39 @@ InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
 
 torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
                                             const PairEmbeddings& e, BlockCache* fill) {
-  const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
+  const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3), Tq = nb.temporal_index.size(1);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
   const auto [k, v] = temporal_->project_keys(y);  // [B*N, heads, T, d]
-  if (fill) {
-    // The last W steps' keys and values, zeros before the first step (as
-    // begin_steps leaves them), oldest first.
-    const int64_t W = fill->temporal_k.size(2), kept = std::min(W, T);
-    fill->temporal_k = torch::cat({fill->temporal_k.narrow(2, kept, W - kept), k.narrow(2, T - kept, kept)}, 2);
-    fill->temporal_v = torch::cat({fill->temporal_v.narrow(2, kept, W - kept), v.narrow(2, T - kept, kept)}, 2);
+  if (fill) store_temporal_keys(k, v, fill);
+  if (Tq < T) {  // queries at the last Tq steps only, over the keys of all T
+    x = x.narrow(1, T - Tq, Tq);
+    y = y.narrow(1, T - Tq, Tq);
   }
   x = x + temporal_->attend(y, k, v, nb.temporal_index, e.temporal, nb.temporal_mask);
-  x = x.reshape({B, N * T, H});
+  x = x.reshape({B, N * Tq, H});
   y = n2_(x);
   x = x + map_(y, nm_(map_h), nb.map_index, e.map, nb.map_mask);
-  x = x.reshape({B, N, T, H}).permute({0, 2, 1, 3}).reshape({B * T, N, H});
+  x = x.reshape({B, N, Tq, H}).permute({0, 2, 1, 3}).reshape({B * Tq, N, H});
   y = n3_(x);
   x = x + agents_(y, y, nb.agent_index, e.agents, nb.agent_mask);
-  x = x.reshape({B, T, N, H}).permute({0, 2, 1, 3});
+  x = x.reshape({B, Tq, N, H}).permute({0, 2, 1, 3});
   return x + mlp_->forward(n4_(x));
+}
+
+void InteractionBlockImpl::store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* fill) {
+  // The last W steps' keys and values, zeros before the first step (as
+  // begin_steps leaves them), oldest first.
+  const int64_t T = k.size(2), W = fill->temporal_k.size(2), kept = std::min(W, T);
+  fill->temporal_k = torch::cat({fill->temporal_k.narrow(2, kept, W - kept), k.narrow(2, T - kept, kept)}, 2);
+  fill->temporal_v = torch::cat({fill->temporal_v.narrow(2, kept, W - kept), v.narrow(2, T - kept, kept)}, 2);
+}
+
+void InteractionBlockImpl::fill(const torch::Tensor& h, BlockCache* cache) {
+  const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3);
+  const int64_t kept = std::min(cache->temporal_k.size(2), T);
+  const auto [k, v] = temporal_->project_keys(n1_(h.reshape({B * N, T, H}).narrow(1, T - kept, kept)));
+  store_temporal_keys(k, v, cache);
 }
 
 BlockCache InteractionBlockImpl::begin_steps(const torch::Tensor& map_h, int64_t num_slots, int64_t W) {
@@ -228,27 +241,34 @@ torch::Tensor InteractionBlockImpl::forward_step(const torch::Tensor& h, BlockCa
   return x + mlp_->forward(n4_(x));
 }
 
-Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o) {
+Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o, int64_t first_query) {
   const auto B = in.agent_pose.size(0), N = in.agent_pose.size(1), T = in.agent_pose.size(2);
+  TORCH_CHECK(first_query >= 0 && first_query <= T, "find_neighbourhoods: first query step ", first_query,
+              " outside the ", T, " steps");
+  const int64_t Tq = T - first_query;
   Neighbourhoods nb;
   const torch::Tensor pose = in.agent_pose.reshape({B * N, T, 3});
   const torch::Tensor valid = in.agent_valid.reshape({B * N, T});
+  const torch::Tensor query_pose = pose.narrow(1, first_query, Tq), query_valid = valid.narrow(1, first_query, Tq);
   const int64_t W = std::min<int64_t>(o.temporal_window, T);
-  const torch::Tensor steps = torch::arange(T, torch::kInt64).unsqueeze(1) - torch::arange(W, torch::kInt64).unsqueeze(0);
-  const torch::Tensor inside = steps >= 0;  // [T, W]
-  nb.temporal_index = steps.clamp_min(0).unsqueeze(0).expand({B * N, T, W}).contiguous();
-  const torch::Tensor key_pose = pose.gather(1, nb.temporal_index.reshape({B * N, T * W, 1}).expand({B * N, T * W, 3}))
-                                     .reshape({B * N, T, W, 3});
-  const torch::Tensor key_valid = valid.gather(1, nb.temporal_index.reshape({B * N, T * W})).reshape({B * N, T, W});
-  nb.temporal_rel = with_time_offset(relative_pose_features(pose.unsqueeze(2), key_pose), torch::arange(W, torch::kInt64));
-  nb.temporal_mask = inside.unsqueeze(0) & key_valid & valid.unsqueeze(2);
+  const torch::Tensor steps =
+      torch::arange(first_query, T, torch::kInt64).unsqueeze(1) - torch::arange(W, torch::kInt64).unsqueeze(0);
+  const torch::Tensor inside = steps >= 0;  // [Tq, W]
+  nb.temporal_index = steps.clamp_min(0).unsqueeze(0).expand({B * N, Tq, W}).contiguous();
+  const torch::Tensor key_pose = pose.gather(1, nb.temporal_index.reshape({B * N, Tq * W, 1}).expand({B * N, Tq * W, 3}))
+                                     .reshape({B * N, Tq, W, 3});
+  const torch::Tensor key_valid = valid.gather(1, nb.temporal_index.reshape({B * N, Tq * W})).reshape({B * N, Tq, W});
+  nb.temporal_rel = with_time_offset(relative_pose_features(query_pose.unsqueeze(2), key_pose), torch::arange(W, torch::kInt64));
+  nb.temporal_mask = inside.unsqueeze(0) & key_valid & query_valid.unsqueeze(2);
   if (!o.ego_history)  // the ego's keys w > 0 steps back
     nb.temporal_mask &= ~((in.role == static_cast<int64_t>(Role::kEgo)).reshape({B * N, 1, 1}) &
                           (torch::arange(W, torch::kInt64) > 0).view({1, 1, W}));
-  nearest(in.agent_pose.reshape({B, N * T, 3}), in.agent_valid.reshape({B, N * T}), in.map_pose, in.map_valid,
+  const torch::Tensor agent_pose = in.agent_pose.narrow(2, first_query, Tq);
+  const torch::Tensor agent_valid = in.agent_valid.narrow(2, first_query, Tq);
+  nearest(agent_pose.reshape({B, N * Tq, 3}), agent_valid.reshape({B, N * Tq}), in.map_pose, in.map_valid,
           o.map_neighbours, o.map_radius, false, &nb.map_index, &nb.map_rel, &nb.map_mask);
-  const torch::Tensor step_pose = in.agent_pose.permute({0, 2, 1, 3}).reshape({B * T, N, 3});
-  const torch::Tensor step_valid = in.agent_valid.permute({0, 2, 1}).reshape({B * T, N});
+  const torch::Tensor step_pose = agent_pose.permute({0, 2, 1, 3}).reshape({B * Tq, N, 3});
+  const torch::Tensor step_valid = agent_valid.permute({0, 2, 1}).reshape({B * Tq, N});
   nearest(step_pose, step_valid, step_pose, step_valid, o.agent_neighbours, o.agent_radius, true, &nb.agent_index,
           &nb.agent_rel, &nb.agent_mask);
   return nb;
@@ -394,10 +414,27 @@ StepCache TokenModelImpl::prefill(const ModelInputs& in) {
   StepCache c = begin_steps(in, N, map_h);
   if (T == 0) return c;
   const int64_t W = c.pose.size(1), kept = std::min(W, T);
-  const Neighbourhoods nb = find_neighbourhoods(in, options_);
-  const PairEmbeddings e = backbone_->embed_pairs(nb);
-  torch::Tensor h = embed_steps(in);
-  for (int64_t i = 0; i < backbone_->size(); ++i) h = backbone_->block(i)->forward(h, map_h, nb, e, &c.blocks[i]);
+  // Only what the steps after the history read: the cached keys of each
+  // block's last W inputs, which for block i + 1 are block i's outputs at
+  // those steps, each attending over the temporal_window - 1 steps before
+  // it. The last block computes no outputs at all.
+  const int64_t L = backbone_->size(), reach = options_.temporal_window - 1;
+  std::vector<int64_t> inputs(L), outputs(L, 0);
+  for (int64_t i = L - 1; i >= 0; --i) {
+    if (i + 1 < L) outputs[i] = inputs[i + 1];
+    inputs[i] = std::min(T, std::max(W, outputs[i] > 0 ? outputs[i] + reach : 0));
+  }
+  torch::Tensor h = embed_steps(in.narrow_steps(T - inputs[0], inputs[0]));  // [B, N, inputs[0], H]
+  for (int64_t i = 0; i < L; ++i) {
+    InteractionBlock block = backbone_->block(i);
+    if (outputs[i] == 0) {
+      block->fill(h, &c.blocks[i]);
+      continue;
+    }
+    const ModelInputs window = in.narrow_steps(T - inputs[i], inputs[i]);
+    const Neighbourhoods nb = find_neighbourhoods(window, options_, inputs[i] - outputs[i]);
+    h = block->forward(h, map_h, nb, backbone_->embed_pairs(nb), &c.blocks[i]);
+  }
   c.pose = torch::cat({c.pose.narrow(1, kept, W - kept), in.agent_pose.reshape({B * N, T, 3}).narrow(1, T - kept, kept)}, 1);
   c.valid = torch::cat({c.valid.narrow(1, kept, W - kept), in.agent_valid.reshape({B * N, T}).narrow(1, T - kept, kept)}, 1);
   c.steps = T;

@@ -177,7 +177,9 @@ struct Neighbourhoods {
   torch::Tensor agent_rel;      ///< [B*T, N, Ka, 5]
   torch::Tensor agent_mask;     ///< [B*T, N, Ka]
 };
-Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o);
+/// The tables of the query steps [first_query, T) (all T by default), whose
+/// temporal keys reach back over all T steps.
+Neighbourhoods find_neighbourhoods(const ModelInputs& in, const TokenModelOptions& o, int64_t first_query = 0);
 
 /// The shared relative-pose embeddings e_ij of a Neighbourhoods' pairs:
 /// the `*_rel` tables with their last dimension embedded to H.
@@ -199,11 +201,16 @@ struct BlockCache {
 class InteractionBlockImpl : public torch::nn::Module {
  public:
   explicit InteractionBlockImpl(const TokenModelOptions& o);
-  /// h [B, N, T, H], map_h [B, P, H] -> [B, N, T, H].
+  /// h [B, N, T, H], map_h [B, P, H] -> [B, N, Tq, H]: the outputs at the
+  /// last Tq steps, Tq the query steps of `nb` (T unless it was made with
+  /// a first_query).
   /// With `fill` (a cache from begin_steps), also stores the temporal keys
   /// and values of the last W steps there, as forward_step would have.
   torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
                         const PairEmbeddings& e, BlockCache* fill = nullptr);
+  /// Only the cache part of forward(h, ..., cache): the temporal keys and
+  /// values of the last W steps of h [B, N, T, H].
+  void fill(const torch::Tensor& h, BlockCache* cache);
   /// The incremental-inference state of this block (see StepCache) for
   /// num_slots = B * N slots and a window of W steps over the encoded map.
   BlockCache begin_steps(const torch::Tensor& map_h, int64_t num_slots, int64_t W);
@@ -215,6 +222,7 @@ class InteractionBlockImpl : public torch::nn::Module {
                              const PairEmbeddings& e);
 
  private:
+  void store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* fill);
   RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
   torch::nn::LayerNorm n1_{nullptr}, n2_{nullptr}, n3_{nullptr}, n4_{nullptr}, nm_{nullptr};
   torch::nn::Sequential mlp_{nullptr};
@@ -302,7 +310,10 @@ class TokenModelImpl : public torch::nn::Module {
   torch::Tensor step(const ModelInputs& in, StepCache* cache);
   /// begin_steps on the map half of `in`, then its T agent steps in one
   /// causal pass (the prefill of a rollout): the cache step() would hold
-  /// after stepping through them, up to float rounding.
+  /// after stepping through them, up to float rounding. It computes only
+  /// what that cache holds: block i's outputs at the steps block i + 1
+  /// caches, none for the last block (with 2 blocks and a window of 8 over
+  /// 14 steps, 8 of the 28 block-steps of the full pass).
   StepCache prefill(const ModelInputs& in);
 
  private:

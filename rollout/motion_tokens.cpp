@@ -181,7 +181,8 @@ TokenVocabulary build_vocabulary(const std::array<std::vector<MotionToken>, kNum
   return vocab;
 }
 
-TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step, const TokenNoise& noise) {
+TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step, const TokenNoise& noise,
+                              int end_step) {
   TokenizedAgent out;
   const int type = token_type_index(agent.type);
   const int steps = static_cast<int>(agent.states.size());
@@ -191,9 +192,10 @@ TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, 
   out.targets.assign(n_tok, -1);
   out.end_error.assign(n_tok, 0.0);
   out.reconstructed.assign(steps, Pose2());
+  const int last = end_step >= 0 ? std::min(n_tok, end_step / kStepsPerToken) : n_tok;
   bool have = false;
   Pose2 hat;
-  for (int t = first_step / kStepsPerToken; t < n_tok; ++t) {
+  for (int t = first_step / kStepsPerToken; t < last; ++t) {
     const int s0 = t * kStepsPerToken, s1 = s0 + kStepsPerToken;
     bool valid = true;
     for (int j = s0; j <= s1 && valid; ++j) valid = agent.valid[j];

@@ -167,9 +167,12 @@ struct TokenNoise {
 
 /// Tokenizes `agent` from `first_step` (a multiple of 5) on, starting from
 /// the logged pose there and restarting from the logged pose after a gap in
-/// validity. Agents of types without tokens give an empty result.
+/// validity. Agents of types without tokens give an empty result. With
+/// `end_step` >= 0 only the intervals that end at or before it are
+/// tokenized (a rollout's history: the tokens are causal, so those are the
+/// tokens of the whole log); the later ones stay -1.
 TokenizedAgent tokenize_agent(const TokenVocabulary& vocab, const Agent& agent, int first_step = 0,
-                              const TokenNoise& noise = {});
+                              const TokenNoise& noise = {}, int end_step = -1);
 
 /// Reconstruction quality of a vocabulary on some scenes, per type.
 struct ReconstructionError {

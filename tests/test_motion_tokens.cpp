@@ -59,6 +59,21 @@ TEST(Tokenizer, AccumulatesFromTheReconstructedPoseSoErrorDoesNotDrift) {
   EXPECT_NEAR(tok.reconstructed[100].x, 92.0, 1e-3);
 }
 
+TEST(Tokenizer, AHistoryEndKeepsTheWholeLogsTokensUpToIt) {
+  // The 4.6 m agent alternates tokens, so each token depends on the ones
+  // before it: up to step 47 the intervals ending by step 45 (tokens 0..8)
+  // are the whole log's, pose for pose, and the later ones stay -1.
+  TokenVocabulary vocab;
+  vocab.tokens[0] = {straight_token(4.0), straight_token(5.0)};
+  vocab.finalize();
+  const Agent a = straight_agent(101, 9.2);
+  const TokenizedAgent whole = tokenize_agent(vocab, a), history = tokenize_agent(vocab, a, 0, {}, 47);
+  ASSERT_EQ(history.tokens.size(), whole.tokens.size());
+  for (size_t t = 0; t < whole.tokens.size(); ++t) EXPECT_EQ(history.tokens[t], t < 9 ? whole.tokens[t] : -1) << t;
+  for (int k = 0; k <= 45; ++k) EXPECT_EQ(history.reconstructed[k].x, whole.reconstructed[k].x) << k;
+  EXPECT_EQ(tokenize_agent(vocab, a, 0, {}, 100).tokens, whole.tokens);
+}
+
 TEST(Tokenizer, GapsRestartFromTheLoggedPoseAndStaticAgentsHaveNoTokens) {
   TokenVocabulary vocab;
   vocab.tokens[0] = {straight_token(5.0)};

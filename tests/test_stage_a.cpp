@@ -286,8 +286,11 @@ TEST(StageATrainer, ValidationAggregatesFollowTheScenesAndTheCoalitionMode) {
       coalition_size += (e.primary >= 0 ? 1.0 + pair_played : 0.0) / n;
       if (e.partner >= 0) partners += 1, label += e.u_top1 > e.u_pair, oracle += e.u_top1 - e.u_pair, p_mean += e.p_pair;
     }
-    if (mode == "k1") EXPECT_EQ(partners, 0) << "k1 rolls no pair";
-    if (mode != "k1") ASSERT_GT(partners, 0) << mode << ": the test exercises no pair";
+    if (mode == "k1") {
+      EXPECT_EQ(partners, 0) << "k1 rolls no pair";
+    } else {
+      ASSERT_GT(partners, 0) << mode << ": the test exercises no pair";
+    }
     EXPECT_NEAR(v.u_normal, u_normal, 1e-9) << mode;
     EXPECT_NEAR(v.u_adversarial, u_adv, 1e-9) << mode;
     EXPECT_NEAR(v.drop, u_normal - u_adv, 1e-9) << mode;

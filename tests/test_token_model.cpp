@@ -432,24 +432,40 @@ TEST(TokenModel, WithoutEgoHistoryTheEgosPastDoesNotReachItsLogits) {
 TEST(TokenModel, PrefillHoldsTheCacheOfSteppingThroughTheHistory) {
   // One causal pass over the first H steps leaves the cache that stepping
   // through them leaves: the steps after it give the same logits. H below
-  // and above the temporal window.
+  // and above the temporal window; with 3 blocks and a window of 3 the
+  // prefill computes block 0 on the last 7 steps of 12 and block 1 on the
+  // last 5, so a step it skips but should not have shows here.
   const TokenBatch& b = fixture().batch;
   torch::NoGradGuard no_grad;
-  TokenModel model = eval_model();
   const int64_t N = b.inputs.agent_pose.size(1);
   auto steps = [&](int64_t first, int64_t count) { return b.inputs.narrow_steps(first, count); };
-  for (int64_t H : {3, 12}) {
-    StepCache stepped = model->begin_steps(b.inputs, N);
-    for (int64_t t = 0; t < H; ++t) model->step(steps(t, 1), &stepped);
-    StepCache filled = model->prefill(steps(0, H));
-    EXPECT_EQ(filled.steps, stepped.steps);
-    EXPECT_TRUE(torch::equal(filled.valid, stepped.valid)) << H;
-    EXPECT_TRUE(torch::allclose(filled.pose, stepped.pose)) << H;
-    for (size_t i = 0; i < filled.blocks.size(); ++i)
-      EXPECT_TRUE(torch::allclose(filled.blocks[i].temporal_k, stepped.blocks[i].temporal_k, 1e-5, 1e-5)) << H << " " << i;
-    for (int64_t t = H; t < H + 3; ++t) {
-      const torch::Tensor a = model->step(steps(t, 1), &stepped), c = model->step(steps(t, 1), &filled);
-      EXPECT_LT((a - c).abs().max().item<double>(), 1e-4) << H << " " << t;
+  for (const auto& [blocks, window] : std::vector<std::pair<int, int>>{{2, 8}, {3, 3}}) {
+    torch::manual_seed(0);
+    TokenModelOptions o = tiny_options();
+    o.blocks = blocks;
+    o.temporal_window = window;
+    TokenModel model(o);
+    model->eval();
+    for (int64_t H : {3, 12}) {
+      const std::string where = std::to_string(blocks) + " blocks, window " + std::to_string(window) + ", H " +
+                                std::to_string(H);
+      StepCache stepped = model->begin_steps(b.inputs, N);
+      for (int64_t t = 0; t < H; ++t) model->step(steps(t, 1), &stepped);
+      StepCache filled = model->prefill(steps(0, H));
+      EXPECT_EQ(filled.steps, stepped.steps);
+      EXPECT_TRUE(torch::equal(filled.valid, stepped.valid)) << where;
+      EXPECT_TRUE(torch::allclose(filled.pose, stepped.pose)) << where;
+      for (size_t i = 0; i < filled.blocks.size(); ++i)
+        EXPECT_TRUE(torch::allclose(filled.blocks[i].temporal_k, stepped.blocks[i].temporal_k, 1e-5, 1e-5))
+            << where << " block " << i;
+      for (int64_t t = H; t < H + 3; ++t) {
+        const torch::Tensor a = model->step(steps(t, 1), &stepped), c = model->step(steps(t, 1), &filled);
+        EXPECT_LT((a - c).abs().max().item<double>(), 1e-4) << where << " " << t;
+      }
+      // And the same logits as the full causal pass over H + 1 steps.
+      const torch::Tensor full = model->forward(steps(0, H + 1)).select(2, H);
+      StepCache again = model->prefill(steps(0, H));
+      EXPECT_LT((model->step(steps(H, 1), &again) - full).abs().max().item<double>(), 1e-4) << where;
     }
   }
 }
