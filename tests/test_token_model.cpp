@@ -19,10 +19,10 @@ namespace {
 
 TokenModelOptions tiny_options() { return testing::small_options(32, 4, 2, 64); }
 
-// The model of seed 0 in eval mode (call under a NoGradGuard).
-TokenModel eval_model() {
+// The model of seed 0 with options `o` in eval mode (call under a NoGradGuard).
+TokenModel eval_model(const TokenModelOptions& o = tiny_options()) {
   torch::manual_seed(0);
-  TokenModel model(tiny_options());
+  TokenModel model(o);
   model->eval();
   return model;
 }
@@ -360,12 +360,10 @@ TEST(TokenModel, KvCachedStepsEqualTheFullCausalPass) {
   for (bool ego_history : {true, false}) {
   const TokenBatch& b = fixture().batch;
   torch::NoGradGuard no_grad;
-  torch::manual_seed(0);
   TokenModelOptions o = tiny_options();
   o.ego_history = ego_history;
   o.ego_tokens = ego_history;
-  TokenModel model(o);
-  model->eval();
+  TokenModel model = eval_model(o);
   const torch::Tensor full = model->forward(b.inputs);  // [B, N, T, V]
   const int64_t N = b.inputs.agent_pose.size(1), T = full.size(2);
   StepCache cache = model->begin_steps(b.inputs, N);
@@ -389,11 +387,9 @@ TEST(TokenModel, WithoutEgoTokensTheEgosTokensAreNoInput) {
   ego_moved.agent_token.select(1, 0).fill_(7);
   other_moved.agent_token.select(1, 1).fill_(7);
   for (bool ego_tokens : {false, true}) {
-    torch::manual_seed(0);
     TokenModelOptions o = tiny_options();
     o.ego_tokens = ego_tokens;
-    TokenModel model(o);
-    model->eval();
+    TokenModel model = eval_model(o);
     const torch::Tensor a = model->forward(b.inputs);
     EXPECT_EQ(torch::equal(a, model->forward(ego_moved)), !ego_tokens);
     EXPECT_FALSE(torch::equal(a, model->forward(other_moved)));
@@ -413,12 +409,10 @@ TEST(TokenModel, WithoutEgoHistoryTheEgosPastDoesNotReachItsLogits) {
   moved.agent_token.select(1, 0).narrow(1, 0, t).fill_(5);
   ASSERT_TRUE(b.inputs.agent_valid.select(1, 0).narrow(1, 0, t + 1).all().item<bool>());
   for (bool ego_history : {false, true}) {
-    torch::manual_seed(0);
     TokenModelOptions o = tiny_options();
     o.blocks = 1;
     o.ego_history = ego_history;
-    TokenModel model(o);
-    model->eval();
+    TokenModel model = eval_model(o);
     const torch::Tensor a = model->forward(b.inputs).select(1, 0).select(1, t);  // [B, V]: slot 0 at step t
     const torch::Tensor c = model->forward(moved).select(1, 0).select(1, t);
     const double change = (a - c).abs().max().item<double>();
@@ -440,12 +434,10 @@ TEST(TokenModel, PrefillHoldsTheCacheOfSteppingThroughTheHistory) {
   const int64_t N = b.inputs.agent_pose.size(1);
   auto steps = [&](int64_t first, int64_t count) { return b.inputs.narrow_steps(first, count); };
   for (const auto& [blocks, window] : std::vector<std::pair<int, int>>{{2, 8}, {3, 3}}) {
-    torch::manual_seed(0);
     TokenModelOptions o = tiny_options();
     o.blocks = blocks;
     o.temporal_window = window;
-    TokenModel model(o);
-    model->eval();
+    TokenModel model = eval_model(o);
     for (int64_t H : {3, 12}) {
       const std::string where = std::to_string(blocks) + " blocks, window " + std::to_string(window) + ", H " +
                                 std::to_string(H);
