@@ -179,12 +179,12 @@ InteractionBlockImpl::InteractionBlockImpl(const TokenModelOptions& o) {
 }
 
 torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
-                                            const PairEmbeddings& e, BlockCache* fill) {
+                                            const PairEmbeddings& e, BlockCache* cache) {
   const auto B = h.size(0), N = h.size(1), T = h.size(2), H = h.size(3), Tq = nb.temporal_index.size(1);
   torch::Tensor x = h.reshape({B * N, T, H});
   torch::Tensor y = n1_(x);
   const auto [k, v] = temporal_->project_keys(y);  // [B*N, heads, T, d]
-  if (fill) store_temporal_keys(k, v, fill);
+  if (cache) store_temporal_keys(k, v, cache);
   if (Tq < T) {  // queries at the last Tq steps only, over the keys of all T
     x = x.narrow(1, T - Tq, Tq);
     y = y.narrow(1, T - Tq, Tq);
@@ -200,12 +200,12 @@ torch::Tensor InteractionBlockImpl::forward(const torch::Tensor& h, const torch:
   return x + mlp_->forward(n4_(x));
 }
 
-void InteractionBlockImpl::store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* fill) {
+void InteractionBlockImpl::store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* cache) {
   // The last W steps' keys and values, zeros before the first step (as
   // begin_steps leaves them), oldest first.
-  const int64_t T = k.size(2), W = fill->temporal_k.size(2), kept = std::min(W, T);
-  fill->temporal_k = torch::cat({fill->temporal_k.narrow(2, kept, W - kept), k.narrow(2, T - kept, kept)}, 2);
-  fill->temporal_v = torch::cat({fill->temporal_v.narrow(2, kept, W - kept), v.narrow(2, T - kept, kept)}, 2);
+  const int64_t T = k.size(2), W = cache->temporal_k.size(2), kept = std::min(W, T);
+  cache->temporal_k = torch::cat({cache->temporal_k.narrow(2, kept, W - kept), k.narrow(2, T - kept, kept)}, 2);
+  cache->temporal_v = torch::cat({cache->temporal_v.narrow(2, kept, W - kept), v.narrow(2, T - kept, kept)}, 2);
 }
 
 void InteractionBlockImpl::fill(const torch::Tensor& h, BlockCache* cache) {

@@ -204,10 +204,10 @@ class InteractionBlockImpl : public torch::nn::Module {
   /// h [B, N, T, H], map_h [B, P, H] -> [B, N, Tq, H]: the outputs at the
   /// last Tq steps, Tq the query steps of `nb` (T unless it was made with
   /// a first_query).
-  /// With `fill` (a cache from begin_steps), also stores the temporal keys
-  /// and values of the last W steps there, as forward_step would have.
+  /// With a `cache` from begin_steps, also stores the temporal keys and
+  /// values of the last W steps there, as forward_step would have.
   torch::Tensor forward(const torch::Tensor& h, const torch::Tensor& map_h, const Neighbourhoods& nb,
-                        const PairEmbeddings& e, BlockCache* fill = nullptr);
+                        const PairEmbeddings& e, BlockCache* cache = nullptr);
   /// Only the cache part of forward(h, ..., cache): the temporal keys and
   /// values of the last W steps of h [B, N, T, H].
   void fill(const torch::Tensor& h, BlockCache* cache);
@@ -222,7 +222,7 @@ class InteractionBlockImpl : public torch::nn::Module {
                              const PairEmbeddings& e);
 
  private:
-  void store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* fill);
+  void store_temporal_keys(const torch::Tensor& k, const torch::Tensor& v, BlockCache* cache);
   RelativeAttention temporal_{nullptr}, map_{nullptr}, agents_{nullptr};
   torch::nn::LayerNorm n1_{nullptr}, n2_{nullptr}, n3_{nullptr}, n4_{nullptr}, nm_{nullptr};
   torch::nn::Sequential mlp_{nullptr};
