@@ -43,6 +43,7 @@ struct EvalConfig {
   int candidate_top_k = 5;
   double candidate_temperature = 1.0;
   bool stopping_check = false;
+  int departure_horizon = 0;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -78,6 +79,10 @@ struct EvalConfig {
       "there, meets a forecast agent and braking now does not, the ego brakes now (without it, only once every plan "
       "infracts within 2 s); with candidates = 1 the greedy plan is checked so. The closed-loop validations of "
       "finetune and stage-b plan as eval does (plan_tokens, candidates, stopping_check)");
+    v("departure_horizon", departure_horizon,
+      "learned planners: the greedy plan of a standing ego departs when the model gives it more than even odds of "
+      "moving within this many token steps (0.5 s each), taking its per-step standing mass as a constant hazard, "
+      "instead of taking the most likely next token at every step (0: off; the validations plan so too)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

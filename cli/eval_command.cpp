@@ -31,6 +31,7 @@ PlanningOptions planning_options(const EvalConfig& ec) {
   p.candidate_top_k = ec.candidate_top_k;
   p.candidate_temperature = ec.candidate_temperature;
   p.stopping_check = ec.stopping_check;
+  p.departure_horizon = ec.departure_horizon;
   return p;
 }
 

@@ -3,6 +3,8 @@
 #include <c10/core/InferenceMode.h>
 #include <torch/types.h>
 
+#include <cmath>
+
 #include "models/export.h"
 
 namespace awm {
@@ -31,6 +33,11 @@ TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const Sampl
     d.top_k = s.top_k;
   }
   return d;
+}
+
+ModelTokenPolicy::ModelTokenPolicy(const TokenVocabulary& vocab, InputOptions inputs, SamplingOptions sampling)
+    : vocab_(vocab), inputs_(inputs), sampling_(sampling) {
+  for (int t = 0; t < kNumTokenTypes; ++t) stands_[t] = standing_tokens(vocab.tokens[t]);
 }
 
 void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed,
@@ -64,7 +71,11 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       const double u = crn_uniform(seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
       double lp = 0.0;
       const SamplingOptions& so = sampling(rb.roles[slot]);
-      (*tokens)[slot] = sample_token(data + slot * V, K, so.temperature, so.top_k, so.greedy, u, &lp);
+      const Vec2& v = s.velocity[slot];
+      const bool departs = so.greedy && so.departure_horizon > 0 &&
+                           std::hypot(v.x, v.y) * kTokenSeconds < kStandingDisplacement;
+      (*tokens)[slot] = departs ? departing_greedy_token(data + slot * V, K, stands_[ty].data(), so.departure_horizon, &lp)
+                                : sample_token(data + slot * V, K, so.temperature, so.top_k, so.greedy, u, &lp);
       (*log_probs)[slot] = static_cast<float>(lp);
     }
 }

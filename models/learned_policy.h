@@ -23,6 +23,11 @@ struct SamplingOptions {
   double temperature = 1.0;
   int top_k = 0;        ///< <= 0: the whole vocabulary
   bool greedy = false;  ///< argmax instead of sampling
+  /// Greedy only; 0: off. A standing agent departs when the model more
+  /// likely than not has it moving within this many token steps
+  /// (departing_greedy_token): per-step greedy decoding never takes a small
+  /// per-step departure hazard (docs/models.md, stop 32).
+  int departure_horizon = 0;
 };
 
 /// The distribution sample_token draws from under `s` (greedy: the full
@@ -49,8 +54,7 @@ class ModelTokenPolicy : public TokenPolicy {
   }
 
  protected:
-  ModelTokenPolicy(const TokenVocabulary& vocab, InputOptions inputs, SamplingOptions sampling)
-      : vocab_(vocab), inputs_(inputs), sampling_(sampling) {}
+  ModelTokenPolicy(const TokenVocabulary& vocab, InputOptions inputs, SamplingOptions sampling);
   /// A new batch: `map` holds the map inputs, `history` the logged steps
   /// [B, N, H] (H = history token steps, possibly 0).
   virtual void begin(const ModelInputs& map, const ModelInputs& history) = 0;
@@ -69,6 +73,7 @@ class ModelTokenPolicy : public TokenPolicy {
   std::unique_ptr<RolloutInputs> feed_;
   int token_step_ = -1;
   std::array<std::optional<SamplingOptions>, 3> by_role_;
+  std::array<std::vector<uint8_t>, kNumTokenTypes> stands_;  ///< standing_tokens per type
   torch::Tensor logits_;  ///< [B * N, V] of the current step
 };
 

@@ -73,7 +73,10 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   std::shared_ptr<TokenPolicy> ego = rule_tokens ? rule_token_policy(name, *res.vocab) : nullptr;
   if (rule_tokens && !ego)
     throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
-  if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io));
+  if (!ego) {
+    const SamplingOptions s = greedy_plan_sampling(res.planning);
+    ego = load_token_policy(name, *res.vocab, planner_view(io), &s);
+  }
   std::shared_ptr<TokenPolicy> sampler;
   if (res.planning.candidates > 1) {
     if (rule_tokens) throw std::invalid_argument("planner '" + name + "' is deterministic: candidates need a token model");

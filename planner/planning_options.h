@@ -15,6 +15,7 @@ struct PlanningOptions {
   int candidate_top_k = 5;
   double candidate_temperature = 1.0;
   bool stopping_check = false;  ///< PlanCandidates::stopping_check
+  int departure_horizon = 0;    ///< the greedy plan's SamplingOptions::departure_horizon
 };
 
 }  // namespace awm

@@ -30,6 +30,13 @@ SamplingOptions candidate_sampling(const PlanningOptions& planning) {
   return s;
 }
 
+SamplingOptions greedy_plan_sampling(const PlanningOptions& planning) {
+  SamplingOptions s;
+  s.greedy = true;
+  s.departure_horizon = planning.departure_horizon;
+  return s;
+}
+
 TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr<TokenPolicy> world,
                            const TokenVocabulary& vocab, std::string name, int max_agents, int batch_size,
                            PlanCandidates candidates)

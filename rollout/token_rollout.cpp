@@ -94,6 +94,30 @@ int sample_token(const float* logits, int K, double temperature, int top_k, bool
   return order[pick];
 }
 
+std::vector<uint8_t> standing_tokens(const std::vector<MotionToken>& tokens) {
+  std::vector<uint8_t> stands(tokens.size());
+  for (size_t k = 0; k < tokens.size(); ++k)
+    stands[k] = std::hypot(tokens[k].end().x, tokens[k].end().y) < kStandingDisplacement;
+  return stands;
+}
+
+int departing_greedy_token(const float* logits, int K, const uint8_t* stands, int horizon, double* log_prob) {
+  if (K <= 0) throw std::invalid_argument("departing_greedy_token: no logits");
+  const int best = static_cast<int>(std::max_element(logits, logits + K) - logits);
+  int best_moving = -1;
+  double z = 0.0, standing = 0.0;
+  for (int i = 0; i < K; ++i) {
+    const double p = std::exp(double(logits[i]) - logits[best]);
+    z += p;
+    if (stands[i]) standing += p;
+    else if (best_moving < 0 || logits[i] > logits[best_moving]) best_moving = i;
+  }
+  const bool departs = stands[best] && best_moving >= 0 && std::pow(standing / z, horizon) < 0.5;
+  const int pick = departs ? best_moving : best;
+  if (log_prob) *log_prob = double(logits[pick]) - logits[best] - std::log(z);
+  return pick;
+}
+
 void LogReplayTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
                                std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   const RolloutBatch& batch = *state.batch;

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
@@ -651,6 +652,67 @@ TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
 
 namespace awm {
 namespace {
+
+TEST(TokenModel, AGreedyPlanWithADepartureHorizonStartsAStandingVehicle) {
+  // The vehicle head outputs fixed logits (weights 0): a standing token at
+  // 0.6 of the mass, a moving one at 0.3, the rest spread. Plain greedy
+  // stands everywhere; with a horizon of 2 token steps (0.6^2 < 1/2) each
+  // vehicle that stands at a step takes the moving token, one that moves
+  // takes the standing token, as plain greedy does.
+  const testing::TokenFixture& f = fixture();
+  TokenModel model = eval_model();
+  TokenVocabulary vocab = f.vocab;
+  vocab.tokens[0][5] = straight_token(0.0);  // the fitted vocabulary may hold no standing token
+  vocab.finalize();
+  const std::vector<uint8_t> stands = standing_tokens(vocab.tokens[0]);
+  const int V = static_cast<int>(stands.size());
+  const int stand = static_cast<int>(std::find(stands.begin(), stands.end(), 1) - stands.begin());
+  const int move = static_cast<int>(std::find(stands.begin(), stands.end(), 0) - stands.begin());
+  ASSERT_LT(stand, V);
+  ASSERT_LT(move, V);
+  std::vector<float> bias(64, -30.f);
+  bias[stand] = std::log(0.6f);
+  bias[move] = std::log(0.3f);
+  const float rest = std::log(0.1f / (V - 2));
+  for (int k = 0; k < V; ++k)
+    if (k != stand && k != move) bias[k] = rest;
+  {
+    torch::NoGradGuard no_grad;
+    int set = 0;
+    for (auto& p : model->named_parameters()) {
+      const std::string& key = p.key();
+      const auto ends = [&](const std::string& tail) { return key.size() >= tail.size() && key.compare(key.size() - tail.size(), tail.size(), tail) == 0; };
+      if (ends("heads.0.weight")) p.value().zero_(), ++set;
+      if (ends("heads.0.bias")) p.value().copy_(torch::tensor(bias)), ++set;
+    }
+    ASSERT_EQ(set, 2);
+  }
+  InputOptions io;
+  io.max_polygons = 64;
+  SamplingOptions greedy, departing;
+  greedy.greedy = departing.greedy = true;
+  departing.departure_horizon = 2;
+  LearnedTokenPolicy plain(model, vocab, io, greedy), departs(model, vocab, io, departing);
+  const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 1);
+  const int T = 4;
+  const RolloutRecord a = rollout(batch, vocab, plain, plain, T, 3), b = rollout(batch, vocab, departs, departs, T, 3);
+  int checked = 0, started = 0;
+  for (int r = 0; r < batch.B; ++r)
+    for (int i = 0; i < batch.N; ++i) {
+      const size_t slot = size_t(r) * batch.N + i;
+      if (!a.alive[slot] || batch.scenes[r]->agents[i].type != AgentType::kVehicle) continue;
+      for (int t = 0; t < T; ++t) {
+        ASSERT_EQ(a.tokens[slot * T + t], stand);
+        const AgentState& now = b.state(r, i, kStepsPerToken * t);
+        const bool standing = std::hypot(now.vx, now.vy) * kTokenSeconds < kStandingDisplacement;
+        EXPECT_EQ(b.tokens[slot * T + t], standing ? move : stand) << "slot " << slot << " token step " << t;
+        ++checked;
+        started += standing;
+      }
+    }
+  EXPECT_GT(checked, 8);
+  EXPECT_GT(started, 2);
+}
 
 TEST(TokenModel, TemporalPairsOfAStandingAgentDifferByTheirInterval) {
   // One agent standing at the same pose for 5 steps: its relative poses are

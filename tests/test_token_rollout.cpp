@@ -98,6 +98,33 @@ TEST(Sampling, GreedyTopKTemperatureAndLogProb) {
   EXPECT_NEAR(lp, std::log(1.0 / (1.0 + std::sqrt(3.0))), 1e-6);
 }
 
+TEST(Sampling, AStandingAgentDepartsWhenStandingThroughTheHorizonIsTheLessLikely) {
+  // p = (0.5, 0.1, 0.3, 0.1), tokens 0 and 1 standing: p_stand = 0.6.
+  const float logits[4] = {float(std::log(0.5)), float(std::log(0.1)), float(std::log(0.3)), float(std::log(0.1))};
+  const uint8_t stands[4] = {1, 1, 0, 0};
+  double lp = 0.0;
+  EXPECT_EQ(departing_greedy_token(logits, 4, stands, 1, &lp), 0);  // 0.6 >= 1/2: stand, as plain greedy
+  EXPECT_NEAR(lp, std::log(0.5), 1e-6);
+  EXPECT_EQ(departing_greedy_token(logits, 4, stands, 2, &lp), 2);  // 0.36 < 1/2: the likeliest moving token
+  EXPECT_NEAR(lp, std::log(0.3), 1e-6);
+  // A moving argmax is kept; with no moving token there is nothing to take.
+  const uint8_t moving_first[4] = {0, 1, 1, 1}, all_stand[4] = {1, 1, 1, 1};
+  EXPECT_EQ(departing_greedy_token(logits, 4, moving_first, 8, &lp), 0);
+  EXPECT_EQ(departing_greedy_token(logits, 4, all_stand, 8, &lp), 0);
+  // Exactly even odds stay: p_stand = 1/2 at horizon 1, 1/4 at horizon 2.
+  const float even[2] = {0.f, 0.f};
+  const uint8_t first_stands[2] = {1, 0};
+  EXPECT_EQ(departing_greedy_token(even, 2, first_stands, 1, &lp), 0);
+  EXPECT_EQ(departing_greedy_token(even, 2, first_stands, 2, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.5), 1e-12);
+}
+
+TEST(Sampling, StandingTokensMoveLessThanATenthOfAMetre) {
+  std::vector<MotionToken> tokens{straight_token(0.0), straight_token(0.099), straight_token(0.1), straight_token(3.0)};
+  tokens[0].poses.back().y = 0.05;  // sideways 5 cm: still standing
+  EXPECT_EQ(standing_tokens(tokens), (std::vector<uint8_t>{1, 1, 0, 0}));
+}
+
 // Samples uniformly over the vocabulary with common random numbers; an
 // attacker always brakes (token 0).
 class RandomWalk : public TokenPolicy {

@@ -13,6 +13,7 @@ SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const 
                                     const ValidationOptions& options, int workers, const std::string& name) {
   SamplingOptions greedy;
   greedy.greedy = true;
+  const SamplingOptions plan = greedy_plan_sampling(options.planning);
   const InputOptions ego_inputs = planner_view(inputs);
   configure_torch_threads(1);
   const auto results = evaluate_planner(
@@ -22,7 +23,7 @@ SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const 
         std::shared_ptr<TokenPolicy> sampler;
         if (p.candidates > 1)
           sampler = std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, candidate_sampling(p));
-        return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, greedy),
+        return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, plan),
                                               std::make_shared<LearnedTokenPolicy>(world, vocab, inputs, greedy), vocab,
                                               name, inputs.max_agents, p.batch_scenes, plan_candidates(p, sampler));
       },
