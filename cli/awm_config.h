@@ -80,9 +80,10 @@ struct EvalConfig {
       "infracts within 2 s); with candidates = 1 the greedy plan is checked so. The closed-loop validations of "
       "finetune and stage-b plan as eval does (plan_tokens, candidates, stopping_check)");
     v("departure_horizon", departure_horizon,
-      "learned planners: the greedy plan of a standing ego departs when the model gives it more than even odds of "
-      "moving within this many token steps (0.5 s each), taking its per-step standing mass as a constant hazard, "
-      "instead of taking the most likely next token at every step (0: off; the validations plan so too)");
+      "learned planners: the greedy plans (the ego's, and the world model's agents inside them) take a standing token "
+      "only when the model gives at least even odds of standing through this many token steps (0.5 s each), its "
+      "per-step standing mass taken as a constant hazard, instead of the most likely next token at every step "
+      "(0: off; the validations plan so too)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

@@ -3,8 +3,6 @@
 #include <c10/core/InferenceMode.h>
 #include <torch/types.h>
 
-#include <cmath>
-
 #include "models/export.h"
 
 namespace awm {
@@ -71,9 +69,7 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       const double u = crn_uniform(seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
       double lp = 0.0;
       const SamplingOptions& so = sampling(rb.roles[slot]);
-      const Vec2& v = s.velocity[slot];
-      const bool departs = so.greedy && so.departure_horizon > 0 &&
-                           std::hypot(v.x, v.y) * kTokenSeconds < kStandingDisplacement;
+      const bool departs = so.greedy && so.departure_horizon > 0;
       (*tokens)[slot] = departs ? departing_greedy_token(data + slot * V, K, stands_[ty].data(), so.departure_horizon, &lp)
                                 : sample_token(data + slot * V, K, so.temperature, so.top_k, so.greedy, u, &lp);
       (*log_probs)[slot] = static_cast<float>(lp);

@@ -23,8 +23,8 @@ struct SamplingOptions {
   double temperature = 1.0;
   int top_k = 0;        ///< <= 0: the whole vocabulary
   bool greedy = false;  ///< argmax instead of sampling
-  /// Greedy only; 0: off. A standing agent departs when the model more
-  /// likely than not has it moving within this many token steps
+  /// Greedy only; 0: off. A standing token is taken only when the model
+  /// gives at least even odds of standing through this many token steps
   /// (departing_greedy_token): per-step greedy decoding never takes a small
   /// per-step departure hazard (docs/models.md, stop 32).
   int departure_horizon = 0;

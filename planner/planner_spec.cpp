@@ -68,7 +68,8 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   std::shared_ptr<TokenPolicy> world;
   if (!res.world_model.empty()) {
     const std::string& w = res.world_model;
-    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io);
+    const SamplingOptions s = greedy_plan_sampling(res.planning);
+    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io, &s);
   }
   std::shared_ptr<TokenPolicy> ego = rule_tokens ? rule_token_policy(name, *res.vocab) : nullptr;
   if (rule_tokens && !ego)

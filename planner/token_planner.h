@@ -50,7 +50,8 @@ struct PlanCandidates {
 PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler);
 /// How those candidates are sampled: planning's top-k and temperature.
 SamplingOptions candidate_sampling(const PlanningOptions& planning);
-/// How the greedy plan is decoded: greedy, with planning's departure horizon.
+/// How the greedy plans are decoded (the ego's and the world model's inside
+/// them): greedy, with planning's departure horizon.
 SamplingOptions greedy_plan_sampling(const PlanningOptions& planning);
 
 class TokenPlanner : public Planner {

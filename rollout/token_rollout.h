@@ -72,20 +72,19 @@ double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step
 /// distribution.
 int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob);
 
-/// A standing token moves its agent less than this in its 0.5 s; a
-/// standing agent is slower than kStandingDisplacement / kTokenSeconds.
+/// A standing token moves its agent less than this in its 0.5 s.
 constexpr double kStandingDisplacement = 0.1;
 /// stands[k] = 1 for the standing tokens of `tokens` (end displacement
 /// below kStandingDisplacement).
 std::vector<uint8_t> standing_tokens(const std::vector<MotionToken>& tokens);
 
-/// Greedy decoding that decides the horizon's most likely event for a
-/// standing agent (SamplingOptions::departure_horizon): the argmax of
-/// `logits` [K], unless it is a standing token (stands[k]) and the chance of
-/// standing through the next `horizon` token steps, p_stand^horizon (p_stand
-/// the softmax mass of the standing tokens, taken as a constant per-step
-/// hazard), is below 1/2: then the most likely moving token. Writes the
-/// log-probability of the pick under the full softmax.
+/// Greedy decoding that decides standing by the horizon's most likely event
+/// (SamplingOptions::departure_horizon): the argmax of `logits` [K], unless
+/// it is a standing token (stands[k]) and the chance of standing through
+/// the next `horizon` token steps, p_stand^horizon (p_stand the softmax mass
+/// of the standing tokens, taken as a constant per-step hazard), is below
+/// 1/2: then the most likely moving token. Writes the log-probability of the
+/// pick under the full softmax.
 int departing_greedy_token(const float* logits, int K, const uint8_t* stands, int horizon, double* log_prob);
 
 /// A policy emits tokens for the slots it controls.

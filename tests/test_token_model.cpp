@@ -653,12 +653,13 @@ TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
 namespace awm {
 namespace {
 
-TEST(TokenModel, AGreedyPlanWithADepartureHorizonStartsAStandingVehicle) {
+TEST(TokenModel, AGreedyPlanWithADepartureHorizonTakesAStandingTokenOnlyAtEvenOdds) {
   // The vehicle head outputs fixed logits (weights 0): a standing token at
-  // 0.6 of the mass, a moving one at 0.3, the rest spread. Plain greedy
-  // stands everywhere; with a horizon of 2 token steps (0.6^2 < 1/2) each
-  // vehicle that stands at a step takes the moving token, one that moves
-  // takes the standing token, as plain greedy does.
+  // 0.6 of the mass, a moving one at 0.3, the rest spread over moving
+  // tokens. Plain greedy stands at every step, and so does a horizon of 1
+  // (0.6 >= 1/2); at a horizon of 2 (0.36 < 1/2) every vehicle takes the
+  // moving token at every step. Pedestrians and cyclists (other heads) are
+  // unaffected by the vehicle logits.
   const testing::TokenFixture& f = fixture();
   TokenModel model = eval_model();
   TokenVocabulary vocab = f.vocab;
@@ -668,14 +669,11 @@ TEST(TokenModel, AGreedyPlanWithADepartureHorizonStartsAStandingVehicle) {
   const int V = static_cast<int>(stands.size());
   const int stand = static_cast<int>(std::find(stands.begin(), stands.end(), 1) - stands.begin());
   const int move = static_cast<int>(std::find(stands.begin(), stands.end(), 0) - stands.begin());
-  ASSERT_LT(stand, V);
+  ASSERT_EQ(std::count(stands.begin(), stands.end(), 1), 1);
   ASSERT_LT(move, V);
   std::vector<float> bias(64, -30.f);
-  bias[stand] = std::log(0.6f);
-  bias[move] = std::log(0.3f);
   const float rest = std::log(0.1f / (V - 2));
-  for (int k = 0; k < V; ++k)
-    if (k != stand && k != move) bias[k] = rest;
+  for (int k = 0; k < V; ++k) bias[k] = k == stand ? std::log(0.6f) : k == move ? std::log(0.3f) : rest;
   {
     torch::NoGradGuard no_grad;
     int set = 0;
@@ -689,29 +687,28 @@ TEST(TokenModel, AGreedyPlanWithADepartureHorizonStartsAStandingVehicle) {
   }
   InputOptions io;
   io.max_polygons = 64;
-  SamplingOptions greedy, departing;
-  greedy.greedy = departing.greedy = true;
-  departing.departure_horizon = 2;
-  LearnedTokenPolicy plain(model, vocab, io, greedy), departs(model, vocab, io, departing);
   const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 1);
   const int T = 4;
-  const RolloutRecord a = rollout(batch, vocab, plain, plain, T, 3), b = rollout(batch, vocab, departs, departs, T, 3);
-  int checked = 0, started = 0;
-  for (int r = 0; r < batch.B; ++r)
-    for (int i = 0; i < batch.N; ++i) {
-      const size_t slot = size_t(r) * batch.N + i;
-      if (!a.alive[slot] || batch.scenes[r]->agents[i].type != AgentType::kVehicle) continue;
-      for (int t = 0; t < T; ++t) {
-        ASSERT_EQ(a.tokens[slot * T + t], stand);
-        const AgentState& now = b.state(r, i, kStepsPerToken * t);
-        const bool standing = std::hypot(now.vx, now.vy) * kTokenSeconds < kStandingDisplacement;
-        EXPECT_EQ(b.tokens[slot * T + t], standing ? move : stand) << "slot " << slot << " token step " << t;
-        ++checked;
-        started += standing;
+  auto vehicle_tokens = [&](int horizon) {
+    SamplingOptions s;
+    s.greedy = true;
+    s.departure_horizon = horizon;
+    LearnedTokenPolicy policy(model, vocab, io, s);
+    const RolloutRecord r = rollout(batch, vocab, policy, policy, T, 3);
+    std::vector<int32_t> tokens;
+    for (int b = 0; b < batch.B; ++b)
+      for (int i = 0; i < batch.N; ++i) {
+        const size_t slot = size_t(b) * batch.N + i;
+        if (r.alive[slot] && batch.scenes[b]->agents[i].type == AgentType::kVehicle)
+          tokens.insert(tokens.end(), r.tokens.begin() + slot * T, r.tokens.begin() + (slot + 1) * T);
       }
-    }
-  EXPECT_GT(checked, 8);
-  EXPECT_GT(started, 2);
+    return tokens;
+  };
+  const std::vector<int32_t> plain = vehicle_tokens(0);
+  ASSERT_GT(plain.size(), 8u);
+  EXPECT_EQ(plain, std::vector<int32_t>(plain.size(), stand));
+  EXPECT_EQ(vehicle_tokens(1), plain);
+  EXPECT_EQ(vehicle_tokens(2), std::vector<int32_t>(plain.size(), move));
 }
 
 TEST(TokenModel, TemporalPairsOfAStandingAgentDifferByTheirInterval) {

@@ -11,8 +11,6 @@ namespace awm {
 SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const TokenVocabulary& vocab,
                                     const InputOptions& inputs, const std::vector<const Scene*>& scenes,
                                     const ValidationOptions& options, int workers, const std::string& name) {
-  SamplingOptions greedy;
-  greedy.greedy = true;
   const SamplingOptions plan = greedy_plan_sampling(options.planning);
   const InputOptions ego_inputs = planner_view(inputs);
   configure_torch_threads(1);
@@ -24,7 +22,7 @@ SplitSummary closed_loop_validation(TokenModel planner, TokenModel world, const 
         if (p.candidates > 1)
           sampler = std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, candidate_sampling(p));
         return std::make_unique<TokenPlanner>(std::make_shared<LearnedTokenPolicy>(planner, vocab, ego_inputs, plan),
-                                              std::make_shared<LearnedTokenPolicy>(world, vocab, inputs, greedy), vocab,
+                                              std::make_shared<LearnedTokenPolicy>(world, vocab, inputs, plan), vocab,
                                               name, inputs.max_agents, p.batch_scenes, plan_candidates(p, sampler));
       },
       options.loop, workers);
