@@ -65,19 +65,16 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   InputOptions io;
   io.max_agents = res.max_agents;
   io.max_polygons = res.max_polygons;
+  const SamplingOptions plan = greedy_plan_sampling(res.planning);  // the ego's and the world model's greedy plans
   std::shared_ptr<TokenPolicy> world;
   if (!res.world_model.empty()) {
     const std::string& w = res.world_model;
-    const SamplingOptions s = greedy_plan_sampling(res.planning);
-    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io, &s);
+    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io, &plan);
   }
   std::shared_ptr<TokenPolicy> ego = rule_tokens ? rule_token_policy(name, *res.vocab) : nullptr;
   if (rule_tokens && !ego)
     throw std::invalid_argument("unknown planner '" + name + "' (valid token rules: tokens:idm, tokens:constant-velocity)");
-  if (!ego) {
-    const SamplingOptions s = greedy_plan_sampling(res.planning);
-    ego = load_token_policy(name, *res.vocab, planner_view(io), &s);
-  }
+  if (!ego) ego = load_token_policy(name, *res.vocab, planner_view(io), &plan);
   std::shared_ptr<TokenPolicy> sampler;
   if (res.planning.candidates > 1) {
     if (rule_tokens) throw std::invalid_argument("planner '" + name + "' is deterministic: candidates need a token model");

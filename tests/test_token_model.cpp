@@ -677,11 +677,9 @@ TEST(TokenModel, AGreedyPlanWithADepartureHorizonTakesAStandingTokenOnlyAtEvenOd
   {
     torch::NoGradGuard no_grad;
     int set = 0;
-    for (auto& p : model->named_parameters()) {
-      const std::string& key = p.key();
-      const auto ends = [&](const std::string& tail) { return key.size() >= tail.size() && key.compare(key.size() - tail.size(), tail.size(), tail) == 0; };
-      if (ends("heads.0.weight")) p.value().zero_(), ++set;
-      if (ends("heads.0.bias")) p.value().copy_(torch::tensor(bias)), ++set;
+    for (auto& p : model->named_parameters()) {  // as testing::randomize_role_embeddings finds its rows
+      if (p.key().find("heads.0.weight") != std::string::npos) p.value().zero_(), ++set;
+      if (p.key().find("heads.0.bias") != std::string::npos) p.value().copy_(torch::tensor(bias)), ++set;
     }
     ASSERT_EQ(set, 2);
   }
