@@ -133,11 +133,13 @@ std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::ve
   for (int t = std::max(0, in.now - 10); t <= in.now; ++t)
     if (ego.valid[t]) past.push_back(ego.states[t]);
   double best_progress = 0.0;
+  std::vector<uint8_t> met(in.world.agents.size());  // agents a proposal has touched
   for (size_t p = 0; p < proposals.size(); ++p) {
     ProposalScore& sc = scores[p];
     const auto& st = proposals[p].states;
     const int all = static_cast<int>(std::min(st.size(), n_steps));
     const int n = std::min(all, steps);
+    std::fill(met.begin(), met.end(), 0);
     for (int k = 0; k < all && sc.multiplier > 0.0; ++k) {
       const double tau = (k + 1) * dt;
       const OrientedBox eb{{st[k].x, st[k].y}, st[k].heading, ego.length, ego.width};
@@ -151,11 +153,16 @@ std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::ve
           }
       for (int j : near[k]) {
         const Agent& a = in.world.agents[j];
+        if (met[j]) continue;
         const OrientedBox& ab = forecasts.cached(j, tau);
         const double r = eb.radius() + ab.radius();
         if ((eb.center - ab.center).squared_norm() > r * r) continue;
         if (boxes_overlap(eb, ab)) {
-          // Only contacts the ego would be at fault for, as nuPlan judges them.
+          // Only contacts the ego would be at fault for, as nuPlan judges
+          // them, at the first contact with each agent: a forecast that
+          // runs into the ego from behind and on through it stays the
+          // follower's fault.
+          met[j] = 1;
           bool at_fault = false;
           classify_collision(map, eb, st[k].speed(), ab, a.type, a.states[in.now].speed(), kCollisionStoppedSpeed,
                              &at_fault);

@@ -27,6 +27,8 @@ struct ProposalScore {
 
 /// Scores the first `steps` states of each proposal (states from in.now + 1
 /// every in.world.dt); `progress[p]` is proposal p's progress in metres.
+/// Each agent is judged at its first contact with the proposal, as nuPlan's
+/// no_ego_at_fault_collisions judges it (later overlaps are the same event).
 /// Progress is normalised by the best of the proposals without infraction.
 /// The `stop_steps` states after those (a brake appended by the caller) are
 /// checked for at-fault contacts only: a proposal that cannot stop short of

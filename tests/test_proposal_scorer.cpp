@@ -86,6 +86,34 @@ TEST(ProposalScorer, HandCasesOfCollisionDirectionAndProgress) {
   EXPECT_EQ(score_proposals(in, proposals, progress, 30)[0].multiplier, 1.0);
 }
 
+TEST(ProposalScorer, AFollowerThatRunsIntoTheEgoFromBehindIsJudgedAtItsFirstContact) {
+  // The ego brakes from 10 m/s at 2.5 m/s^2 (rear at 37.5 + 10 t - 1.25 t^2);
+  // a follower forecast on at 15 m/s, 20 m behind (front at 22.5 + 15 t),
+  // meets its rear at t = 2 s, the ego still at 5 m/s: the follower's fault.
+  // Forecast on through the ego, its box later covers the ego's front, and
+  // judged there the contact would be the ego's.
+  Scene s = stopped_lead_scene();
+  s.agents[1] = straight_agent(20.0 - 15.0 * 0.1 * s.history_steps, 0.0, 15.0, s.num_steps);
+  s.agents[1].length = 5.0f;
+  s.agents[1].width = 2.0f;
+  const MapIndex map(s.map);
+  const PlannerInput in{s, map, s.history_steps};
+  const PlannedTrajectory brake = along_x(40.0, 0.0, [](double t) { return t < 4.0 ? 10.0 * t - 1.25 * t * t : 20.0; });
+  const ProposalScore sc = score_proposals(in, {brake}, {20.0}, 40)[0];
+  EXPECT_EQ(sc.multiplier, 1.0);
+  EXPECT_EQ(sc.first_infraction, 1e9);
+  // The same follower ahead of the ego is the ego's to avoid: it starts
+  // 10 m ahead at 2 m/s and the ego, on at 10 m/s, runs into it.
+  s.agents[1] = straight_agent(50.0 - 2.0 * 0.1 * s.history_steps, 0.0, 2.0, s.num_steps);
+  s.agents[1].length = 5.0f;
+  s.agents[1].width = 2.0f;
+  const PlannedTrajectory on = along_x(40.0, 0.0, [](double t) { return 10.0 * t; });
+  const ProposalScore hit = score_proposals(in, {on}, {40.0}, 40)[0];
+  EXPECT_EQ(hit.multiplier, 0.0);
+  // Fronts 5 m apart, closing at 8 m/s: 0.625 s.
+  EXPECT_NEAR(hit.first_infraction, 0.625, 0.1);
+}
+
 TEST(ProposalScorer, BestProposalBreaksTiesByOrderAndFallsBackToTheLatestInfraction) {
   auto score = [](double s, double first) {
     ProposalScore p;
