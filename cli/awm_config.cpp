@@ -42,6 +42,7 @@ void validate(const AwmConfig& cfg) {
     eval.at_least("candidate_top_k", cfg.eval.candidate_top_k, 0);
     eval.positive("candidate_temperature", cfg.eval.candidate_temperature);
     eval.in_range("departure_horizon", cfg.eval.departure_horizon, 0, 64);
+    eval.at_least("accel_time_constant", cfg.eval.accel_time_constant, 0.0);
     SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);
     validate(cfg.model);
     validate(cfg.pretrain, cfg.model);

@@ -36,6 +36,7 @@ struct EvalConfig {
   int per_type = 0;             ///< 0: all
   int replan_interval = 1;
   bool perfect_tracking = false;
+  double accel_time_constant = 0.2;
   int threads = 0;
   int batch_scenes = 8;
   int plan_tokens = 8;
@@ -64,6 +65,9 @@ struct EvalConfig {
     v("per_type", per_type, "evaluate only the first N scenes of each scenario type (of those max_scenes allows); 0 = all");
     v("replan_interval", replan_interval, "steps (0.1 s) between planner calls");
     v("perfect_tracking", perfect_tracking, "ego follows the plan exactly instead of a bicycle model + tracker");
+    v("accel_time_constant", accel_time_constant,
+      "seconds: the ego's applied acceleration follows the tracker's command through a first-order lag, as nuPlan's "
+      "kinematic bicycle model (0.2); 0 = the command itself (the motion model of figures before 2026-12-21)");
     v("threads", threads, "worker threads over scenarios; 0 = one per core");
     v("batch_scenes", batch_scenes,
       "learned planners: scenes a worker runs in lock-step, their plans in one batched rollout (1: one scene at a time)");

@@ -18,6 +18,7 @@ ClosedLoopOptions closed_loop_options(const EvalConfig& ec) {
   ClosedLoopOptions options;
   options.replan_interval = ec.replan_interval;
   options.perfect_tracking = ec.perfect_tracking;
+  options.bicycle.accel_time_constant = ec.accel_time_constant;
   options.metrics.score_final_state = ec.score_final_state;
   options.metrics.comfort.check_lat_accel = ec.comfort_lateral_accel;
   return options;

@@ -16,8 +16,10 @@ AgentState make_state(double x, double y, double h, double v) {
   return {float(x), float(y), float(wrap_angle(h)), float(v * std::cos(h)), float(v * std::sin(h))};
 }
 
-// Pure pursuit on the planned path plus speed tracking with feed-forward.
-// `accel` and `yaw_rate` receive what the model applied over the step.
+// Pure pursuit on the planned path plus speed tracking with feed-forward,
+// the acceleration through nuPlan's first-order lag. `accel` holds what the
+// model applied over the last step and receives, with `yaw_rate`, what it
+// applies over this one.
 void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double dt, double* x, double* y, double* h,
            double* v, double* steer, double* accel, double* yaw_rate) {
   const int n = static_cast<int>(traj.states.size());
@@ -32,7 +34,8 @@ void track(const PlannedTrajectory& traj, int k, const BicycleModel& bm, double 
   // where the ego gets at the planned speed.
   const Vec2 ref(traj.states[k].x, traj.states[k].y);
   const double e_s = (ref - pose.position()).dot(unit_from_angle(*h)) - v_ref * traj.dt;
-  const double command = std::clamp(a_ff + 1.5 * (v_ref - *v) + 1.0 * e_s, -bm.max_decel, bm.max_accel);
+  const double ideal = std::clamp(a_ff + 1.5 * (v_ref - *v) + 1.0 * e_s, -bm.max_decel, bm.max_accel);
+  const double command = *accel + dt / (dt + bm.accel_time_constant) * (ideal - *accel);
   const double lookahead = std::max(2.5, 0.6 * *v + 2.0);
   Vec2 target(traj.states[n - 1].x, traj.states[n - 1].y);
   for (int i = k; i < n; ++i) {
@@ -120,7 +123,7 @@ void ClosedLoopEpisode::step() {
   // Ego.
   const int k = t - planned_at_;  // traj.states[k] is the state at t + 1
   AgentState next;
-  double accel = 0.0, yaw_rate = 0.0;
+  double accel = dynamics_.accel.empty() ? 0.0 : dynamics_.accel.back(), yaw_rate = 0.0;
   if (o_.perfect_tracking) {
     next = traj_.states[std::min<int>(k, static_cast<int>(traj_.states.size()) - 1)];
     accel = (next.speed() - v_) / dt;

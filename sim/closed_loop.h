@@ -24,6 +24,10 @@ struct BicycleModel {
   double max_steer_rate = 0.8;  ///< rad/s
   double max_accel = 3.0;
   double max_decel = 6.0;
+  /// s: the applied acceleration follows the tracker's command through a
+  /// first-order lag, a += dt / (dt + T) (command - a), as nuPlan's
+  /// KinematicBicycleModel (T = 0.2 s); 0: the command itself.
+  double accel_time_constant = 0.2;
 };
 
 /// Non-ego agents: log replay (NR), reactive IDM along logged paths (R), or

@@ -407,6 +407,7 @@ TEST_F(Cli, BadConfigInputsAreRefusedWithTheirKey) {
   refused("config " + smoke() + " --set eval.candidate_temperature=0", "eval.candidate_temperature must be > 0");
   refused("config " + smoke() + " --set eval.plan_tokens=0", "eval.plan_tokens must be in [1, 64], got 0");
   refused("config " + smoke() + " --set eval.departure_horizon=-1", "eval.departure_horizon must be in [0, 64], got -1");
+  refused("config " + smoke() + " --set eval.accel_time_constant=-0.1", "eval.accel_time_constant must be >= 0");
   refused("config " + smoke() + " --set eval.plan_tokens=4 --set eval.stopping_check=true",
           "eval.plan_tokens: 4 tokens are shorter than the 4 s (8 tokens)");
 }

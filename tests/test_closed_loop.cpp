@@ -148,6 +148,31 @@ TEST(ClosedLoop, IdmStopsBehindAStoppedVehicleWithoutCollision) {
   EXPECT_LT(p.ego.back().speed(), 0.1);
 }
 
+TEST(ClosedLoop, TheAppliedAccelerationFollowsTheCommandThroughNuPlansLag) {
+  // IDM brakes for the stopped lead. The first step starts from the same
+  // state at every time constant, so the lag-free model applies the
+  // tracker's command a* there and the lagged one a0 + dt / (dt + T) (a* - a0),
+  // a0 the log's acceleration (0: it drives on at 10 m/s).
+  const Scene s = stopped_lead_scene();
+  IdmPlanner idm;
+  auto run = [&](double time_constant) {
+    ClosedLoopOptions o;
+    o.bicycle.accel_time_constant = time_constant;
+    return run_closed_loop(s, idm, o);
+  };
+  const ClosedLoopRun direct = run(0.0), lagged = run(0.2), slow = run(0.5);
+  const double command = direct.ego_dynamics.accel[1];
+  ASSERT_LT(command, -0.5);
+  EXPECT_NEAR(direct.ego_dynamics.accel[0], 0.0, 1e-4);
+  EXPECT_NEAR(lagged.ego_dynamics.accel[1], 0.1 / 0.3 * command, 1e-7);
+  EXPECT_NEAR(slow.ego_dynamics.accel[1], 0.1 / 0.6 * command, 1e-7);
+  // Lagged or not, the ego stops short of the lead.
+  for (const ClosedLoopRun* r : {&direct, &lagged}) {
+    EXPECT_TRUE(r->metrics.collisions.empty());
+    EXPECT_LT(r->ego.back().speed(), 0.1);
+  }
+}
+
 TEST(ClosedLoop, DeterministicAndReactiveAgentsDiffer) {
   const std::vector<Scene> ss = scenes(4, 6);
   PdmClosedPlanner planner;
