@@ -123,7 +123,7 @@ void ClosedLoopEpisode::step() {
   // Ego.
   const int k = t - planned_at_;  // traj.states[k] is the state at t + 1
   AgentState next;
-  double accel = dynamics_.accel.empty() ? 0.0 : dynamics_.accel.back(), yaw_rate = 0.0;
+  double accel = dynamics_.accel.back(), yaw_rate = 0.0;  // the last applied (sample 0: the log's)
   if (o_.perfect_tracking) {
     next = traj_.states[std::min<int>(k, static_cast<int>(traj_.states.size()) - 1)];
     accel = (next.speed() - v_) / dt;

@@ -171,6 +171,24 @@ TEST(ClosedLoop, TheAppliedAccelerationFollowsTheCommandThroughNuPlansLag) {
     EXPECT_TRUE(r->metrics.collisions.empty());
     EXPECT_LT(r->ego.back().speed(), 0.1);
   }
+  // A log that brakes at 1 m/s^2 into the history end (10 m/s there): the
+  // lag starts from a0 = -1, not from 0.
+  Scene braking = s;
+  double x = 20.0;
+  for (int t = 0; t < braking.num_steps; ++t) {
+    const double v = std::max(0.0, 12.0 - 0.1 * t);
+    braking.agents[0].states[t] = {float(x), 0.f, 0.f, float(v), 0.f};
+    x += 0.1 * std::max(0.0, v - 0.1);
+  }
+  ClosedLoopOptions o;
+  o.bicycle.accel_time_constant = 0.0;
+  const ClosedLoopRun braking_direct = run_closed_loop(braking, idm, o);
+  o.bicycle.accel_time_constant = 0.2;
+  const ClosedLoopRun braking_lagged = run_closed_loop(braking, idm, o);
+  const double a0 = braking_direct.ego_dynamics.accel[0];
+  EXPECT_NEAR(a0, -1.0, 1e-4);
+  EXPECT_NEAR(braking_lagged.ego_dynamics.accel[0], a0, 1e-12);
+  EXPECT_NEAR(braking_lagged.ego_dynamics.accel[1], a0 + 0.1 / 0.3 * (braking_direct.ego_dynamics.accel[1] - a0), 1e-7);
 }
 
 TEST(ClosedLoop, DeterministicAndReactiveAgentsDiffer) {
