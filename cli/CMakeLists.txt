@@ -16,6 +16,7 @@ target_link_libraries(awm_cli_config PUBLIC awm_train)
 add_executable(awm
   main.cpp
   bench_command.cpp
+  dagger_command.cpp
   dataset_command.cpp
   eval_command.cpp
   experiment.cpp

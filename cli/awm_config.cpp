@@ -46,6 +46,7 @@ void validate(const AwmConfig& cfg) {
     SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);
     validate(cfg.model);
     validate(cfg.pretrain, cfg.model);
+    validate(cfg.dagger);
     validate(cfg.finetune);
     const SectionChecks probe("probe");
     probe.at_least("max_scenes", cfg.probe.max_scenes, 0);

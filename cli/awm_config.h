@@ -4,6 +4,7 @@
 #include <string>
 
 #include "awm/coalition_options.h"
+#include "train/dagger.h"
 #include "train/finetune.h"
 #include "train/stage_a.h"
 #include "train/stage_b.h"
@@ -156,6 +157,7 @@ struct AwmConfig {
   SelectHardConfig select_hard;
   ModelConfig model;
   PretrainConfig pretrain;
+  DaggerConfig dagger;
   FinetuneConfig finetune;
   ProbeConfig probe;
   StageAConfig stage_a;
@@ -170,6 +172,7 @@ struct AwmConfig {
     v("select_hard", select_hard, "test14-hard selection from test14-hard-pool (awm select-hard)");
     v("model", model, "token-model sizes shared by the world model and the planner");
     v("pretrain", pretrain, "next-token pretraining (awm pretrain)");
+    v("dagger", dagger, "expert relabelling of the planner's closed-loop states, and training on them (awm dagger)");
     v("finetune", finetune, "GRPO fine-tuning of the planner against the world model (awm finetune)");
     v("probe", probe, "the AWM's coalition search on a split (awm probe)");
     v("stage_a", stage_a, "Stage A: the adversarial world model and its coalition search (awm stage-a)");

@@ -44,6 +44,10 @@ int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or
 /// the planner; checkpoints to <run>/checkpoint.pt.
 int run_pretrain(const AwmConfig& cfg, bool resume);
+/// `awm dagger [--resume]`: the experiment's planner drives training scenes,
+/// the expert drives on from its states; the planner trained on logs and
+/// relabelled branches, runs/<name>/dagger/checkpoint.pt.
+int run_dagger(const AwmConfig& cfg, bool resume);
 /// `awm finetune [--resume]`: GRPO fine-tuning of a pretrained planner
 /// against the frozen world model; <run>/checkpoint.pt and <run>/best.pt.
 int run_finetune(const AwmConfig& cfg, bool resume);

@@ -62,6 +62,13 @@ int main(int argc, char** argv) {
   add_config_options(pretrain_cmd, &pretrain_args);
   pretrain_cmd->add_flag("--resume", resume, "continue the stage from its checkpoint.pt in runs/<name>/<stage>/");
 
+  ConfigArgs dagger_args;
+  bool dagger_resume = false;
+  CLI::App* dagger_cmd = app.add_subcommand(
+      "dagger", "DAgger: the planner drives training scenes, a rule expert drives on from its states, the planner trains on both");
+  add_config_options(dagger_cmd, &dagger_args);
+  dagger_cmd->add_flag("--resume", dagger_resume, "continue the stage from its checkpoint.pt and relabelled.h5 in runs/<name>/dagger/");
+
   ConfigArgs finetune_args;
   bool finetune_resume = false;
   CLI::App* finetune_cmd = app.add_subcommand("finetune", "GRPO fine-tuning of a pretrained planner against the world model");
@@ -120,6 +127,7 @@ int main(int argc, char** argv) {
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
     if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
+    if (*dagger_cmd) return awm::run_dagger(awm::load_config(dagger_args.file, dagger_args.overrides), dagger_resume);
     if (*finetune_cmd)
       return awm::run_finetune(awm::load_config(finetune_args.file, finetune_args.overrides), finetune_resume);
     if (*stage_a_cmd)

@@ -216,6 +216,11 @@ TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const Token
   return batch;
 }
 
+void drop_ego_targets_before(TokenBatch* batch, int b, int token_step) {
+  const int64_t T = batch->target.size(2);
+  if (token_step > 0) batch->target[b][0].slice(0, 0, std::min<int64_t>(token_step, T)).fill_(-1);
+}
+
 RolloutInputs::RolloutInputs(const RolloutBatch& batch, const TokenVocabulary& vocab, const InputOptions& options)
     : batch_(batch), vocab_(vocab), options_(options) {}
 

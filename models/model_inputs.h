@@ -62,6 +62,11 @@ struct TokenBatch {
 TokenBatch make_token_batch(const std::vector<const Scene*>& scenes, const TokenVocabulary& vocab,
                             const InputOptions& options = {});
 
+/// Row b of `batch` holds an expert-relabelled scene (awm dagger): the ego's
+/// targets before token step `token_step` (its history end, where the
+/// expert took over) are the planner's own motion and become -1, unscored.
+void drop_ego_targets_before(TokenBatch* batch, int b, int token_step);
+
 /// The map half of the inputs for one scene (static objects at `step`):
 /// [P, K, 2] points, [P, 3] poses, [P] type / speed / route / valid, P =
 /// options.max_polygons, the polygons nearest to the ego at `step` or, with

@@ -125,9 +125,9 @@ std::vector<size_t> scene_indices(const DatasetReader& reader, size_t count, int
 std::vector<ScenarioResult> evaluate_planner(const std::vector<const Scene*>& scenes, const PlannerFactory& make,
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress,
-                                             const WorldPolicyFactory& make_world) {
+                                             const WorldPolicyFactory& make_world, std::vector<Scene>* runs) {
   return evaluate_scenes([&](size_t i) { return *scenes[i]; }, scenes.size(), "scenes", make, options, threads,
-                         progress, nullptr, make_world);
+                         progress, runs, make_world);
 }
 
 std::string failed_comfort_bounds(const ComfortResult& c) {

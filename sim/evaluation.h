@@ -38,11 +38,12 @@ std::vector<ScenarioResult> evaluate_planner(const DatasetReader& reader, const 
 /// type (in file order) when per_type > 0.
 std::vector<size_t> scene_indices(const DatasetReader& reader, size_t count, int per_type = 0);
 
-/// The same on in-memory scenes.
+/// The same on in-memory scenes (`runs` as above).
 std::vector<ScenarioResult> evaluate_planner(const std::vector<const Scene*>& scenes, const PlannerFactory& make,
                                              const ClosedLoopOptions& options, int threads,
                                              const std::function<void(long)>& progress = {},
-                                             const WorldPolicyFactory& make_world = {});
+                                             const WorldPolicyFactory& make_world = {},
+                                             std::vector<Scene>* runs = nullptr);
 
 /// The comfort bounds a run broke, '|'-separated ("" when comfortable).
 std::string failed_comfort_bounds(const ComfortResult& comfort);

@@ -154,6 +154,23 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   EXPECT_NE(planner.output.find("initialised from the world model " + ckpt), std::string::npos) << planner.output;
   const fs::path planner_ckpt = experiment / "planner" / "checkpoint.pt";
   EXPECT_TRUE(fs::exists(planner_ckpt));
+  // DAgger: the planner drives two training scenes, IDM drives on from its
+  // states, one step on logs and branches; resumed, it reuses the branches.
+  const std::string dg = pt + " --set eval.replan_interval=25 --set dagger.scenes=2 --set dagger.steps=1";
+  const Result dagger = run("dagger " + dg + " --set dagger.branch_every=50");
+  ASSERT_EQ(dagger.code, 0) << dagger.output;
+  EXPECT_TRUE(std::regex_search(dagger.output, std::regex("\\n[0-9]+ branches in .*relabelled.h5"))) << dagger.output;
+  EXPECT_NE(dagger.output.find("idm, from the branch points"), std::string::npos) << dagger.output;
+  EXPECT_TRUE(fs::exists(experiment / "dagger" / "checkpoint.pt"));
+  const Result dagger_more = run("dagger " + dg + " --resume");
+  ASSERT_EQ(dagger_more.code, 0) << dagger_more.output;
+  EXPECT_NE(dagger_more.output.find("resumed with the"), std::string::npos) << dagger_more.output;
+  const Result bad_branch = run("dagger " + dg + " --set dagger.branch_every=7");
+  EXPECT_NE(bad_branch.code, 0);
+  EXPECT_NE(bad_branch.output.find("dagger.branch_every must be a multiple of 5"), std::string::npos) << bad_branch.output;
+  const Result learned_expert = run("dagger " + dg + " --set dagger.expert=ckpt:" + ckpt);
+  EXPECT_NE(learned_expert.code, 0);
+  EXPECT_NE(learned_expert.output.find("dagger.expert"), std::string::npos) << learned_expert.output;
   const std::string ft = pt + " --set eval.replan_interval=25";
   const Result tune = run("finetune " + ft + " --set finetune.iterations=1");
   ASSERT_EQ(tune.code, 0) << tune.output;

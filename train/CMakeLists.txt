@@ -6,6 +6,7 @@ awm_add_library(awm_train
   SOURCES
     benchmarks.cpp
     closed_loop_validation.cpp
+    dagger.cpp
     finetune.cpp
     grpo_trainer.cpp
     optimizer.cpp

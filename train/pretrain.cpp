@@ -1,5 +1,6 @@
 #include "train/pretrain.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <thread>
@@ -113,11 +114,15 @@ void validate(const PretrainConfig& c, const ModelConfig& m) {
 
 PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, const TokenVocabulary& vocab,
                                const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
-                               bool resume) {
+                               bool resume, const RelabelledMix& mix) {
   validate(c, m);
   if (train.empty()) throw std::invalid_argument("pretrain: the training split has no scenes");
   configure_torch_threads(c.threads, gemm_heavy(m.hidden));
   const bool planner = c.target == "planner";
+  const int relabelled = mix.scenes && !mix.scenes->empty() && mix.share > 0.0
+                             ? std::clamp(static_cast<int>(std::lround(mix.share * c.batch_scenes)), 1, c.batch_scenes)
+                             : 0;
+  if (relabelled > 0 && !planner) throw std::invalid_argument("pretrain: relabelled scenes train the planner only");
   int vocab_size = 0;
   for (const auto& t : vocab.tokens) vocab_size = std::max<int>(vocab_size, static_cast<int>(t.size()));
   torch::manual_seed(c.seed);
@@ -165,7 +170,12 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     // Rollout of the data, loss, update: one teacher-forced pass per batch.
     InputOptions noised = io;
     noised.token_noise = {c.token_noise_top_k, derive_seed(derive_seed(c.seed, 0x70CE), static_cast<uint64_t>(step))};
-    TokenBatch batch = make_token_batch(batch_scenes(train, c.seed, step, c.batch_scenes), vocab, noised);
+    std::vector<const Scene*> scenes = batch_scenes(train, c.seed, step, c.batch_scenes - relabelled);
+    if (relabelled > 0)
+      for (const Scene* s : batch_scenes(*mix.scenes, derive_seed(c.seed, 0xDA66E7ULL), step, relabelled)) scenes.push_back(s);
+    TokenBatch batch = make_token_batch(scenes, vocab, noised);
+    for (int b = c.batch_scenes - relabelled; b < c.batch_scenes; ++b)
+      drop_ego_targets_before(&batch, b, scenes[b]->history_steps / kStepsPerToken);
     const torch::Tensor mask = scored(batch, planner);
     const torch::Tensor weights =
         c.departure_weight != 1.0 ? departure_weights(batch.inputs.agent_token, batch.target, batch.inputs.agent_type, speeds,

@@ -119,11 +119,19 @@ struct PretrainResult {
   std::string checkpoint;
 };
 
-/// Trains on `train`, validates on `val`, checkpoints to
+/// Expert-relabelled scenes mixed into the planner's training batches (awm
+/// dagger, train/dagger.h): the ego of such a scene is scored only from its
+/// history end on, where the expert drives; before it, the planner did.
+struct RelabelledMix {
+  const std::vector<Scene>* scenes = nullptr;
+  double share = 0.0;  ///< of each batch's scenes (at least one when > 0 and there are scenes)
+};
+
+/// Trains on `train` (and `relabelled`), validates on `val`, checkpoints to
 /// <run>/checkpoint.pt. With `resume`, continues from that checkpoint
 /// (same config and seed: the same parameters as an uninterrupted run).
 PretrainResult run_pretraining(const PretrainConfig& config, const ModelConfig& model, const TokenVocabulary& vocab,
                                const std::vector<Scene>& train, const std::vector<Scene>& val, const RunDirectory& run,
-                               bool resume);
+                               bool resume, const RelabelledMix& relabelled = {});
 
 }  // namespace awm
