@@ -103,15 +103,20 @@ int run_dagger(const AwmConfig& given, bool resume) {
     relabelled = relabel_branches(branches, planner_factory(dc.expert), options, cfg.eval.threads, &expert_results,
                                   [&](long d) { label.update(d); });
     label.finish();
+    const size_t all = relabelled.size();
+    if (dc.safe_labels) relabelled = safe_branches(std::move(relabelled), expert_results);
     write_dataset(relabelled_file, relabelled);
     Log::info("");
     Log::info("{:<44} {:>6} {:>7} | {:>7} {:>7} {:>7} {:>8}", "closed loop, NR (training scenes)", "n", "score",
               "no_col", "drive", "making", "progress");
     log_summary("planner, from the history end", planner_results);
     log_summary(dc.expert + ", from the branch points", expert_results);
+    if (dc.safe_labels)
+      Log::info("{} of {} branches kept: the expert drove them without an at-fault collision, on the drivable area",
+                relabelled.size(), all);
     Log::info("{} branches in {} ({:.1f}s driving, {:.1f}s relabelling)", relabelled.size(), relabelled_file, drive_s,
               watch.seconds() - drive_s);
-    run.log_metrics("relabel", {{"scenes", double(indices.size())}, {"branches", double(relabelled.size())},
+    run.log_metrics("relabel", {{"scenes", double(indices.size())}, {"branches", double(all)}, {"kept", double(relabelled.size())},
                                 {"planner_score", summarize_split(planner_results).score},
                                 {"expert_score", summarize_split(expert_results).score},
                                 {"drive_s", drive_s}, {"relabel_s", watch.seconds() - drive_s}});
@@ -121,7 +126,9 @@ int run_dagger(const AwmConfig& given, bool resume) {
                               " scenes: lower dagger.branch_every or dagger.min_label_steps");
 
   // Update: logs and branches together, from the planner's weights.
-  const PretrainResult r = run_pretraining(pc, cfg.model, vocab, train, val, run, resume, {&relabelled, dc.share});
+  // --resume continues what the stage has: its branches, then its training.
+  const bool trained = resume && std::filesystem::exists(checkpoint);
+  const PretrainResult r = run_pretraining(pc, cfg.model, vocab, train, val, run, trained, {&relabelled, dc.share});
   Log::info("");
   Log::info("val loss {:.3f} (vehicle top-1 {:.3f}), {} steps in {:.1f}s", r.validation.loss, r.validation.top1[0],
             r.steps_done, r.seconds);

@@ -67,7 +67,7 @@ int main(int argc, char** argv) {
   CLI::App* dagger_cmd = app.add_subcommand(
       "dagger", "DAgger: the planner drives training scenes, a rule expert drives on from its states, the planner trains on both");
   add_config_options(dagger_cmd, &dagger_args);
-  dagger_cmd->add_flag("--resume", dagger_resume, "continue the stage from its checkpoint.pt and relabelled.h5 in runs/<name>/dagger/");
+  dagger_cmd->add_flag("--resume", dagger_resume, "continue the stage from what runs/<name>/dagger/ holds: its relabelled.h5, then its checkpoint.pt");
 
   ConfigArgs finetune_args;
   bool finetune_resume = false;

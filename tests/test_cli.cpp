@@ -151,7 +151,7 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const std::string ckpt = (run_dir / "checkpoint.pt").string();
   const Result planner = run("pretrain " + pt + " --set pretrain.target=planner --set pretrain.steps=1");
   ASSERT_EQ(planner.code, 0) << planner.output;
-  EXPECT_NE(planner.output.find("initialised from the world model " + ckpt), std::string::npos) << planner.output;
+  EXPECT_NE(planner.output.find("planner initialised from " + ckpt), std::string::npos) << planner.output;
   const fs::path planner_ckpt = experiment / "planner" / "checkpoint.pt";
   EXPECT_TRUE(fs::exists(planner_ckpt));
   // DAgger: the planner drives two training scenes, IDM drives on from its

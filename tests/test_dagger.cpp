@@ -88,6 +88,24 @@ TEST(Dagger, TheExpertDrivesOnFromEveryBranchPointInBranchOrder) {
   }
 }
 
+TEST(Dagger, OnlyTheBranchesTheExpertDroveSafelyAreKept) {
+  // The expert's own failures are no targets: an at-fault collision (with a
+  // vehicle: 0; with an object: 0.5) or leaving the drivable area drops a branch.
+  std::vector<Scene> branches(5);
+  std::vector<ScenarioResult> results(5);
+  for (int i = 0; i < 5; ++i) branches[i].seed = 100 + i;
+  results[1].metrics.no_at_fault_collisions = 0.0;
+  results[2].metrics.no_at_fault_collisions = 0.5;
+  results[3].metrics.drivable_area_compliance = 0.0;
+  results[4].metrics.making_progress = 0.0;  // slow is not unsafe
+  const std::vector<Scene> kept = safe_branches(branches, results);
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept[0].seed, 100u);
+  EXPECT_EQ(kept[1].seed, 104u);
+  results.pop_back();
+  EXPECT_THROW(safe_branches(branches, results), std::invalid_argument);
+}
+
 TEST(Dagger, RelabelledScenesScoreTheEgoOnlyFromTheirHistoryEnd) {
   const std::vector<Scene> scenes = testing::generated_scenes(2, 7);
   const TokenVocabulary vocab = testing::fitted_vocabulary(scenes, 32);

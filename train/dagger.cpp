@@ -67,4 +67,15 @@ std::vector<Scene> relabel_branches(const std::vector<Scene>& branches, const Pl
   return out;
 }
 
+std::vector<Scene> safe_branches(std::vector<Scene> relabelled, const std::vector<ScenarioResult>& results) {
+  if (results.size() != relabelled.size())
+    throw std::invalid_argument("safe_branches: " + std::to_string(results.size()) + " results for " +
+                                std::to_string(relabelled.size()) + " branches");
+  std::vector<Scene> out;
+  for (size_t i = 0; i < relabelled.size(); ++i)
+    if (results[i].metrics.no_at_fault_collisions >= 1.0 && results[i].metrics.drivable_area_compliance > 0.0)
+      out.push_back(std::move(relabelled[i]));
+  return out;
+}
+
 }  // namespace awm

@@ -21,6 +21,7 @@ struct DaggerConfig {
   int scenes = 400;            ///< training scenes the planner drives (the first N of the training split)
   int branch_every = 20;       ///< steps (10 Hz) between the branch points of a run
   int min_label_steps = 40;    ///< steps of expert driving a branch needs at least
+  bool safe_labels = true;     ///< keep only the branches the expert drove without an at-fault collision or leaving the road
   double share = 0.5;          ///< of each training batch's scenes, the share drawn from the relabelled ones
   int steps = 300;             ///< optimiser steps on the aggregated data (the rest of the schedule: pretrain)
   double lr = 5.0e-4;
@@ -34,6 +35,8 @@ struct DaggerConfig {
     v("scenes", scenes, "training scenes the planner drives in the closed loop (the first N of the training split)");
     v("branch_every", branch_every, "steps (10 Hz) between a run's branch points: the expert takes over at every one");
     v("min_label_steps", min_label_steps, "steps of expert driving a branch needs at least (later branch points are not taken)");
+    v("safe_labels", safe_labels,
+      "keep only the branches whose expert drive has no at-fault collision and stays on the drivable area (the expert's own failures are no targets)");
     v("share", share, "share of each training batch's scenes drawn from the relabelled branches (at least one); the rest are logs");
     v("steps", steps, "optimiser steps on logs and branches together, from the planner's weights; the other training keys are pretrain's");
     v("lr", lr, "peak learning rate of those steps");
@@ -62,5 +65,9 @@ std::vector<Scene> relabel_branches(const std::vector<Scene>& branches, const Pl
                                     const ClosedLoopOptions& options, int threads,
                                     std::vector<ScenarioResult>* results = nullptr,
                                     const std::function<void(long)>& progress = {});
+
+/// The relabelled branches (results: the expert's, in the same order) whose
+/// expert drive has no at-fault collision and stays on the drivable area.
+std::vector<Scene> safe_branches(std::vector<Scene> relabelled, const std::vector<ScenarioResult>& results);
 
 }  // namespace awm

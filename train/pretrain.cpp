@@ -136,7 +136,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     Log::info("resumed {} at step {}", checkpoint, step);
   } else if (planner && !c.init.empty()) {
     load_checkpoint(c.init, model);
-    Log::info("planner initialised from the world model {}", c.init);
+    Log::info("planner initialised from {}", c.init);
   }
 
   InputOptions io = input_options(m);
