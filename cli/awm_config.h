@@ -46,6 +46,7 @@ struct EvalConfig {
   double candidate_temperature = 1.0;
   bool stopping_check = false;
   int departure_horizon = 0;
+  bool braking_forecasts = false;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -89,6 +90,9 @@ struct EvalConfig {
       "only when the model gives at least even odds of standing through this many token steps (0.5 s each), its "
       "per-step standing mass taken as a constant hazard, instead of the most likely next token at every step "
       "(0: off; the validations plan so too)");
+    v("braking_forecasts", braking_forecasts,
+      "learned planners: plans (and the stopping check) are scored against agents that brake over the last 0.5 s "
+      "forecast braking on at that rate to a stop, not keeping their speed (PDM-Closed keeps it)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");

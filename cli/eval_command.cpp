@@ -33,6 +33,7 @@ PlanningOptions planning_options(const EvalConfig& ec) {
   p.candidate_temperature = ec.candidate_temperature;
   p.stopping_check = ec.stopping_check;
   p.departure_horizon = ec.departure_horizon;
+  p.braking_forecasts = ec.braking_forecasts;
   return p;
 }
 

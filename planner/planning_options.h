@@ -16,6 +16,7 @@ struct PlanningOptions {
   double candidate_temperature = 1.0;
   bool stopping_check = false;  ///< PlanCandidates::stopping_check
   int departure_horizon = 0;    ///< the greedy plan's SamplingOptions::departure_horizon
+  bool braking_forecasts = false;  ///< PlanCandidates::braking_forecasts
 };
 
 }  // namespace awm

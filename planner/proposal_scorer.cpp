@@ -18,14 +18,23 @@ class Forecasts {
  public:
   /// Agents that cannot come within `reach` metres plus their own travel
   /// over `horizon` seconds of `ego` are left out (relevant() is false).
-  Forecasts(const Scene& world, const MapIndex& map, int now, const Vec2& ego, double reach, double horizon)
+  /// With `braking`, an agent whose speed fell by more than 0.5 m/s^2 over
+  /// the last 0.5 s is forecast braking on at that rate to a stop.
+  Forecasts(const Scene& world, const MapIndex& map, int now, const Vec2& ego, double reach, double horizon,
+            bool braking)
       : world_(world), now_(now) {
     paths_.resize(world.agents.size());
     relevant_.assign(world.agents.size(), 0);
+    decel_.assign(world.agents.size(), 0.0);
+    const int back = std::min(now, 5);
     for (size_t j = 1; j < world.agents.size(); ++j) {
       const Agent& a = world.agents[j];
       if (!a.valid[now]) continue;
       const AgentState& s = a.states[now];
+      if (braking && back > 0 && a.valid[now - back]) {
+        const double accel = (s.speed() - a.states[now - back].speed()) / (back * world.dt);
+        if (accel < -0.5) decel_[j] = -accel;
+      }
       const double r = reach + s.speed() * horizon + 0.5 * std::hypot(a.length, a.width);
       relevant_[j] = (Vec2(s.x, s.y) - ego).squared_norm() <= r * r;
       if (!relevant_[j] || a.type == AgentType::kPedestrian || s.speed() < 0.5) continue;
@@ -55,12 +64,14 @@ class Forecasts {
     const Agent& a = world_.agents[j];
     const AgentState& s = a.states[now_];
     const Polyline& path = paths_[j];
-    const double d = s.speed() * tau;
+    const double v = s.speed(), b = decel_[j];
+    const double d = b > 0.0 ? (tau < v / b ? v * tau - 0.5 * b * tau * tau : 0.5 * v * v / b) : v * tau;
     if (path.size() >= 2 && d < path.length()) {
       const Pose2 p = path.pose_at(d);
       return {p.position(), p.heading, a.length, a.width};
     }
-    return {{s.x + s.vx * tau, s.y + s.vy * tau}, s.heading, a.length, a.width};
+    const double f = v > 0.0 ? d / v : 0.0;  // the distance along the velocity
+    return {{s.x + s.vx * f, s.y + s.vy * f}, s.heading, a.length, a.width};
   }
 
   bool relevant(size_t j) const { return relevant_[j]; }
@@ -70,6 +81,7 @@ class Forecasts {
   int now_;
   std::vector<uint8_t> relevant_;
   std::vector<Polyline> paths_;
+  std::vector<double> decel_;  ///< m/s^2 (> 0) of the agents forecast braking, else 0
   double step_ = 0.05;
   std::vector<std::vector<OrientedBox>> boxes_;
 };
@@ -77,7 +89,8 @@ class Forecasts {
 }  // namespace
 
 std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::vector<PlannedTrajectory>& proposals,
-                                           const std::vector<double>& progress, int steps, int stop_steps) {
+                                           const std::vector<double>& progress, int steps, int stop_steps,
+                                           bool braking_forecasts) {
   const Agent& ego = in.world.ego();
   const AgentState& e = ego.states[in.now];
   const double dt = in.world.dt;
@@ -99,7 +112,7 @@ std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::ve
   }
   const double horizon = n_steps * dt + 1.0;
   reach += ego_radius + 1.0;
-  Forecasts forecasts(in.world, map, in.now, {e.x, e.y}, reach, horizon);
+  Forecasts forecasts(in.world, map, in.now, {e.x, e.y}, reach, horizon, braking_forecasts);
   forecasts.precompute(0.05, static_cast<int>(std::lround(horizon / 0.05)));
   // Per step, the agents whose forecast box can meet any proposal's ego box
   // (a circle around all of them) at that time, and those whose box can meet

@@ -32,9 +32,13 @@ struct ProposalScore {
 /// Progress is normalised by the best of the proposals without infraction.
 /// The `stop_steps` states after those (a brake appended by the caller) are
 /// checked for at-fault contacts only: a proposal that cannot stop short of
-/// a forecast agent after its horizon infracts there.
+/// a forecast agent after its horizon infracts there. With
+/// `braking_forecasts`, an agent whose speed fell by more than 0.5 m/s^2
+/// over the last 0.5 s is forecast braking on at that rate to a stop, not
+/// keeping its speed (PDM-Closed's forecasts keep it).
 std::vector<ProposalScore> score_proposals(const PlannerInput& in, const std::vector<PlannedTrajectory>& proposals,
-                                           const std::vector<double>& progress, int steps, int stop_steps = 0);
+                                           const std::vector<double>& progress, int steps, int stop_steps = 0,
+                                           bool braking_forecasts = false);
 
 /// PDM-Closed's pick: the highest score (the first of equal ones); when
 /// every score is 0, the proposal whose first infraction comes latest.

@@ -19,6 +19,7 @@ PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<
   c.plan_tokens = planning.plan_tokens;
   c.candidates = planning.candidates;
   c.stopping_check = planning.stopping_check;
+  c.braking_forecasts = planning.braking_forecasts;
   c.sampler = std::move(sampler);
   return c;
 }
@@ -118,7 +119,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   };
   add(r->ego);
   for (const auto& c : sampled) add(c);
-  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps);
+  const std::vector<ProposalScore> scores = score_proposals(in, plans, progress, steps, 0, candidates_.braking_forecasts);
   const int best = best_proposal(scores);
   const ProposalScore& b = scores[best];
   bool brake_now = b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc;
@@ -153,7 +154,8 @@ bool TokenPlanner::must_brake_now(const PlannerInput& in, const RoutePath& route
   const PlannedTrajectory stop =
       emergency_brake(route, from.s, from.lateral, last.speed(), candidates_.stop_steps, in.world.dt);
   late.states.insert(late.states.end(), stop.states.begin(), stop.states.end());
-  const std::vector<ProposalScore> s = score_proposals(in, {late, brake}, {0.0, 0.0}, 0, follow + candidates_.stop_steps);
+  const std::vector<ProposalScore> s = score_proposals(in, {late, brake}, {0.0, 0.0}, 0, follow + candidates_.stop_steps,
+                                                       candidates_.braking_forecasts);
   // Braking now is no worse when it stays clear or meets the agent later.
   return s[0].multiplier <= 0.0 && (s[1].multiplier > 0.0 || s[1].first_infraction >= s[0].first_infraction);
 }

@@ -40,6 +40,9 @@ struct PlanCandidates {
   /// Also with candidates = 1: the greedy plan is checked so.
   bool stopping_check = false;
   int stop_steps = 60;  ///< 6 s of braking: a stop from 22 m/s
+  /// Plans are scored against braking forecasts of braking agents
+  /// (score_proposals' braking_forecasts), not constant-speed ones.
+  bool braking_forecasts = false;
   /// Whether plans are scored at all (candidates to choose from, or the
   /// stopping check on the greedy plan).
   bool scored() const { return candidates > 1 || stopping_check; }

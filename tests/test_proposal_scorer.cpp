@@ -114,6 +114,35 @@ TEST(ProposalScorer, AFollowerThatRunsIntoTheEgoFromBehindIsJudgedAtItsFirstCont
   EXPECT_NEAR(hit.first_infraction, 0.625, 0.1);
 }
 
+TEST(ProposalScorer, BrakingForecastsKeepABrakingLeadBraking) {
+  // A lead 15 m ahead (a 10 m gap) at 10 m/s that braked at 6 m/s^2 over the
+  // last 0.5 s. Kept at 10 m/s (PDM-Closed's forecast) it stays ahead of an
+  // ego on at 10 m/s; braked on, it stops after 8.33 m (1.67 s) and the ego
+  // meets its rear at 10 + 8.33 = 10 t: t = 1.83 s.
+  Scene s = stopped_lead_scene();
+  const int h = s.history_steps;
+  Agent& lead = s.agents[1];
+  std::vector<double> v(s.num_steps), x(s.num_steps);
+  for (int k = 0; k < s.num_steps; ++k) v[k] = std::max(0.0, 10.0 + 0.6 * std::min(5, h - k));
+  x[h] = 55.0;
+  for (int k = h; k > 0; --k) x[k - 1] = x[k] - 0.05 * (v[k - 1] + v[k]);
+  for (int k = h + 1; k < s.num_steps; ++k) x[k] = x[k - 1] + 0.05 * (v[k - 1] + v[k]);
+  for (int k = 0; k < s.num_steps; ++k) lead.states[k] = {float(x[k]), 0.f, 0.f, float(v[k]), 0.f};
+  const MapIndex map(s.map);
+  const PlannerInput in{s, map, h};
+  const PlannedTrajectory on = along_x(40.0, 0.0, [](double t) { return 10.0 * t; });
+  const ProposalScore kept = score_proposals(in, {on}, {40.0}, 40, 0, false)[0];
+  EXPECT_EQ(kept.multiplier, 1.0);
+  const ProposalScore braked = score_proposals(in, {on}, {40.0}, 40, 0, true)[0];
+  EXPECT_EQ(braked.multiplier, 0.0);
+  EXPECT_NEAR(braked.first_infraction, 1.83, 0.1);
+  // A lead that keeps its 10 m/s is forecast keeping it either way.
+  s.agents[1] = straight_agent(55.0 - 1.0 * h, 0.0, 10.0, s.num_steps);
+  s.agents[1].length = 5.0f;
+  s.agents[1].width = 2.0f;
+  EXPECT_EQ(score_proposals(in, {on}, {40.0}, 40, 0, true)[0].multiplier, 1.0);
+}
+
 TEST(ProposalScorer, BestProposalBreaksTiesByOrderAndFallsBackToTheLatestInfraction) {
   auto score = [](double s, double first) {
     ProposalScore p;
