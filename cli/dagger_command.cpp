@@ -105,6 +105,10 @@ int run_dagger(const AwmConfig& given, bool resume) {
     label.finish();
     const size_t all = relabelled.size();
     if (dc.safe_labels) relabelled = safe_branches(std::move(relabelled), expert_results);
+    if (all > 0 && relabelled.empty())
+      throw config::ConfigError("dagger: " + dc.expert + " drove every one of the " + std::to_string(all) +
+                                " branches into an at-fault collision or off the road, and dagger.safe_labels drops "
+                                "them: no targets (set dagger.safe_labels=false to keep them)");
     write_dataset(relabelled_file, relabelled);
     Log::info("");
     Log::info("{:<44} {:>6} {:>7} | {:>7} {:>7} {:>7} {:>8}", "closed loop, NR (training scenes)", "n", "score",

@@ -53,6 +53,7 @@ stage_a:    # reads the seed's world/ and grpo/best.pt
 eval:
   replan_interval: 5
   stopping_check: true  # the learned planners' reported form; validations plan so too
+  braking_forecasts: true  # braking agents forecast braking on (stop 34: +3.46 +- 1.93 on seed 3)
 stage_b:    # reads the seed's grpo/best.pt, stage-a/awm.pt and world/
   iterations: 40
   scenes_per_iteration: 4

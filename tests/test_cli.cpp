@@ -157,12 +157,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   // DAgger: the planner drives two training scenes, IDM drives on from its
   // states, one step on logs and branches; resumed, it reuses the branches.
   const std::string dg = pt + " --set eval.replan_interval=25 --set dagger.scenes=2 --set dagger.steps=1";
-  const Result dagger = run("dagger " + dg + " --set dagger.branch_every=50");
+  // The smoke planner leaves the road, and IDM cannot bring it back: with
+  // safe labels no branch is left, and the error says which key dropped them.
+  const Result unsafe = run("dagger " + dg + " --set dagger.branch_every=50");
+  EXPECT_NE(unsafe.code, 0);
+  EXPECT_NE(unsafe.output.find("dagger.safe_labels drops them"), std::string::npos) << unsafe.output;
+  const Result dagger = run("dagger " + dg + " --set dagger.branch_every=50 --set dagger.safe_labels=false");
   ASSERT_EQ(dagger.code, 0) << dagger.output;
   EXPECT_TRUE(std::regex_search(dagger.output, std::regex("\\n[0-9]+ branches in .*relabelled.h5"))) << dagger.output;
   EXPECT_NE(dagger.output.find("idm, from the branch points"), std::string::npos) << dagger.output;
   EXPECT_TRUE(fs::exists(experiment / "dagger" / "checkpoint.pt"));
-  const Result dagger_more = run("dagger " + dg + " --resume");
+  const Result dagger_more = run("dagger " + dg + " --set dagger.safe_labels=false --resume");
   ASSERT_EQ(dagger_more.code, 0) << dagger_more.output;
   EXPECT_NE(dagger_more.output.find("resumed with the"), std::string::npos) << dagger_more.output;
   const Result bad_branch = run("dagger " + dg + " --set dagger.branch_every=7");
