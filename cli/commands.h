@@ -39,6 +39,13 @@ ValidationOptions validation_options(const EvalConfig& ec);
 /// The learned planner's planning keys of `eval` (batch, plan length,
 /// candidates, stopping check), for `awm eval` and the validations.
 PlanningOptions planning_options(const EvalConfig& ec);
+struct PlannerResources;
+struct TokenVocabulary;
+/// What a learned planner of the config needs (planner/planner_spec.h):
+/// `vocab`, `world_model` inside its plans, the model's agent and polygon
+/// caps and the eval section's planning keys, for `awm eval` and `awm dagger`.
+PlannerResources learned_planner_resources(const AwmConfig& cfg, const TokenVocabulary& vocab,
+                                           const std::string& world_model);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or

@@ -69,12 +69,7 @@ int run_dagger(const AwmConfig& given, bool resume) {
     Log::info("resumed with the {} relabelled branches of {}", relabelled.size(), relabelled_file);
   } else {
     // Rollout: the planner as `awm eval` runs it (NR), on training scenes.
-    PlannerResources resources;
-    resources.vocab = &vocab;
-    resources.world_model = dc.world_model;
-    resources.max_agents = cfg.model.max_agents;
-    resources.max_polygons = cfg.model.max_polygons;
-    resources.planning = planning_options(cfg.eval);
+    const PlannerResources resources = learned_planner_resources(cfg, vocab, dc.world_model);
     const std::string spec = "ckpt:" + dc.planner;
     try {
       make_planner(spec, resources);

@@ -44,6 +44,17 @@ ValidationOptions validation_options(const EvalConfig& ec) {
   return v;
 }
 
+PlannerResources learned_planner_resources(const AwmConfig& cfg, const TokenVocabulary& vocab,
+                                           const std::string& world_model) {
+  PlannerResources resources;
+  resources.vocab = &vocab;
+  resources.world_model = world_model;
+  resources.max_agents = cfg.model.max_agents;
+  resources.max_polygons = cfg.model.max_polygons;
+  resources.planning = planning_options(cfg.eval);
+  return resources;
+}
+
 int run_eval(const AwmConfig& cfg) {
   const EvalConfig& ec = cfg.eval;
   const std::string file = suite_file(cfg, ec.split, ec.file);
@@ -54,13 +65,9 @@ int run_eval(const AwmConfig& cfg) {
   PlannerResources resources;
   if (learned) {
     vocab = load_vocabulary(data_file(cfg, "tokens", cfg.tokens.output));
-    resources.vocab = &vocab;
-    resources.world_model = ec.world_model;
-    resources.max_agents = cfg.model.max_agents;
-    resources.max_polygons = cfg.model.max_polygons;
     if (ec.batch_scenes < 1)
       throw config::ConfigError("eval.batch_scenes must be >= 1, got " + std::to_string(ec.batch_scenes));
-    resources.planning = planning_options(ec);
+    resources = learned_planner_resources(cfg, vocab, ec.world_model);
     configure_torch_threads(1);  // the scenarios run in parallel instead
   }
   try {

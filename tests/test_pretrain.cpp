@@ -69,6 +69,30 @@ TEST(Pretrain, ResumingGivesTheParametersOfAnUninterruptedRun) {
   std::filesystem::remove_all(root);
 }
 
+TEST(Pretrain, RelabelledScenesTrainTheEgoOnlyFromTheirHistoryEnd) {
+  // Batches drawn wholly from relabelled scenes (share 1): with the history
+  // end at the last token, no ego target is left and no step trains; at the
+  // usual history end the same scenes train.
+  const Data& d = data();
+  const std::string root = temp_root("relabelled");
+  PretrainConfig c = short_run(2);
+  c.target = "planner";
+  auto train_on = [&](int history_steps, const std::string& name) {
+    std::vector<Scene> relabelled = d.train;
+    for (Scene& s : relabelled) s.history_steps = history_steps;
+    RunDirectory run(root, name, "");
+    return run_pretraining(c, tiny_model(), d.vocab, d.train, d.val, run, false, {&relabelled, 1.0});
+  };
+  const int last_token = (d.train[0].num_steps / kStepsPerToken - 1) * kStepsPerToken;
+  const PretrainResult none = train_on(last_token, "none");
+  EXPECT_EQ(none.final_loss, 0.0) << "an ego target before the history end was scored";
+  const PretrainResult usual = train_on(d.train[0].history_steps, "usual");
+  EXPECT_GT(usual.final_loss, 0.0);
+  c.target = "world";
+  EXPECT_THROW(train_on(d.train[0].history_steps, "world"), std::invalid_argument);
+  std::filesystem::remove_all(root);
+}
+
 TEST(Pretrain, CheckpointRoundTripAndMismatchedShapes) {
   const Data& d = data();
   InputOptions io;
