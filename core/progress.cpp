@@ -48,8 +48,21 @@ std::string format_duration(double s) {
   return fmt::format("{}h{:02d}m", t / 3600, static_cast<int>((t % 3600) / 60));
 }
 
-ProgressBar::ProgressBar(std::string label, long total, bool force_plain)
-    : label_(std::move(label)), total_(std::max(1L, total)), tty_(!force_plain && isatty(STDOUT_FILENO)) {
+ProgressRate progress_rate(long done, long resumed_at, long total, double elapsed) {
+  ProgressRate r;
+  const long since = done - std::min(resumed_at, done);
+  if (elapsed <= 0.0 || since <= 0) return r;
+  r.per_second = since / elapsed;
+  r.eta_seconds = std::max(0L, total - done) / r.per_second;
+  return r;
+}
+
+ProgressBar::ProgressBar(std::string label, long total, long resumed_at)
+    : label_(std::move(label)),
+      total_(std::max(1L, total)),
+      resumed_at_(std::clamp(resumed_at, 0L, std::max(1L, total))),
+      tty_(isatty(STDOUT_FILENO)),
+      last_done_(resumed_at_) {
   start_ = last_print_ = std::chrono::steady_clock::now();
 }
 
@@ -80,8 +93,8 @@ void ProgressBar::finish() {
 
 void ProgressBar::render(long done, bool final_line) {
   const double elapsed = elapsed_seconds();
-  const double rate = elapsed > 0.0 ? done / elapsed : 0.0;
-  const double eta = rate > 0.0 ? (total_ - done) / rate : 0.0;
+  const ProgressRate r = progress_rate(done, resumed_at_, total_, elapsed);
+  const double rate = r.per_second, eta = r.eta_seconds;
   std::string text;
   if (tty_) {
     const int width = 30;

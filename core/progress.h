@@ -25,8 +25,10 @@ class Log {
 
 class ProgressBar {
  public:
-  /// `total` steps labelled `label`; `force_plain` disables the redrawn bar.
-  ProgressBar(std::string label, long total, bool force_plain = false);
+  /// `total` steps labelled `label`, of which `resumed_at` were done before
+  /// this process started (a resumed run): rate and ETA count only the
+  /// steps done since.
+  ProgressBar(std::string label, long total, long resumed_at = 0);
   ~ProgressBar();
   /// Reports that `done` of `total` steps have finished.
   void update(long done);
@@ -38,11 +40,20 @@ class ProgressBar {
   void render(long done, bool final_line);
   std::string label_;
   long total_;
+  long resumed_at_;
   bool tty_;
   bool finished_ = false;
   std::chrono::steady_clock::time_point start_, last_print_;
   long last_done_ = 0;
 };
+
+/// Steps per second and seconds left when `done` of `total` steps are done,
+/// `resumed_at` of them before the clock started `elapsed` seconds ago.
+struct ProgressRate {
+  double per_second = 0.0;
+  double eta_seconds = 0.0;
+};
+ProgressRate progress_rate(long done, long resumed_at, long total, double elapsed);
 
 /// "1h02m", "3m05s", "12.3s".
 std::string format_duration(double seconds);

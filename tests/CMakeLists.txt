@@ -3,6 +3,7 @@
 build_test(test_geometry.cpp awm_scenario)
 build_test(test_comfort.cpp awm_scenario)
 build_test(test_config.cpp awm_core)
+build_test(test_progress.cpp awm_core)
 build_test(test_dataset.cpp awm_scenario)
 build_test(test_generator.cpp awm_scenario)
 build_test(test_signal_ahead.cpp awm_scenario)

@@ -110,7 +110,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
 
   const Stopwatch watch;
   if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
-  ProgressBar bar("finetune", c.iterations);
+  ProgressBar bar("finetune", c.iterations, it);
   for (; it < c.iterations; ++it) {
     const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
     std::vector<const Scene*> ptrs;

@@ -151,7 +151,7 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   const torch::Tensor speeds = token_speeds(vocab);
   PretrainResult result;
   const Stopwatch watch;
-  ProgressBar bar(std::string("pretrain ") + c.target, c.steps);
+  ProgressBar bar(std::string("pretrain ") + c.target, c.steps, step);
   model->train();
   NonFiniteGuard guard("pretrain", c.nonfinite);
   if (val_batches.empty())

@@ -196,7 +196,7 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   };
 
   const Stopwatch watch;
-  ProgressBar bar("stage-a", total);
+  ProgressBar bar("stage-a", total, step);
   StageAStats cost;  // Stage I phase seconds summed over this process's iterations
   int timed = 0;
   if (!resume) result.initial = validate_at(0, true);

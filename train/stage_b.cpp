@@ -189,7 +189,7 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
 
   const Stopwatch watch;
   if (!resume || result.best_iteration < 0) result.reference = validate_at(it);
-  ProgressBar bar("stage-b", c.iterations);
+  ProgressBar bar("stage-b", c.iterations, it);
   StageBStats cost;  // phase seconds summed over this process's iterations
   int timed = 0;
   for (; it < c.iterations; ++it) {
