@@ -169,6 +169,8 @@ void check_options(const std::string& path, const TokenModelOptions& o) {
   count("temporal_window", o.temporal_window, 1, L::kMaxTemporalWindow);
   radius("map_radius", o.map_radius);
   radius("agent_radius", o.agent_radius);
+  if (!(o.map_route_ahead >= 0.0 && o.map_route_ahead <= L::kMaxRouteAhead))
+    fail(path, fmt::format("has meta/map_route_ahead = {}, outside [0, {}]", o.map_route_ahead, L::kMaxRouteAhead));
 }
 
 // A scalar meta entry; anything else is damage.
@@ -298,6 +300,7 @@ void save_checkpoint(const std::string& path, TokenModel& model, torch::optim::O
   for (const auto& [name, member] : kIntOptions) archive.write(std::string("meta/") + name, torch::tensor(int64_t(o.*member)));
   archive.write("meta/map_radius", torch::tensor(o.map_radius, torch::kFloat64));
   archive.write("meta/agent_radius", torch::tensor(o.agent_radius, torch::kFloat64));
+  archive.write("meta/map_route_ahead", torch::tensor(o.map_route_ahead, torch::kFloat64));
   archive.write("meta/role_embeddings", torch::tensor(int64_t(o.role_embeddings)));
   archive.write("meta/ego_history", torch::tensor(int64_t(o.ego_history)));
   archive.write("meta/ego_tokens", torch::tensor(int64_t(o.ego_tokens)));
@@ -387,6 +390,7 @@ TokenModelOptions read_checkpoint_options(const std::string& path) {
   };
   real("meta/map_radius", &o.map_radius);
   real("meta/agent_radius", &o.agent_radius);
+  real("meta/map_route_ahead", &o.map_route_ahead);  // absent before 2026-12-22: 0, the nearest to the ego
   for (auto [key, flag] : {std::pair{"meta/role_embeddings", &o.role_embeddings}, std::pair{"meta/ego_history", &o.ego_history},
                            std::pair{"meta/ego_tokens", &o.ego_tokens}, std::pair{"meta/lead_input", &o.lead_input},
                            std::pair{"meta/lane_input", &o.lane_input}})

@@ -231,6 +231,8 @@ def forward(self, agent_pose, agent_speed, agent_size, agent_type, agent_token, 
                      fmt::arg("d1", lin(ln("h", "decoder.d.0", H), "decoder.d.1")),
                      fmt::arg("h0", lin("l", "decoder.heads.0")), fmt::arg("h1", lin("l", "decoder.heads.1")),
                      fmt::arg("h2", lin("l", "decoder.heads.2")));
+  // Not part of the network: the map selection its inputs must be made with.
+  src += "\ndef map_route_ahead(self) -> float:\n    return " + real(o.map_route_ahead) + "\n";
   return src;
 }
 

@@ -23,6 +23,17 @@ ModelInputs with_map(const ModelInputs& agents, const ModelInputs& map) {
 
 }  // namespace
 
+InputOptions with_map_selection(InputOptions io, double map_route_ahead) {
+  io.map_route_ahead = map_route_ahead;
+  return io;
+}
+
+double scripted_map_route_ahead(const torch::jit::Module& module) {
+  // Exports before 2026-12-22 have no such method: the nearest to the ego.
+  auto method = module.find_method("map_route_ahead");
+  return method ? (*method)(std::vector<c10::IValue>{}).toDouble() : 0.0;
+}
+
 TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const SamplingOptions& s) {
   TokenDistribution d;
   for (int t = 0; t < kNumTokenTypes; ++t) d.vocab[t] = static_cast<int64_t>(vocab.tokens[t].size());
@@ -78,7 +89,8 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
 
 LearnedTokenPolicy::LearnedTokenPolicy(TokenModel model, const TokenVocabulary& vocab, InputOptions inputs,
                                        SamplingOptions sampling)
-    : ModelTokenPolicy(vocab, inputs, sampling), model_(std::move(model)) {
+    : ModelTokenPolicy(vocab, with_map_selection(inputs, model->options().map_route_ahead), sampling),
+      model_(std::move(model)) {
   model_->eval();
 }
 
@@ -92,7 +104,8 @@ int LearnedTokenPolicy::temporal_reach() const { return awm::temporal_reach(mode
 
 ScriptedTokenPolicy::ScriptedTokenPolicy(torch::jit::Module module, const TokenVocabulary& vocab, InputOptions inputs,
                                          SamplingOptions sampling)
-    : ModelTokenPolicy(vocab, inputs, sampling), module_(std::move(module)) {
+    : ModelTokenPolicy(vocab, with_map_selection(inputs, scripted_map_route_ahead(module)), sampling),
+      module_(std::move(module)) {
   module_.eval();
 }
 

@@ -30,6 +30,14 @@ struct SamplingOptions {
   int departure_horizon = 0;
 };
 
+/// `io` with the map selection a model was trained on: every policy reads
+/// its map as its model's checkpoint (or export) says, whatever the caller's
+/// config holds.
+InputOptions with_map_selection(InputOptions io, double map_route_ahead);
+/// The map_route_ahead an exported module was made with (0 for exports
+/// that predate it).
+double scripted_map_route_ahead(const torch::jit::Module& module);
+
 /// The distribution sample_token draws from under `s` (greedy: the full
 /// softmax at temperature 1, the one its log-probabilities are taken under).
 TokenDistribution sampled_distribution(const TokenVocabulary& vocab, const SamplingOptions& s);

@@ -20,6 +20,7 @@ void validate(const ModelConfig& m) {
   check.in_range("temporal_window", m.temporal_window, 1, L::kMaxTemporalWindow);
   check.in_range("map_radius", m.map_radius, 1e-3, L::kMaxRadius);
   check.in_range("agent_radius", m.agent_radius, 1e-3, L::kMaxRadius);
+  check.in_range("map_route_ahead", m.map_route_ahead, 0.0, L::kMaxRouteAhead);
 }
 
 TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
@@ -37,6 +38,7 @@ TokenModelOptions token_model_options(const ModelConfig& m, int vocab_size) {
   o.ego_tokens = m.ego_tokens;
   o.lead_input = m.lead_input;
   o.lane_input = m.lane_input;
+  o.map_route_ahead = m.map_route_ahead;
   return o;
 }
 

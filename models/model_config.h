@@ -20,6 +20,7 @@ struct ModelConfig {
   bool ego_tokens = true;
   bool lead_input = true;
   bool lane_input = true;
+  double map_route_ahead = 0.0;
 
   template <class V>
   void visit(V& v) {
@@ -41,6 +42,8 @@ struct ModelConfig {
       "every agent step is also fed the bumper gap to the nearest agent ahead in its path and the closing speed (models/token_model.h lead_agent_features)");
     v("lane_input", lane_input,
       "every agent step is also fed its place on its lane (lateral offset, heading error) and the lane's turn 10 m and 30 m ahead (scenario/signal_ahead.h LaneFrame)");
+    v("map_route_ahead", map_route_ahead,
+      "m: the max_polygons map polygons are the nearest to the ego and to its route this far ahead of it (the same in training and in the closed loop); 0: the nearest to the ego only. The checkpoint keeps it, and every policy reads its map so");
   }
 };
 
@@ -53,6 +56,7 @@ struct ModelLimits {
   static constexpr int kMaxNeighbours = 1024;      ///< map_neighbours, agent_neighbours
   static constexpr int kMaxTemporalWindow = 1024;
   static constexpr double kMaxRadius = 1000.0;     ///< map_radius, agent_radius (m)
+  static constexpr double kMaxRouteAhead = 5000.0; ///< map_route_ahead (m)
 };
 
 /// Throws std::invalid_argument naming the first `model.` key out of range

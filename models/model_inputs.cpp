@@ -110,6 +110,42 @@ void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const Toke
   }
 }
 
+std::vector<Vec2> route_anchors(const Scene& scene, const Vec2& from, double ahead) {
+  std::vector<Vec2> line;
+  for (int32_t l : scene.route) {
+    if (l < 0 || l >= static_cast<int32_t>(scene.map.lanes.size())) continue;
+    for (const Vec2f& p : scene.map.lanes[l].centerline) {
+      const Vec2 q = to_vec2(p);
+      if (line.empty() || (q - line.back()).squared_norm() > 1e-8) line.push_back(q);
+    }
+  }
+  std::vector<Vec2> anchors;
+  if (line.empty() || ahead <= 0.0) return anchors;
+  // The nearest point of the polyline (first among equals), then on along it.
+  size_t seg = 0;
+  double t_best = 0.0, d_best = 1e300;
+  for (size_t i = 0; i + 1 < line.size(); ++i) {
+    const Vec2 d = line[i + 1] - line[i];
+    const double t = std::clamp((from - line[i]).dot(d) / d.squared_norm(), 0.0, 1.0);
+    const double dist = (line[i] + d * t - from).squared_norm();
+    if (dist < d_best) d_best = dist, seg = i, t_best = t;
+  }
+  if (line.size() == 1) return {line[0]};
+  Vec2 at = line[seg] + (line[seg + 1] - line[seg]) * t_best;
+  anchors.push_back(at);
+  double walked = 0.0, next = kRouteAnchorSpacing;
+  for (size_t i = seg + 1; i < line.size() && walked < ahead; ++i) {
+    const double len = (line[i] - at).norm();
+    while (next <= walked + len && next <= ahead) {
+      anchors.push_back(at + (line[i] - at) * ((next - walked) / len));
+      next += kRouteAnchorSpacing;
+    }
+    walked += len;
+    at = line[i];
+  }
+  return anchors;
+}
+
 void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* in, int path_end) {
   std::vector<Polygon> polys;
   const std::set<int32_t> route(scene.route.begin(), scene.route.end());
@@ -139,6 +175,7 @@ void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, 
   // Nearest polygons (by their nearest point) to the ego, or to its path.
   const Agent& ego = scene.ego();
   std::vector<Vec2> anchors{Vec2(ego.states[step].x, ego.states[step].y)};
+  for (const Vec2& a : route_anchors(scene, anchors[0], options.map_route_ahead)) anchors.push_back(a);
   for (int k = step + kStepsPerToken; k <= std::min(path_end, scene.num_steps - 1); k += kStepsPerToken)
     if (ego.valid[k]) anchors.emplace_back(ego.states[k].x, ego.states[k].y);
   std::vector<double> dist(polys.size(), 1e18);

@@ -27,6 +27,10 @@ struct InputOptions {
   /// (every token step from the history end on) instead of to its position
   /// at the history end, so that its later steps still see the road.
   bool map_along_ego_path = false;
+  /// > 0: the polygons nearest to the ego and to points of its route up to
+  /// this many metres ahead of it (ModelConfig::map_route_ahead), at every
+  /// step the map is read: training and closed loop alike, no log future.
+  double map_route_ahead = 0.0;
   /// The role table as this policy sees it: false (the planner's view) maps
   /// every attacker to bg, so only the world model knows who attacks.
   bool sees_attackers = true;
@@ -40,6 +44,7 @@ inline InputOptions input_options(const ModelConfig& m) {
   InputOptions io;
   io.max_agents = m.max_agents;
   io.max_polygons = m.max_polygons;
+  io.map_route_ahead = m.map_route_ahead;
   return io;
 }
 
@@ -69,11 +74,18 @@ void drop_ego_targets_before(TokenBatch* batch, int b, int token_step);
 
 /// The map half of the inputs for one scene (static objects at `step`):
 /// [P, K, 2] points, [P, 3] poses, [P] type / speed / route / valid, P =
-/// options.max_polygons, the polygons nearest to the ego at `step` or, with
+/// options.max_polygons, the polygons nearest to the ego at `step` and, with
+/// options.map_route_ahead > 0, to route_anchors of its pose there, or, with
 /// `path_end` > step, to the nearest of its logged positions at token steps
 /// from `step` to `path_end`.
 void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, int b, ModelInputs* inputs,
                      int path_end = -1);
+
+/// Points every kRouteAnchorSpacing m along the centrelines of the scene's
+/// route lanes (in route order), from the route point nearest to `from` up
+/// to `ahead` metres on; empty without a route.
+std::vector<Vec2> route_anchors(const Scene& scene, const Vec2& from, double ahead);
+constexpr double kRouteAnchorSpacing = 5.0;
 
 /// ModelInputs::agent_lane of one step: (1, lateral / 2 m, heading error,
 /// turn near, turn far), zeros off lane.

@@ -46,6 +46,9 @@ struct TokenModelOptions {
   bool lead_input = true;
   /// true: every agent step is also fed its ModelInputs::agent_lane.
   bool lane_input = true;
+  /// Not a parameter: the map selection the model was trained on
+  /// (InputOptions::map_route_ahead), which every policy over it reads.
+  double map_route_ahead = 0.0;
 };
 
 /// The tensors a TokenModel reads. Agents: [B, N] slots over T token steps

@@ -5,6 +5,7 @@
 
 #include <unistd.h>
 
+#include "models/checkpoint.h"
 #include "models/export.h"
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
@@ -48,9 +49,9 @@ TEST(Export, TorchScriptGivesTheNativeLogits) {
 
 // Greedy rollouts of `model` natively and as its TorchScript export agree.
 void expect_native_and_scripted_rollouts_agree(TokenModel model, const std::vector<Scene>& scenes,
-                                               const TokenVocabulary& vocab) {
+                                               const TokenVocabulary& vocab, int max_polygons = 48) {
   InputOptions io;
-  io.max_polygons = 48;
+  io.max_polygons = max_polygons;
   SamplingOptions greedy;
   greedy.greedy = true;
   LearnedTokenPolicy native(model, vocab, io, greedy);
@@ -65,6 +66,45 @@ void expect_native_and_scripted_rollouts_agree(TokenModel model, const std::vect
 TEST(Export, ScriptedPolicyRollsOutLikeTheNativeOne) {
   torch::manual_seed(3);
   expect_native_and_scripted_rollouts_agree(TokenModel(small(true)), fixture().scenes, fixture().vocab);
+}
+
+TEST(Export, PoliciesReadTheMapTheirModelWasTrainedOn) {
+  // The caller's options say "nearest to the ego"; the model was trained on
+  // the route ahead: the native policy, the export and a checkpoint all go
+  // by the model.
+  TokenModelOptions o = small(true);
+  o.map_route_ahead = 80.0;
+  torch::manual_seed(5);
+  TokenModel model(o);
+  EXPECT_EQ(scripted_map_route_ahead(export_torchscript(model)), 80.0);
+  EXPECT_EQ(scripted_map_route_ahead(torch::jit::Module("Old")), 0.0);  // exports before the option
+  const std::string path = (std::filesystem::temp_directory_path() / "awm_test_map_route.pt").string();
+  save_checkpoint(path, model, nullptr, 0);
+  EXPECT_EQ(read_checkpoint_options(path).map_route_ahead, 80.0);
+  EXPECT_EQ(load_token_model(path)->options().map_route_ahead, 80.0);
+  std::filesystem::remove(path);
+  expect_native_and_scripted_rollouts_agree(model, fixture().scenes, fixture().vocab, 12);
+
+  const std::vector<Scene>& scenes = fixture().scenes;
+  const RolloutBatch batch = RolloutBatch::make({&scenes[0], &scenes[1]}, 1);
+  SamplingOptions greedy;
+  greedy.greedy = true;
+  InputOptions nearest, ahead;
+  nearest.max_polygons = ahead.max_polygons = 12;
+  ahead.map_route_ahead = 80.0;
+  auto tokens = [&](TokenModel m, const InputOptions& io) {
+    LearnedTokenPolicy p(m, fixture().vocab, io, greedy);
+    torch::NoGradGuard no_grad;
+    return rollout(batch, fixture().vocab, p, p, 6, 5).tokens;
+  };
+  EXPECT_EQ(tokens(model, nearest), tokens(model, ahead));
+  // A model with those weights but trained on the nearest polygons reads
+  // another map, and the test would see it.
+  TokenModelOptions n = o;
+  n.map_route_ahead = 0.0;
+  TokenModel other(n);
+  copy_model_state(model, other);
+  EXPECT_NE(tokens(model, nearest), tokens(other, nearest));
 }
 
 TEST(Export, HistoryBeyondTheTemporalReachChangesNothing) {

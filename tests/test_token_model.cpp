@@ -243,6 +243,63 @@ TEST(TokenModel, TrainingMapsAlongTheEgoPathLeaveNoEgoStepWithoutRoad) {
   EXPECT_EQ(after, 0);
 }
 
+TEST(RouteAnchors, EveryFiveMetresFromTheNearestRoutePointOn) {
+  // Two route lanes along +x, 0..50 m and 50..100 m, centreline points every
+  // 10 m, and a third lane off the route.
+  Scene scene;
+  auto lane = [](double x0, double x1, double y) {
+    Lane l;
+    for (double x = x0; x <= x1 + 1e-9; x += 10.0) l.centerline.push_back({float(x), float(y)});
+    return l;
+  };
+  scene.map.lanes = {lane(0, 50, 0), lane(50, 100, 0), lane(0, 100, 30)};
+  scene.route = {0, 1};
+  const std::vector<Vec2> a = route_anchors(scene, {12.0, 3.0}, 20.0);
+  const std::vector<double> xs{12, 17, 22, 27, 32};
+  ASSERT_EQ(a.size(), xs.size());
+  for (size_t i = 0; i < xs.size(); ++i) {
+    EXPECT_NEAR(a[i].x, xs[i], 1e-9) << i;
+    EXPECT_NEAR(a[i].y, 0.0, 1e-9) << i;
+  }
+  // Across the lane joint (the shared point at 50 m counts once), and no
+  // further than the route's end.
+  const std::vector<Vec2> end = route_anchors(scene, {88.0, -1.0}, 50.0);
+  ASSERT_EQ(end.size(), 3u);
+  EXPECT_NEAR(end[0].x, 88.0, 1e-9);
+  EXPECT_NEAR(end[1].x, 93.0, 1e-9);
+  EXPECT_NEAR(end[2].x, 98.0, 1e-9);
+  EXPECT_NEAR(route_anchors(scene, {40.0, 0.0}, 15.0).back().x, 55.0, 1e-9);
+  EXPECT_TRUE(route_anchors(scene, {12.0, 3.0}, 0.0).empty());
+  scene.route.clear();
+  EXPECT_TRUE(route_anchors(scene, {12.0, 3.0}, 20.0).empty());
+}
+
+TEST(TokenModel, RouteAheadMapsReadNoLoggedFuture) {
+  // The polygons along the route ahead are chosen from the ego's pose now:
+  // a different logged future leaves them as they are (the along-path
+  // selection changes with it), and they differ from the nearest-only ones.
+  const testing::TokenFixture& f = fixture();
+  InputOptions near, route;
+  near.max_polygons = route.max_polygons = 12;
+  route.map_route_ahead = 120.0;
+  int differs = 0;
+  for (const Scene& scene : f.scenes) {
+    ModelInputs a = allocate_inputs(1, 1, 1, 12), b = allocate_inputs(1, 1, 1, 12), c = allocate_inputs(1, 1, 1, 12);
+    fill_map_inputs(scene, scene.history_steps, near, 0, &a);
+    fill_map_inputs(scene, scene.history_steps, route, 0, &b);
+    Scene other = scene;
+    for (size_t k = scene.history_steps + 1; k < other.ego().states.size(); ++k) {
+      other.agents[0].states[k].x += 40.0f;
+      other.agents[0].states[k].y -= 25.0f;
+    }
+    fill_map_inputs(other, scene.history_steps, route, 0, &c);
+    EXPECT_TRUE(b.map_pose.equal(c.map_pose));
+    EXPECT_TRUE(b.map_points.equal(c.map_points));
+    differs += !a.map_pose.equal(b.map_pose);
+  }
+  EXPECT_GT(differs, 0);
+}
+
 TEST(TokenModel, ShapesAndInputLayout) {
   const TokenBatch& b = fixture().batch;
   const int64_t B = 2, N = b.inputs.agent_pose.size(1), T = 40;

@@ -68,7 +68,8 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
       throw std::invalid_argument("finetune: the vocabulary has more tokens per type than the checkpoints' heads (" +
                                   std::to_string(planner->options().vocab_size) + ")");
   const int threads = configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
-  const InputOptions io = input_options(m);
+  // Log-probabilities are recomputed on the planner's inputs: its own map.
+  const InputOptions io = with_map_selection(input_options(m), planner->options().map_route_ahead);
   GrpoTrainer trainer(planner, reference, world, vocab, c, io);
 
   const std::string best_file = run.file("best.txt");

@@ -130,6 +130,16 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
   const std::unique_ptr<torch::optim::AdamW> adamw = make_adamw(*model, c.lr, c.weight_decay);
   torch::optim::AdamW& optimizer = *adamw;
   const std::string checkpoint = run.file("checkpoint.pt");
+  // The map a model reads is part of what it learned: a resumed run goes on
+  // with the selection its weights were trained on, or says why not (an
+  // initialisation may start from another).
+  if (resume) {
+    const double trained = read_checkpoint_options(checkpoint).map_route_ahead;
+    if (trained != m.map_route_ahead)
+      throw std::invalid_argument(fmt::format(
+          "pretrain: '{}' was trained with model.map_route_ahead = {}, the config says {}: resume with --set model.map_route_ahead={}",
+          checkpoint, trained, m.map_route_ahead, trained));
+  }
   int step = 0;
   if (resume) {
     step = static_cast<int>(load_checkpoint(checkpoint, model, &optimizer));

@@ -137,7 +137,8 @@ StageAResult run_stage_a(const StageAConfig& c, const ModelConfig& m, const Toke
   awm->init_attacker_from_background();
   TokenModel planner = load_token_model(c.planner);
   configure_torch_threads(c.threads, gemm_heavy(awm->options().hidden));
-  const InputOptions io = input_options(m);
+  // The attackers' log-probabilities are the AWM's: its own map.
+  const InputOptions io = with_map_selection(input_options(m), awm->options().map_route_ahead);
   torch::manual_seed(derive_seed(c.seed, 0x5ea2c4ULL));  // the search modules' initialisation follows the seed
   StageATrainer trainer(awm, planner, vocab, c, io);
   const int total = c.iterations + c.calibrator_iterations;

@@ -86,7 +86,8 @@ StageBResult run_stage_b(const StageBConfig& c, const StageAConfig& awm_training
       throw std::invalid_argument("stage_b: the vocabulary has more tokens per type than the planner's heads (" +
                                   std::to_string(planner->options().vocab_size) + ")");
   const int threads = configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
-  const InputOptions io = input_options(m);
+  // The planner's log-probabilities are recomputed on its own map.
+  const InputOptions io = with_map_selection(input_options(m), planner->options().map_route_ahead);
 
   // The alternating paradigms move the AWM with Stage A's trainer against a
   // snapshot of the planner; the decoupled one keeps the bundle frozen.
