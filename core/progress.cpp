@@ -57,6 +57,11 @@ ProgressRate progress_rate(long done, long resumed_at, long total, double elapse
   return r;
 }
 
+std::string format_rate(double per_second) {
+  if (per_second >= 1.0 || per_second <= 0.0) return fmt::format("{:.1f}/s", per_second);
+  return fmt::format("{:.1f}s/step", 1.0 / per_second);
+}
+
 ProgressBar::ProgressBar(std::string label, long total, long resumed_at)
     : label_(std::move(label)),
       total_(std::max(1L, total)),
@@ -94,19 +99,20 @@ void ProgressBar::finish() {
 void ProgressBar::render(long done, bool final_line) {
   const double elapsed = elapsed_seconds();
   const ProgressRate r = progress_rate(done, resumed_at_, total_, elapsed);
-  const double rate = r.per_second, eta = r.eta_seconds;
+  const double eta = r.eta_seconds;
+  const std::string rate = format_rate(r.per_second);
   std::string text;
   if (tty_) {
     const int width = 30;
     const int filled = static_cast<int>(width * done / total_);
-    text = fmt::format("\r{} [{}{}] {}/{} {:.1f}/s {} {}", label_, std::string(filled, '#'),
+    text = fmt::format("\r{} [{}{}] {}/{} {} {} {}", label_, std::string(filled, '#'),
                        std::string(width - filled, '.'), done, total_, rate,
                        final_line ? "in" : "ETA", format_duration(final_line ? elapsed : eta));
     std::fwrite(text.data(), 1, text.size(), stdout);
     if (final_line) std::fputc('\n', stdout);
     std::fflush(stdout);
   } else {
-    Log::info("{} {}/{} ({:.0f}%) {:.1f}/s {} {}", label_, done, total_, 100.0 * done / total_, rate,
+    Log::info("{} {}/{} ({:.0f}%) {} {} {}", label_, done, total_, 100.0 * done / total_, rate,
               final_line ? "done in" : "ETA", format_duration(final_line ? elapsed : eta));
   }
 }

@@ -55,6 +55,10 @@ struct ProgressRate {
 };
 ProgressRate progress_rate(long done, long resumed_at, long total, double elapsed);
 
+/// "5.0/s", or below one step a second "12.5s/step" (an iteration of GRPO or
+/// Stage A takes tens of seconds: "0.0/s" said nothing).
+std::string format_rate(double per_second);
+
 /// "1h02m", "3m05s", "12.3s".
 std::string format_duration(double seconds);
 

@@ -28,6 +28,13 @@ TEST(ProgressRate, FinishedRunHasNoTimeLeft) {
   EXPECT_DOUBLE_EQ(done.eta_seconds, 0.0);
 }
 
+TEST(FormatRate, StepsPerSecondOrSecondsPerStep) {
+  EXPECT_EQ(format_rate(5.0), "5.0/s");
+  EXPECT_EQ(format_rate(1.0), "1.0/s");
+  EXPECT_EQ(format_rate(0.08), "12.5s/step");
+  EXPECT_EQ(format_rate(0.0), "0.0/s");
+}
+
 TEST(FormatDuration, SecondsMinutesHours) {
   EXPECT_EQ(format_duration(12.34), "12.3s");
   EXPECT_EQ(format_duration(185.0), "3m05s");
