@@ -172,7 +172,8 @@ void fill_map_inputs(const Scene& scene, int step, const InputOptions& options, 
       p.points.assign(c, c + 4);
       polys.push_back(std::move(p));
     }
-  // Nearest polygons (by their nearest point) to the ego, or to its path.
+  // Nearest polygons (by their nearest point) to the ego, to its route ahead
+  // (map_route_ahead) or to its logged path (path_end).
   const Agent& ego = scene.ego();
   std::vector<Vec2> anchors{Vec2(ego.states[step].x, ego.states[step].y)};
   for (const Vec2& a : route_anchors(scene, anchors[0], options.map_route_ahead)) anchors.push_back(a);
