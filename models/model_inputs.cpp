@@ -8,6 +8,7 @@
 
 #include <torch/types.h>
 
+#include "core/geometry.h"
 #include "core/random.h"
 
 
@@ -111,38 +112,15 @@ void AgentFieldWriter::logged_steps(int b, int n, const Agent& agent, const Toke
 }
 
 std::vector<Vec2> route_anchors(const Scene& scene, const Vec2& from, double ahead) {
-  std::vector<Vec2> line;
-  for (int32_t l : scene.route) {
-    if (l < 0 || l >= static_cast<int32_t>(scene.map.lanes.size())) continue;
-    for (const Vec2f& p : scene.map.lanes[l].centerline) {
-      const Vec2 q = to_vec2(p);
-      if (line.empty() || (q - line.back()).squared_norm() > 1e-8) line.push_back(q);
-    }
-  }
-  std::vector<Vec2> anchors;
-  if (line.empty() || ahead <= 0.0) return anchors;
-  // The nearest point of the polyline (first among equals), then on along it.
-  size_t seg = 0;
-  double t_best = 0.0, d_best = 1e300;
-  for (size_t i = 0; i + 1 < line.size(); ++i) {
-    const Vec2 d = line[i + 1] - line[i];
-    const double t = std::clamp((from - line[i]).dot(d) / d.squared_norm(), 0.0, 1.0);
-    const double dist = (line[i] + d * t - from).squared_norm();
-    if (dist < d_best) d_best = dist, seg = i, t_best = t;
-  }
-  if (line.size() == 1) return {line[0]};
-  Vec2 at = line[seg] + (line[seg + 1] - line[seg]) * t_best;
-  anchors.push_back(at);
-  double walked = 0.0, next = kRouteAnchorSpacing;
-  for (size_t i = seg + 1; i < line.size() && walked < ahead; ++i) {
-    const double len = (line[i] - at).norm();
-    while (next <= walked + len && next <= ahead) {
-      anchors.push_back(at + (line[i] - at) * ((next - walked) / len));
-      next += kRouteAnchorSpacing;
-    }
-    walked += len;
-    at = line[i];
-  }
+  std::vector<Vec2> points;
+  for (int32_t l : scene.route)
+    if (l >= 0 && l < static_cast<int32_t>(scene.map.lanes.size()))
+      for (const Vec2f& p : scene.map.lanes[l].centerline) points.push_back(to_vec2(p));
+  if (points.empty() || ahead <= 0.0) return {};
+  const Polyline route(std::move(points));
+  const double start = route.project(from).s, end = std::min(route.length(), start + ahead);
+  std::vector<Vec2> anchors{route.point_at(start)};
+  for (double s = start + kRouteAnchorSpacing; s <= end + 1e-9; s += kRouteAnchorSpacing) anchors.push_back(route.point_at(s));
   return anchors;
 }
 
