@@ -16,6 +16,7 @@
 #include "train/finetune.h"
 #include "train/grpo_trainer.h"
 #include "train/pretrain.h"
+#include "core/random.h"
 #include "core/run_directory.h"
 #include "rollout/utility.h"
 #include "tests/planner_test_support.h"
@@ -211,6 +212,63 @@ TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
   GroupAdvantageOptions per_step;
   per_step.centre = AdvantageCentre::kStep;
   EXPECT_EQ(group_advantages(r, m, per_step)[0][1][2].item<float>(), 0.f);
+}
+
+// Eight copies of a training scene told apart by their seeds; every third
+// is a straight start.
+std::vector<Scene> typed_scenes() {
+  std::vector<Scene> out;
+  for (int i = 0; i < 8; ++i) {
+    Scene s = data().train[0];
+    s.seed = 100 + i;
+    s.type = i % 3 == 0 ? ScenarioType::kStartingStraightTrafficLightIntersectionTraversal
+                        : ScenarioType::kFollowingLaneWithLead;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(IterationScenes, FocusShareDrawsThatManyScenesFromTheFocusTypes) {
+  const std::vector<Scene> train = typed_scenes();
+  const std::vector<int> focus =
+      scenes_of_types(train, {"starting_straight_traffic_light_intersection_traversal"}, "finetune.focus_types");
+  EXPECT_EQ(focus, (std::vector<int>{0, 3, 6}));
+  for (int it = 0; it < 5; ++it) {
+    // One draw per scene from the generator of (seed, it): round(0.6 * 5) = 3
+    // from the focus scenes, then 2 from the whole split.
+    Rng rng(derive_seed(7, static_cast<uint64_t>(it)));
+    std::vector<uint64_t> expected;
+    for (int i = 0; i < 5; ++i)
+      expected.push_back(i < 3 ? train[focus[rng.uniform_int(0, 2)]].seed : train[rng.uniform_int(0, 7)].seed);
+    const std::vector<Scene> got = iteration_scenes(train, 7, it, 5, 6, focus, 0.6);
+    ASSERT_EQ(got.size(), 5u);
+    for (int i = 0; i < 5; ++i) EXPECT_EQ(got[i].seed, expected[i]) << "iteration " << it << ", scene " << i;
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(got[i].type, ScenarioType::kStartingStraightTrafficLightIntersectionTraversal);
+  }
+  // No focus: the draws of a run without the option, whatever the share.
+  const std::vector<Scene> plain = iteration_scenes(train, 7, 2, 5, 6);
+  const std::vector<Scene> no_focus = iteration_scenes(train, 7, 2, 5, 6, {}, 0.6);
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(plain[i].seed, no_focus[i].seed);
+}
+
+TEST(IterationScenes, FocusTypesNameTheKeyAndTheTypeOnBadInput) {
+  const std::vector<Scene> train = typed_scenes();
+  try {
+    scenes_of_types(train, {"starting_sideways"}, "finetune.focus_types");
+    FAIL() << "an unknown type was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("finetune.focus_types"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("starting_sideways"), std::string::npos) << e.what();
+  }
+  try {
+    scenes_of_types(train, {"high_magnitude_speed"}, "finetune.focus_types");
+    FAIL() << "a type without training scenes was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("high_magnitude_speed"), std::string::npos) << e.what();
+  }
+  FinetuneConfig c;
+  c.focus_share = 1.5;
+  EXPECT_THROW(validate(c), std::invalid_argument);
 }
 
 TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {

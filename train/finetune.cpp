@@ -1,5 +1,6 @@
 #include "train/finetune.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <filesystem>
@@ -19,11 +20,37 @@
 
 namespace awm {
 
-std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents) {
+std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents,
+                                    const std::vector<int>& focus, double focus_share) {
   Rng rng(derive_seed(seed, static_cast<uint64_t>(it)));
+  const int from_focus = focus.empty() ? 0 : static_cast<int>(std::lround(focus_share * count));
   std::vector<Scene> out;
-  for (int i = 0; i < count; ++i)
-    out.push_back(with_nearest_agents(train[rng.uniform_int(0, static_cast<int>(train.size()) - 1)], max_agents));
+  for (int i = 0; i < count; ++i) {
+    const int k = i < from_focus ? focus[rng.uniform_int(0, static_cast<int>(focus.size()) - 1)]
+                                 : rng.uniform_int(0, static_cast<int>(train.size()) - 1);
+    out.push_back(with_nearest_agents(train[k], max_agents));
+  }
+  return out;
+}
+
+std::vector<int> scenes_of_types(const std::vector<Scene>& train, const std::vector<std::string>& types,
+                                 const std::string& key) {
+  std::vector<int> out;
+  for (const std::string& name : types) {
+    ScenarioType type;
+    try {
+      type = scenario_type_from_name(name);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(key + ": " + e.what());
+    }
+    const size_t before = out.size();
+    for (size_t i = 0; i < train.size(); ++i)
+      if (train[i].type == type) out.push_back(static_cast<int>(i));
+    if (out.size() == before)
+      throw std::invalid_argument(key + ": the training split has no scene of type '" + name + "'");
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
 }
 
@@ -41,6 +68,15 @@ void validate(const FinetuneConfig& c) {
     fail("warmup_fraction must be in [0, 1], got " + std::to_string(c.warmup_fraction));
   if (c.min_lr_ratio < 0.0 || c.min_lr_ratio > 1.0) fail("min_lr_ratio must be in [0, 1], got " + std::to_string(c.min_lr_ratio));
   if (c.weight_decay < 0.0) fail("weight_decay must be >= 0, got " + std::to_string(c.weight_decay));
+  if (!(c.focus_share >= 0.0 && c.focus_share <= 1.0))
+    fail("focus_share must be in [0, 1], got " + std::to_string(c.focus_share));
+  for (const std::string& t : c.focus_types) {
+    try {
+      scenario_type_from_name(t);
+    } catch (const std::invalid_argument& e) {
+      fail(std::string("focus_types: ") + e.what());
+    }
+  }
   const SectionChecks check("finetune");
   check.positive("lr", c.lr);
   check.positive("clip_norm", c.clip_norm);
@@ -71,6 +107,10 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   // Log-probabilities are recomputed on the planner's inputs: its own map.
   const InputOptions io = with_map_selection(input_options(m), planner->options().map_route_ahead);
   GrpoTrainer trainer(planner, reference, world, vocab, c, io);
+  const std::vector<int> focus = scenes_of_types(train, c.focus_types, "finetune.focus_types");
+  if (!focus.empty())
+    Log::info("finetune: {:.0f} % of each iteration's scenes from {} training scenes of the focus types", 100.0 * c.focus_share,
+              focus.size());
 
   const std::string best_file = run.file("best.txt");
   int it = 0;
@@ -113,7 +153,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
   ProgressBar bar("finetune", c.iterations, it);
   for (; it < c.iterations; ++it) {
-    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents);
+    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents, focus, c.focus_share);
     std::vector<const Scene*> ptrs;
     for (const Scene& s : scenes) ptrs.push_back(&s);
     const double lr = iteration_lr(c.lr_schedule, c.lr, it, c.iterations, c.warmup_fraction, c.min_lr_ratio);

@@ -50,6 +50,8 @@ struct FinetuneConfig {
   int threads = 0;
   uint64_t seed = 1;
   std::string nonfinite = "stop";  ///< an update with a non-finite loss or gradient: "stop" or "skip"
+  std::vector<std::string> focus_types;  ///< scenario types oversampled in the rollouts (empty: none)
+  double focus_share = 0.5;              ///< share of each iteration's scenes drawn from focus_types
 
   template <class V>
   void visit(V& v) {
@@ -88,6 +90,11 @@ struct FinetuneConfig {
     v.choice("nonfinite", nonfinite, {"stop", "skip"},
              "an update whose loss or gradient is not finite: stop = end the run with an error naming the iteration "
              "(the last checkpoint stays the last good one), skip = drop that iteration's update and count it");
+    v("focus_types", focus_types,
+      "scenario types oversampled in the rollouts, e.g. [starting_straight_traffic_light_intersection_traversal] "
+      "(empty: every scene equally likely)");
+    v("focus_share", focus_share,
+      "with focus_types: share of each iteration's scenes drawn from those types (rounded; the rest from the whole split)");
   }
 };
 
@@ -97,7 +104,16 @@ void validate(const FinetuneConfig& config);
 /// The training scenes of iteration `it`: `count` scenes drawn from `train`
 /// by a generator seeded from (seed, it), each cut to its `max_agents`
 /// agents nearest the ego (a resumed run draws what an uninterrupted one did).
-std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents);
+/// With `focus` (indices into `train`) non-empty, the first
+/// round(focus_share * count) of them are drawn from `focus` instead.
+std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents,
+                                    const std::vector<int>& focus = {}, double focus_share = 0.0);
+
+/// Indices of the `train` scenes whose scenario type is one of `types`
+/// (scenario_type_name spelling). Throws std::invalid_argument naming `key`
+/// and the type when a name is unknown or no scene of `train` has it.
+std::vector<int> scenes_of_types(const std::vector<Scene>& train, const std::vector<std::string>& types,
+                                 const std::string& key);
 
 /// Per-iteration figures of a GRPO run (means over the iteration's rollouts).
 struct GrpoStats {
