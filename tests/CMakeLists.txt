@@ -57,6 +57,8 @@ add_test(NAME include_direction
 add_test(NAME seed_table COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/test_seed_table.py)
 # scripts/probe_table.py (the Table 6 / 13 rows of docs/stage_a.md, docs/stage_b.md) on hand-made probe metrics.
 add_test(NAME probe_table COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/test_probe_table.py)
+# scripts/compare_evals.py (paired per-type comparisons of docs/finetune.md) on hand-made CSVs.
+add_test(NAME compare_evals COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/test_compare_evals.py)
 
 # README's tree listing is every file git tracks (no build output committed).
 add_test(NAME readme_tree_listing COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/tree_listing.py --check)
