@@ -311,6 +311,46 @@ TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {
 
 // best.pt is chosen on what `awm eval` reports: the validation plans as the
 // eval section says (stopping check, best of K), not greedy and unchecked.
+TEST(Finetune, KeepValidatedWritesEverySnapshotBestPtIsOneOfThem) {
+  const Data& d = data();
+  const auto root = std::filesystem::temp_directory_path() / "awm_test_finetune_keep_validated";
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  TokenModel planner = random_model(1), world = random_model(2);
+  FinetuneConfig c = short_run(2);
+  c.planner = (root / "planner.pt").string();
+  c.world_model = (root / "world.pt").string();
+  c.val_every = 1;
+  c.val_scenes = 1;
+  c.keep_validated = true;
+  save_checkpoint(c.planner, planner, nullptr, 0);
+  save_checkpoint(c.world_model, world, nullptr, 0);
+  ValidationOptions vo;
+  vo.loop.replan_interval = 5;
+  vo.loop.horizon_steps = 20;
+  RunDirectory run(root.string(), "kept", "");
+  const FinetuneResult r = run_finetuning(c, tiny_model(), d.vocab, d.train, {d.train[0]}, vo, run, false);
+  ASSERT_GE(r.best_iteration, 0);
+  for (int it = 0; it <= 2; ++it) {
+    const std::string file = validated_checkpoint(run, it);
+    EXPECT_EQ(file, run.file("iteration_000" + std::to_string(it) + ".pt"));
+    ASSERT_TRUE(std::filesystem::exists(file)) << file;
+    TokenModel m = random_model(9);
+    EXPECT_EQ(load_checkpoint(file, m), it);
+  }
+  TokenModel best = random_model(7), kept = random_model(8);
+  load_checkpoint(r.best_checkpoint, best);
+  load_checkpoint(validated_checkpoint(run, r.best_iteration), kept);
+  const auto pk = kept->named_parameters();
+  for (const auto& p : best->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pk[p.key()])) << p.key();
+  // Off (the default): only checkpoint.pt and best.pt.
+  c.keep_validated = false;
+  RunDirectory plain(root.string(), "plain", "");
+  run_finetuning(c, tiny_model(), d.vocab, d.train, {d.train[0]}, vo, plain, false);
+  EXPECT_FALSE(std::filesystem::exists(validated_checkpoint(plain, 0)));
+  std::filesystem::remove_all(root);
+}
+
 TEST(ClosedLoopValidation, ScoresThePlannerAsAwmEvalRunsIt) {
   const Data& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_validation_as_eval";

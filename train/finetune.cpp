@@ -33,6 +33,12 @@ std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t se
   return out;
 }
 
+std::string validated_checkpoint(const RunDirectory& run, int iteration) {
+  std::string digits = std::to_string(iteration);
+  if (digits.size() < 4) digits.insert(0, 4 - digits.size(), '0');
+  return run.file("iteration_" + digits + ".pt");
+}
+
 std::vector<int> scenes_of_types(const std::vector<Scene>& train, const std::vector<std::string>& types,
                                  const std::string& key) {
   std::vector<int> out;
@@ -140,6 +146,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
                             {"no_at_fault_collisions", s.no_at_fault_collisions},
                             {"drivable_area_compliance", s.drivable_area_compliance}, {"ttc", s.ttc},
                             {"comfort", s.comfort}});
+    if (c.keep_validated) save_checkpoint(validated_checkpoint(run, iteration), snapshot, nullptr, iteration);
     if (s.score > result.best_score) {
       result.best_score = s.score;
       result.best_iteration = iteration;

@@ -52,6 +52,7 @@ struct FinetuneConfig {
   std::string nonfinite = "stop";  ///< an update with a non-finite loss or gradient: "stop" or "skip"
   std::vector<std::string> focus_types;  ///< scenario types oversampled in the rollouts (empty: none)
   double focus_share = 0.5;              ///< share of each iteration's scenes drawn from focus_types
+  bool keep_validated = false;           ///< also keep every validated snapshot as <run>/iteration_NNNN.pt
 
   template <class V>
   void visit(V& v) {
@@ -95,6 +96,9 @@ struct FinetuneConfig {
       "(empty: every scene equally likely)");
     v("focus_share", focus_share,
       "with focus_types: share of each iteration's scenes drawn from those types (rounded; the rest from the whole split)");
+    v("keep_validated", keep_validated,
+      "also keep every validated snapshot as <run>/iteration_NNNN.pt (to select best.pt again on a larger validation, "
+      "e.g. with scripts/eval_checkpoints.py)");
   }
 };
 
@@ -108,6 +112,9 @@ void validate(const FinetuneConfig& config);
 /// round(focus_share * count) of them are drawn from `focus` instead.
 std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t seed, int it, int count, int max_agents,
                                     const std::vector<int>& focus = {}, double focus_share = 0.0);
+
+/// <run>/iteration_NNNN.pt: the snapshot validated at `iteration` (finetune.keep_validated).
+std::string validated_checkpoint(const RunDirectory& run, int iteration);
 
 /// Indices of the `train` scenes whose scenario type is one of `types`
 /// (scenario_type_name spelling). Throws std::invalid_argument naming `key`
