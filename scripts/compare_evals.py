@@ -12,12 +12,11 @@ progress in each. --out writes the same rows as CSV.
 """
 import argparse
 import csv
-import math
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from seed_table import file_means  # noqa: E402  (checks the columns)
+from seed_table import file_means, normal_interval  # noqa: E402
 
 
 def rows_by_seed(path):
@@ -29,13 +28,11 @@ def paired_row(name, keys, base, other):
     """Scores, paired difference with its 95 % half-width, zero-progress counts over `keys`."""
     a = [100.0 * float(base[k]["score"]) for k in keys]
     b = [100.0 * float(other[k]["score"]) for k in keys]
-    d = [y - x for x, y in zip(a, b)]
-    n = len(d)
-    mean = sum(d) / n
-    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (n - 1)) if n > 1 else 0.0
+    mean, half = normal_interval([y - x for x, y in zip(a, b)])
+    n = len(keys)
     stuck = lambda rows: sum(1 for k in keys if float(rows[k]["making_progress"]) == 0.0)
     return {"scenario_type": name, "scenarios": n, "base": sum(a) / n, "other": sum(b) / n, "difference": mean,
-            "half_width": 1.960 * sd / math.sqrt(n), "base_no_progress": stuck(base), "other_no_progress": stuck(other)}
+            "half_width": half, "base_no_progress": stuck(base), "other_no_progress": stuck(other)}
 
 
 def main():
@@ -47,7 +44,7 @@ def main():
     for path in (args.base, args.other):
         if not os.path.isfile(path):
             sys.exit(f"{path}: no such file")
-        file_means(path)
+        file_means(path)  # exits naming the file when a column is missing
     base, other = rows_by_seed(args.base), rows_by_seed(args.other)
     keys = [k for k in base if k in other]
     if not keys:

@@ -57,15 +57,22 @@ def scenario_scores(path):
         return {r["seed"]: 100.0 * float(r["score"]) for r in csv.DictReader(f)}
 
 
+def normal_interval(differences):
+    """Mean of paired differences and its 95 % normal half-width (1.96 standard errors; 0 for one)."""
+    n = len(differences)
+    mean = sum(differences) / n
+    sd = math.sqrt(sum((x - mean) ** 2 for x in differences) / (n - 1)) if n > 1 else 0.0
+    return mean, 1.960 * sd / math.sqrt(n)
+
+
 def paired(base_path, other_path):
     """Mean of other - base over the scenarios both hold, its 95 % normal half-width, their number."""
     a, b = scenario_scores(base_path), scenario_scores(other_path)
     d = [b[k] - a[k] for k in a if k in b]
     if not d:
         sys.exit(f"{base_path} and {other_path} share no scenario")
-    mean = sum(d) / len(d)
-    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1)) if len(d) > 1 else 0.0
-    return mean, 1.960 * sd / math.sqrt(len(d)), len(d)
+    mean, half = normal_interval(d)
+    return mean, half, len(d)
 
 
 def file_means(path):

@@ -71,6 +71,20 @@ FinetuneConfig short_run(int iterations) {
   return c;
 }
 
+// `root` emptied, `planner` and a random world model (seed 2) saved there,
+// and short_run(iterations) reading them.
+FinetuneConfig run_from_saved_models(const std::filesystem::path& root, int iterations, TokenModel planner) {
+  std::filesystem::remove_all(root);
+  std::filesystem::create_directories(root);
+  FinetuneConfig c = short_run(iterations);
+  c.planner = (root / "planner.pt").string();
+  c.world_model = (root / "world.pt").string();
+  save_checkpoint(c.planner, planner, nullptr, 0);
+  TokenModel world = random_model(2);
+  save_checkpoint(c.world_model, world, nullptr, 0);
+  return c;
+}
+
 TEST(RolloutInputs, FirstStepCarriesTheLoggedTokenThatEndedThere) {
   const Data& d = data();
   const RolloutBatch batch = RolloutBatch::make({&d.trimmed[0]}, 1);
@@ -248,7 +262,11 @@ TEST(IterationScenes, FocusShareDrawsThatManyScenesFromTheFocusTypes) {
   // No focus: the draws of a run without the option, whatever the share.
   const std::vector<Scene> plain = iteration_scenes(train, 7, 2, 5, 6);
   const std::vector<Scene> no_focus = iteration_scenes(train, 7, 2, 5, 6, {}, 0.6);
-  for (int i = 0; i < 5; ++i) EXPECT_EQ(plain[i].seed, no_focus[i].seed);
+  Rng uniform(derive_seed(7, 2));
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(plain[i].seed, train[uniform.uniform_int(0, 7)].seed);
+    EXPECT_EQ(plain[i].seed, no_focus[i].seed);
+  }
 }
 
 TEST(IterationScenes, FocusTypesNameTheKeyAndTheTypeOnBadInput) {
@@ -274,14 +292,8 @@ TEST(IterationScenes, FocusTypesNameTheKeyAndTheTypeOnBadInput) {
 TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {
   const Data& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_finetune_resume";
-  std::filesystem::remove_all(root);
-  std::filesystem::create_directories(root);
-  TokenModel planner = random_model(1), world = random_model(2);
-  FinetuneConfig c = short_run(3);
-  c.planner = (root / "planner.pt").string();
-  c.world_model = (root / "world.pt").string();
-  save_checkpoint(c.planner, planner, nullptr, 0);
-  save_checkpoint(c.world_model, world, nullptr, 0);
+  TokenModel planner = random_model(1);
+  FinetuneConfig c = run_from_saved_models(root, 3, planner);
   FinetuneResult straight, resumed;
   {
     RunDirectory run(root.string(), "straight", "");
@@ -309,22 +321,13 @@ TEST(Finetune, ResumingGivesTheParametersOfAnUninterruptedRun) {
   std::filesystem::remove_all(root);
 }
 
-// best.pt is chosen on what `awm eval` reports: the validation plans as the
-// eval section says (stopping check, best of K), not greedy and unchecked.
 TEST(Finetune, KeepValidatedWritesEverySnapshotBestPtIsOneOfThem) {
   const Data& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_finetune_keep_validated";
-  std::filesystem::remove_all(root);
-  std::filesystem::create_directories(root);
-  TokenModel planner = random_model(1), world = random_model(2);
-  FinetuneConfig c = short_run(2);
-  c.planner = (root / "planner.pt").string();
-  c.world_model = (root / "world.pt").string();
+  FinetuneConfig c = run_from_saved_models(root, 2, random_model(1));
   c.val_every = 1;
   c.val_scenes = 1;
   c.keep_validated = true;
-  save_checkpoint(c.planner, planner, nullptr, 0);
-  save_checkpoint(c.world_model, world, nullptr, 0);
   ValidationOptions vo;
   vo.loop.replan_interval = 5;
   vo.loop.horizon_steps = 20;
@@ -351,6 +354,8 @@ TEST(Finetune, KeepValidatedWritesEverySnapshotBestPtIsOneOfThem) {
   std::filesystem::remove_all(root);
 }
 
+// best.pt is chosen on what `awm eval` reports: the validation plans as the
+// eval section says (stopping check, best of K), not greedy and unchecked.
 TEST(ClosedLoopValidation, ScoresThePlannerAsAwmEvalRunsIt) {
   const Data& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_validation_as_eval";

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <fmt/format.h>
+
 #include "core/config_checks.h"
 #include "models/checkpoint.h"
 #include "models/threads.h"
@@ -34,9 +36,7 @@ std::vector<Scene> iteration_scenes(const std::vector<Scene>& train, uint64_t se
 }
 
 std::string validated_checkpoint(const RunDirectory& run, int iteration) {
-  std::string digits = std::to_string(iteration);
-  if (digits.size() < 4) digits.insert(0, 4 - digits.size(), '0');
-  return run.file("iteration_" + digits + ".pt");
+  return run.file(fmt::format("iteration_{:04d}.pt", iteration));
 }
 
 std::vector<int> scenes_of_types(const std::vector<Scene>& train, const std::vector<std::string>& types,
