@@ -19,6 +19,7 @@ add_executable(awm
   dagger_command.cpp
   dataset_command.cpp
   eval_command.cpp
+  eval_world_command.cpp
   experiment.cpp
   export_command.cpp
   finetune_command.cpp

@@ -43,6 +43,15 @@ void validate(const AwmConfig& cfg) {
     eval.positive("candidate_temperature", cfg.eval.candidate_temperature);
     eval.in_range("departure_horizon", cfg.eval.departure_horizon, 0, 64);
     eval.at_least("accel_time_constant", cfg.eval.accel_time_constant, 0.0);
+    validate(cfg.eval.host_filter, "eval.host_filter");
+    validate(cfg.eval.plan_filter, "eval.plan_filter");
+    validate(cfg.eval.world_filter, "eval.world_filter");
+    const SectionChecks world("eval_world");
+    world.at_least("scenes", cfg.eval_world.scenes, 0);
+    world.in_range("samples", cfg.eval_world.samples, 1, 64);
+    world.at_least("top_k", cfg.eval_world.top_k, 0);
+    world.positive("temperature", cfg.eval_world.temperature);
+    validate(cfg.eval_world.filter, "eval_world.filter");
     SectionChecks("select_hard").at_least("per_type", cfg.select_hard.per_type, 1);
     validate(cfg.model);
     validate(cfg.pretrain, cfg.model);

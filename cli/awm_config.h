@@ -10,6 +10,7 @@
 #include "train/stage_b.h"
 #include "train/pretrain.h"
 #include "rollout/motion_tokens.h"
+#include "rollout/token_feasibility.h"
 #include "scenario/scenario_generator.h"
 
 namespace awm {
@@ -50,6 +51,9 @@ struct EvalConfig {
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
+  FeasibilityOptions host_filter;
+  FeasibilityOptions plan_filter;
+  FeasibilityOptions world_filter;
 
   template <class V>
   void visit(V& v) {
@@ -62,6 +66,7 @@ struct EvalConfig {
              "non-ego agents: nr = log replay, r = reactive IDM, host = a token policy (eval.host_model) on the motion tokens");
     v("host_model", host_model,
       "mode host: the policy driving the non-ego agents; empty = IDM token policy, else a world-model checkpoint (pi_pred, greedy; or ts:PATH)");
+    v("host_filter", host_filter, "mode host with a world model: a realism filter on its greedy tokens (off by default)");
     v("file", file, "scene file to evaluate; empty: <generate.output_dir>/<split>.h5");
     v("max_scenes", max_scenes, "evaluate only the first N scenes; 0 = all");
     v("per_type", per_type, "evaluate only the first N scenes of each scenario type (of those max_scenes allows); 0 = all");
@@ -93,11 +98,43 @@ struct EvalConfig {
     v("braking_forecasts", braking_forecasts,
       "learned planners: plans (and the stopping check) are scored against agents that brake over the last 0.5 s "
       "forecast braking on at that rate to a stop, not keeping their speed (PDM-Closed keeps it)");
+    v("plan_filter", plan_filter,
+      "learned planners: a realism filter on the ego's own plan tokens (greedy and sampled candidates; off by "
+      "default; the validations plan so too)");
+    v("world_filter", world_filter,
+      "learned planners: a realism filter on the world model's tokens inside the plans (off by default; the "
+      "validations plan so too)");
     v("save_runs", save_runs, "also write the closed-loop runs as a scene file in the run directory (for render.py)");
     v("score_final_state", score_final_state,
       "also score the last of the 151 states (nuPlan's history leaves the final iteration out, so false matches it)");
     v("comfort_lateral_accel", comfort_lateral_accel,
       "check the kinematic lateral acceleration (speed x yaw rate) against comfort's 4.89 m/s^2; nuPlan records 0 there, so false matches it");
+  }
+};
+
+/// `awm eval-world`: open-loop quality and realism of a world model.
+struct EvalWorldConfig {
+  std::string world_model;  ///< empty: the experiment's world/checkpoint.pt
+  std::string split = "val14";
+  int scenes = 16;
+  int samples = 6;
+  int top_k = 5;
+  double temperature = 1.0;
+  uint64_t seed = 1;
+  FeasibilityOptions filter;
+
+  template <class V>
+  void visit(V& v) {
+    v("world_model", world_model, "world-model checkpoint (or ts:PATH); empty: the experiment's world/checkpoint.pt");
+    v("split", split, "split whose scenes are rolled out (every agent by the world model, 8 s from the history end)");
+    v("scenes", scenes, "the first N scenes of the split; 0 = all");
+    v("samples", samples, "rollouts per scene (minADE / minFDE over them, rates averaged)");
+    v("top_k", top_k, "the world model samples from its k most likely tokens (0: the whole vocabulary)");
+    v("temperature", temperature, "softmax temperature of the sampling");
+    v("seed", seed, "seed of the rollouts (common random numbers by scene, agent, step and sample)");
+    v("filter", filter,
+      "a realism filter on the sampled tokens; when a check is on, the filtered world model is a second row next to "
+      "the unfiltered one");
   }
 };
 
@@ -158,6 +195,7 @@ struct AwmConfig {
   GeneratorConfig generate;
   TokenizerConfig tokens;
   EvalConfig eval;
+  EvalWorldConfig eval_world;
   SelectHardConfig select_hard;
   ModelConfig model;
   PretrainConfig pretrain;
@@ -173,6 +211,7 @@ struct AwmConfig {
     v("generate", generate, "synthetic scenario suite (awm generate)");
     v("tokens", tokens, "motion-token vocabulary (awm tokenize)");
     v("eval", eval, "closed-loop evaluation (awm eval)");
+    v("eval_world", eval_world, "open-loop quality and realism of a world model (awm eval-world)");
     v("select_hard", select_hard, "test14-hard selection from test14-hard-pool (awm select-hard)");
     v("model", model, "token-model sizes shared by the world model and the planner");
     v("pretrain", pretrain, "next-token pretraining (awm pretrain)");

@@ -46,6 +46,9 @@ struct TokenVocabulary;
 /// caps and the eval section's planning keys, for `awm eval` and `awm dagger`.
 PlannerResources learned_planner_resources(const AwmConfig& cfg, const TokenVocabulary& vocab,
                                            const std::string& world_model);
+/// `awm eval-world`: open-loop figures and realism of a world model (every
+/// agent generated for 8 s) next to constant velocity and the log.
+int run_eval_world(const AwmConfig& cfg);
 /// `awm select-hard`: writes <generate.output_dir>/test14-hard.h5.
 int run_select_hard(const AwmConfig& cfg);
 /// `awm pretrain [--resume]`: next-token pretraining of the world model or

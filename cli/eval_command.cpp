@@ -34,6 +34,8 @@ PlanningOptions planning_options(const EvalConfig& ec) {
   p.stopping_check = ec.stopping_check;
   p.departure_horizon = ec.departure_horizon;
   p.braking_forecasts = ec.braking_forecasts;
+  p.plan_filter = ec.plan_filter;
+  p.world_filter = ec.world_filter;
   return p;
 }
 
@@ -116,9 +118,13 @@ int run_eval(const AwmConfig& cfg) {
       } catch (const std::exception& e) {
         throw config::ConfigError(std::string("eval.host_model: ") + e.what());
       }
-      host = [spec, &vocab, io] { return load_token_policy(spec, vocab, io); };
+      SamplingOptions greedy;
+      greedy.greedy = true;
+      greedy.feasibility = ec.host_filter;
+      host = [spec, &vocab, io, greedy] { return load_token_policy(spec, vocab, io, &greedy); };
       configure_torch_threads(1);  // the scenarios run in parallel instead
-      Log::info("hosting the world model {} (greedy) on {}", spec, tokens);
+      Log::info("hosting the world model {} (greedy{}) on {}", spec,
+                ec.host_filter.any() ? fmt::format(", filtered: {}", filter_name(ec.host_filter)) : "", tokens);
     }
   }
 

@@ -52,6 +52,11 @@ int main(int argc, char** argv) {
   CLI::App* eval_cmd = app.add_subcommand("eval", "closed-loop evaluation of a planner (nuPlan-style score)");
   add_config_options(eval_cmd, &eval_args);
 
+  ConfigArgs eval_world_args;
+  CLI::App* eval_world_cmd = app.add_subcommand(
+      "eval-world", "open-loop quality and realism of a world model (minADE / FDE, collision and off-road rates, JSD to the log)");
+  add_config_options(eval_world_cmd, &eval_world_args);
+
   ConfigArgs select_args;
   CLI::App* select_cmd = app.add_subcommand("select-hard", "select test14-hard: the pool scenarios PDM-Closed scores worst on");
   add_config_options(select_cmd, &select_args);
@@ -125,6 +130,7 @@ int main(int argc, char** argv) {
     if (*generate_cmd) return awm::run_generate(awm::load_config(generate_args.file, generate_args.overrides));
     if (*tokenize_cmd) return awm::run_tokenize(awm::load_config(tokenize_args.file, tokenize_args.overrides));
     if (*eval_cmd) return awm::run_eval(awm::load_config(eval_args.file, eval_args.overrides));
+    if (*eval_world_cmd) return awm::run_eval_world(awm::load_config(eval_world_args.file, eval_world_args.overrides));
     if (*select_cmd) return awm::run_select_hard(awm::load_config(select_args.file, select_args.overrides));
     if (*pretrain_cmd) return awm::run_pretrain(awm::load_config(pretrain_args.file, pretrain_args.overrides), resume);
     if (*dagger_cmd) return awm::run_dagger(awm::load_config(dagger_args.file, dagger_args.overrides), dagger_resume);

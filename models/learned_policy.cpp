@@ -67,6 +67,12 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
   if (s.token_step != token_step_) {
     logits_ = step(feed_->state(s)).reshape({int64_t(rb.B) * rb.N, -1}).contiguous();
     token_step_ = s.token_step;
+    bool filters = sampling_.feasibility.any();
+    for (const auto& o : by_role_) filters = filters || (o && o->feasibility.any());
+    if (filters) {
+      if (!feasibility_) feasibility_ = std::make_unique<TokenFeasibility>(vocab_);
+      feasibility_->begin_step(s);
+    }
   }
   const int64_t V = logits_.size(1);
   const float* data = logits_.data_ptr<float>();
@@ -81,8 +87,24 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       double lp = 0.0;
       const SamplingOptions& so = sampling(rb.roles[slot]);
       const bool departs = so.greedy && so.departure_horizon > 0;
-      (*tokens)[slot] = departs ? departing_greedy_token(data + slot * V, K, stands_[ty].data(), so.departure_horizon, &lp)
-                                : sample_token(data + slot * V, K, so.temperature, so.top_k, so.greedy, u, &lp);
+      const float* row = data + slot * V;
+      int32_t& token = (*tokens)[slot];
+      if (departs)
+        token = departing_greedy_token(row, K, stands_[ty].data(), so.departure_horizon, &lp);
+      else
+        token = sample_token(row, K, so.temperature, so.top_k, so.greedy, u, &lp);
+      if (so.feasibility.any()) {
+        auto feasible = [&](int k) { return feasibility_->feasible(slot, k, so.feasibility); };
+        if (!feasible(token)) {
+          auto uniform = [&](int draw) {
+            return draw == 0 ? u : crn_uniform(seed ^ (0x5851F42D4C957F2Dull * uint64_t(draw)), rb.scenes[b]->seed, n,
+                                               s.token_step, rb.sample[b]);
+          };
+          token = sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, uniform,
+                                        so.feasibility.draws, feasible, &lp);
+        }
+        feasibility_->commit(slot, token);
+      }
       (*log_probs)[slot] = static_cast<float>(lp);
     }
 }

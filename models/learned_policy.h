@@ -15,6 +15,7 @@
 #include "models/model_inputs.h"
 #include "models/token_log_probs.h"
 #include "models/token_model.h"
+#include "rollout/token_feasibility.h"
 #include "rollout/token_rollout.h"
 
 namespace awm {
@@ -28,6 +29,10 @@ struct SamplingOptions {
   /// (departing_greedy_token): per-step greedy decoding never takes a small
   /// per-step departure hazard (docs/models.md, stop 32).
   int departure_horizon = 0;
+  /// Tokens that take a vehicle off the road or into another agent are
+  /// drawn again (TokenFeasibility; off by default); a greedy pick that
+  /// fails goes to the most likely token that passes.
+  FeasibilityOptions feasibility;
 };
 
 /// `io` with the map selection a model was trained on: every policy reads
@@ -83,6 +88,7 @@ class ModelTokenPolicy : public TokenPolicy {
   std::array<std::optional<SamplingOptions>, 3> by_role_;
   std::array<std::vector<uint8_t>, kNumTokenTypes> stands_;  ///< standing_tokens per type
   torch::Tensor logits_;  ///< [B * N, V] of the current step
+  std::unique_ptr<TokenFeasibility> feasibility_;  ///< when a role's sampling filters
 };
 
 class LearnedTokenPolicy : public ModelTokenPolicy {

@@ -65,11 +65,11 @@ std::unique_ptr<Planner> make_planner(const std::string& name, const PlannerReso
   InputOptions io;
   io.max_agents = res.max_agents;
   io.max_polygons = res.max_polygons;
-  const SamplingOptions plan = greedy_plan_sampling(res.planning);  // the ego's and the world model's greedy plans
+  const SamplingOptions plan = greedy_plan_sampling(res.planning), world_plan = world_plan_sampling(res.planning);
   std::shared_ptr<TokenPolicy> world;
   if (!res.world_model.empty()) {
     const std::string& w = res.world_model;
-    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io, &plan);
+    world = load_token_policy(is_model_spec(w) ? w : "ckpt:" + w, *res.vocab, io, &world_plan);
   }
   std::shared_ptr<TokenPolicy> ego = rule_tokens ? rule_token_policy(name, *res.vocab) : nullptr;
   if (rule_tokens && !ego)

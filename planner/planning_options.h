@@ -3,6 +3,8 @@
 // closed-loop validations (ValidationOptions). Torch-free.
 #pragma once
 
+#include "rollout/token_feasibility.h"
+
 namespace awm {
 
 struct PlanningOptions {
@@ -17,6 +19,8 @@ struct PlanningOptions {
   bool stopping_check = false;  ///< PlanCandidates::stopping_check
   int departure_horizon = 0;    ///< the greedy plan's SamplingOptions::departure_horizon
   bool braking_forecasts = false;  ///< PlanCandidates::braking_forecasts
+  FeasibilityOptions plan_filter;   ///< on the ego's plan tokens (greedy and candidates)
+  FeasibilityOptions world_filter;  ///< on the world model's tokens inside the plans
 };
 
 }  // namespace awm

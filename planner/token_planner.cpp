@@ -28,6 +28,7 @@ SamplingOptions candidate_sampling(const PlanningOptions& planning) {
   SamplingOptions s;
   s.top_k = planning.candidate_top_k;
   s.temperature = planning.candidate_temperature;
+  s.feasibility = planning.plan_filter;
   return s;
 }
 
@@ -35,6 +36,13 @@ SamplingOptions greedy_plan_sampling(const PlanningOptions& planning) {
   SamplingOptions s;
   s.greedy = true;
   s.departure_horizon = planning.departure_horizon;
+  s.feasibility = planning.plan_filter;
+  return s;
+}
+
+SamplingOptions world_plan_sampling(const PlanningOptions& planning) {
+  SamplingOptions s = greedy_plan_sampling(planning);
+  s.feasibility = planning.world_filter;
   return s;
 }
 

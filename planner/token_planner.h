@@ -53,9 +53,12 @@ struct PlanCandidates {
 PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler);
 /// How those candidates are sampled: planning's top-k and temperature.
 SamplingOptions candidate_sampling(const PlanningOptions& planning);
-/// How the greedy plans are decoded (the ego's and the world model's inside
-/// them): greedy, with planning's departure horizon.
+/// How the ego's greedy plans are decoded: greedy, with planning's
+/// departure horizon and plan filter.
 SamplingOptions greedy_plan_sampling(const PlanningOptions& planning);
+/// How the world model's agents inside the plans are decoded: the same,
+/// with planning's world filter.
+SamplingOptions world_plan_sampling(const PlanningOptions& planning);
 
 class TokenPlanner : public Planner {
  public:

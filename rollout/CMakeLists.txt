@@ -7,6 +7,7 @@ awm_add_library(awm_rollout
     agent_signals.cpp
     at_fault.cpp
     motion_tokens.cpp
+    token_feasibility.cpp
     token_rollout.cpp
     utility.cpp
   DEPS

@@ -64,34 +64,91 @@ double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step
   return static_cast<double>(splitmix64(s) >> 11) * 0x1.0p-53;
 }
 
+namespace {
+
+// The softmax at `temperature` over the top_k largest logits (top_k <= 0:
+// all), largest first (ties by index): token order[i] has mass p[i] / z.
+struct TopKDistribution {
+  std::vector<int> order;
+  std::vector<double> p;
+  double z = 0.0;
+
+  TopKDistribution(const float* logits, int K, double temperature, int top_k) : order(K) {
+    std::iota(order.begin(), order.end(), 0);
+    const int k = (top_k <= 0 || top_k > K) ? K : top_k;
+    std::partial_sort(order.begin(), order.begin() + k, order.end(),
+                      [&](int a, int b) { return logits[a] > logits[b] || (logits[a] == logits[b] && a < b); });
+    order.resize(k);
+    const double t = std::max(temperature, 1e-6);
+    const double top = logits[order[0]] / t;
+    p.resize(k);
+    for (int i = 0; i < k; ++i) z += (p[i] = std::exp(logits[order[i]] / t - top));
+  }
+  // The position in `order` the inverse CDF at u picks.
+  int pick(double u) const {
+    const int k = static_cast<int>(p.size());
+    double acc = 0.0;
+    const double target = u * z;
+    int i = 0;
+    for (; i < k - 1; ++i) {
+      acc += p[i];
+      if (target < acc) break;
+    }
+    return i;
+  }
+  double log_prob(int position) const { return std::log(p[position] / z); }
+};
+
+// log softmax(logits)[k] at temperature 1.
+double full_log_prob(const float* logits, int K, int k) {
+  const float top = *std::max_element(logits, logits + K);
+  double z = 0.0;
+  for (int i = 0; i < K; ++i) z += std::exp(double(logits[i]) - top);
+  return double(logits[k]) - top - std::log(z);
+}
+
+}  // namespace
+
 int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob) {
   if (K <= 0) throw std::invalid_argument("sample_token: no logits");
   if (greedy) {  // the first of the largest logits
     const int best = static_cast<int>(std::max_element(logits, logits + K) - logits);
-    double z = 0.0;
-    for (int i = 0; i < K; ++i) z += std::exp(double(logits[i]) - logits[best]);
-    if (log_prob) *log_prob = -std::log(z);
+    if (log_prob) *log_prob = full_log_prob(logits, K, best);
     return best;
   }
-  std::vector<int> order(K);
-  std::iota(order.begin(), order.end(), 0);
-  const int k = (top_k <= 0 || top_k > K) ? K : top_k;
-  std::partial_sort(order.begin(), order.begin() + k, order.end(),
-                    [&](int a, int b) { return logits[a] > logits[b] || (logits[a] == logits[b] && a < b); });
-  const double t = std::max(temperature, 1e-6);
-  const double top = logits[order[0]] / t;
-  std::vector<double> p(k);
-  double z = 0.0;
-  for (int i = 0; i < k; ++i) z += (p[i] = std::exp(logits[order[i]] / t - top));
-  int pick = 0;
-  double acc = 0.0;
-  const double target = u * z;
-  for (pick = 0; pick < k - 1; ++pick) {
-    acc += p[pick];
-    if (target < acc) break;
+  const TopKDistribution d(logits, K, temperature, top_k);
+  const int pick = d.pick(u);
+  if (log_prob) *log_prob = d.log_prob(pick);
+  return d.order[pick];
+}
+
+int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy,
+                          const std::function<double(int)>& uniform, int draws,
+                          const std::function<bool(int)>& feasible, double* log_prob) {
+  if (K <= 0) throw std::invalid_argument("sample_feasible_token: no logits");
+  if (greedy) {
+    const TopKDistribution d(logits, K, 1.0, std::max(1, draws));
+    int chosen = d.order[0];
+    for (int k : d.order)
+      if (feasible(k)) {
+        chosen = k;
+        break;
+      }
+    if (log_prob) *log_prob = full_log_prob(logits, K, chosen);
+    return chosen;
   }
-  if (log_prob) *log_prob = std::log(p[pick] / z);
-  return order[pick];
+  const TopKDistribution d(logits, K, temperature, top_k);
+  int first = -1;
+  for (int a = 0; a < std::max(1, draws); ++a) {
+    const int pick = d.pick(uniform(a));
+    if (first < 0) first = pick;
+    if (feasible(d.order[pick])) {
+      first = pick;
+      break;
+    }
+  }
+  if (log_prob) *log_prob = d.log_prob(first);
+  return d.order[first];
 }
 
 std::vector<uint8_t> standing_tokens(const std::vector<MotionToken>& tokens) {

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "scenario/map_index.h"
@@ -71,6 +72,17 @@ double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step
 /// inverse CDF at uniform u. Writes the log-probability under that
 /// distribution.
 int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob);
+
+/// sample_token under a feasibility predicate (TokenFeasibility). Sampling:
+/// draws with uniform(0), uniform(1), ... (up to `draws`) and keeps the
+/// first feasible token, which samples the distribution restricted to the
+/// feasible tokens. Greedy: the most likely feasible token among the `draws`
+/// most likely. When none passes, the plain pick (uniform(0), or the argmax).
+/// The log-probability written is the pick's under the unfiltered
+/// distribution, the one training recomputes log-probabilities under.
+int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy,
+                          const std::function<double(int)>& uniform, int draws,
+                          const std::function<bool(int)>& feasible, double* log_prob);
 
 /// A standing token moves its agent less than this in its 0.5 s.
 constexpr double kStandingDisplacement = 0.1;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <functional>
 
+#include <fmt/format.h>
+
 #include "scenario/map_index.h"
 
 namespace awm {
@@ -158,6 +160,83 @@ OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scene
   }
   normalise(0.0, 0.0, &f);
   return f;
+}
+
+}  // namespace awm
+
+namespace awm {
+
+OpenLoopTable open_loop_table(const std::vector<OpenLoopPolicy>& policies, const TokenVocabulary& vocab,
+                              const std::vector<const Scene*>& scenes, uint64_t seed) {
+  OpenLoopTable t;
+  for (const OpenLoopPolicy& p : policies)
+    t.models.push_back({p, evaluate_open_loop(*p.policy, vocab, scenes, p.samples, seed)});
+  ConstantVelocityTokenPolicy cv(vocab);
+  t.models.push_back({{"constant velocity", "constant_velocity", nullptr, 1}, evaluate_open_loop(cv, vocab, scenes, 1, seed)});
+  t.logged = evaluate_logged_open_loop(scenes);
+  LogReplayTokenPolicy replay(vocab);
+  t.logged_tokens = evaluate_open_loop(replay, vocab, scenes, 1, seed);
+  std::vector<const Scene*> halves[2];
+  for (size_t i = 0; i < scenes.size(); ++i) halves[i % 2].push_back(scenes[i]);
+  t.logged_even = evaluate_logged_open_loop(halves[0]);
+  t.logged_odd = evaluate_logged_open_loop(halves[1]);
+  return t;
+}
+
+std::vector<std::string> open_loop_table_lines(const OpenLoopTable& t) {
+  // Rates per generated vehicle; collisions split by the first agent hit,
+  // off-road by where the vehicle first left the drivable area.
+  std::vector<std::string> out;
+  out.push_back(fmt::format("{:<34} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
+                            "open loop, 8 s", "minADE", "minFDE", "collide", "vehicle", "ped", "cyclist", "object",
+                            "offroad", "edge", "junct", "away"));
+  std::vector<std::pair<std::string, const OpenLoopFigures*>> rows;
+  for (const auto& [p, f] : t.models) rows.push_back({p.name, &f});
+  rows.push_back({"log", &t.logged});
+  rows.push_back({"log, replayed as tokens", &t.logged_tokens});
+  for (const auto& [name, f] : rows)
+    out.push_back(fmt::format(
+        "{:<34} {:>7.2f} {:>7.2f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f} | {:>7.3f} {:>7.3f} {:>7.3f} {:>7.3f}", name,
+        f->min_ade, f->min_fde, f->collision_rate, f->collision_with[0], f->collision_with[1], f->collision_with[2],
+        f->collision_with[3], f->offroad_rate, f->offroad_at[1], f->offroad_at[2], f->offroad_at[3]));
+  out.push_back(fmt::format("({} vehicles moving at the history end)", t.logged.vehicles));
+  // WOSAC-style distribution match against the log on the same scenes.
+  out.push_back("");
+  out.push_back(fmt::format("{:<34} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "realism: JSD to the log", "speed", "accel",
+                            "yaw_rate", "nearest", "ttc", "lane_off"));
+  std::vector<std::pair<std::string, std::array<double, kNumRealismFeatures>>> divergences;
+  for (const auto& [p, f] : t.models) divergences.push_back({p.name, realism_divergence(f, t.logged)});
+  divergences.push_back({"log, even vs odd scenes", realism_divergence(t.logged_even, t.logged_odd)});
+  for (const auto& [name, d] : divergences)
+    out.push_back(fmt::format("{:<34} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f} {:>8.4f}", name, d[0], d[1], d[2], d[3],
+                              d[4], d[5]));
+  out.push_back("(Jensen-Shannon divergence of per-step feature histograms, 0 = same distribution, ln 2 = disjoint)");
+  return out;
+}
+
+std::vector<std::pair<std::string, std::vector<std::pair<std::string, double>>>> open_loop_table_metrics(
+    const OpenLoopTable& t) {
+  std::vector<std::pair<std::string, std::vector<std::pair<std::string, double>>>> out;
+  auto rates = [](const OpenLoopFigures& f) {
+    return std::vector<std::pair<std::string, double>>{
+        {"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
+        {"collision_vehicle", f.collision_with[0]}, {"collision_pedestrian", f.collision_with[1]},
+        {"collision_cyclist", f.collision_with[2]}, {"collision_object", f.collision_with[3]},
+        {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]}, {"offroad_junction", f.offroad_at[2]},
+        {"offroad_away", f.offroad_at[3]}, {"vehicles", double(f.vehicles)}};
+  };
+  for (const auto& [p, f] : t.models) out.push_back({p.event, rates(f)});
+  out.push_back({"logged", rates(t.logged)});
+  out.push_back({"logged_tokens", rates(t.logged_tokens)});
+  auto jsd = [](const std::array<double, kNumRealismFeatures>& d) {
+    std::vector<std::pair<std::string, double>> fields;
+    for (int f = 0; f < kNumRealismFeatures; ++f)
+      fields.emplace_back(std::string("jsd_") + realism_feature_name(static_cast<RealismFeature>(f)), d[f]);
+    return fields;
+  };
+  for (const auto& [p, f] : t.models) out.push_back({"realism_" + p.event, jsd(realism_divergence(f, t.logged))});
+  out.push_back({"realism_log_halves", jsd(realism_divergence(t.logged_even, t.logged_odd))});
+  return out;
 }
 
 }  // namespace awm

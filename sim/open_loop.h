@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "rollout/token_rollout.h"
@@ -44,5 +45,31 @@ std::array<double, kNumRealismFeatures> realism_divergence(const OpenLoopFigures
 /// The same rates of the logged vehicles themselves (minADE / minFDE 0):
 /// what a realistic world model should reproduce.
 OpenLoopFigures evaluate_logged_open_loop(const std::vector<const Scene*>& scenes);
+
+/// A policy of the open-loop table, under `name` in the printed table and
+/// `event` in the metrics.
+struct OpenLoopPolicy {
+  std::string name, event;
+  TokenPolicy* policy = nullptr;
+  int samples = 6;
+};
+
+/// What `awm pretrain` and `awm eval-world` report on the same scenes: each
+/// policy's figures, constant velocity's, the log's own, the log replayed
+/// through the vocabulary (the quantisation's floor), and the log's even
+/// and odd scenes (whose realism divergence is the floor sampling gives).
+struct OpenLoopTable {
+  std::vector<std::pair<OpenLoopPolicy, OpenLoopFigures>> models;  ///< the policies, then constant velocity
+  OpenLoopFigures logged, logged_tokens, logged_even, logged_odd;
+};
+OpenLoopTable open_loop_table(const std::vector<OpenLoopPolicy>& policies, const TokenVocabulary& vocab,
+                              const std::vector<const Scene*>& scenes, uint64_t seed);
+/// The table's rates and realism divergences as printed lines.
+std::vector<std::string> open_loop_table_lines(const OpenLoopTable& table);
+/// The table as metrics events: one per row (the policies' events,
+/// constant_velocity, logged, logged_tokens) and one realism_<event> of
+/// Jensen-Shannon divergences per model row, realism_log_halves last.
+std::vector<std::pair<std::string, std::vector<std::pair<std::string, double>>>> open_loop_table_metrics(
+    const OpenLoopTable& table);
 
 }  // namespace awm

@@ -141,6 +141,29 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   ASSERT_EQ(hosted.code, 0) << hosted.output;
   EXPECT_NE(hosted.output.find("hosting the world model"), std::string::npos) << hosted.output;
   EXPECT_NE(hosted.output.find("2 scenarios in"), std::string::npos) << hosted.output;
+  const Result filtered_host = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
+                                   (run_dir / "checkpoint.pt").string() + " --set eval.host_filter.keep_on_road=true" +
+                                   " --set eval.max_scenes=1 --set eval.split=test14-random");
+  ASSERT_EQ(filtered_host.code, 0) << filtered_host.output;
+  EXPECT_NE(filtered_host.output.find("(greedy, filtered: road)"), std::string::npos) << filtered_host.output;
+  // The world model's open-loop table, no path given (the experiment's
+  // world/), with the filtered world model as a second row.
+  const Result world = run("eval-world " + pt + " --set eval_world.scenes=2 --set eval_world.samples=2" +
+                           " --set eval_world.filter.keep_on_road=true --set eval_world.filter.avoid_contact=true");
+  ASSERT_EQ(world.code, 0) << world.output;
+  for (const char* row : {"world model, top-5 x 2", "filtered (road + contact)", "constant velocity", "log, replayed as tokens",
+                          "log, even vs odd scenes"})
+    EXPECT_NE(world.output.find(row), std::string::npos) << row << "\n" << world.output;
+  const std::string world_metrics = slurp(experiment / "eval-world" / "metrics.jsonl");
+  for (const char* event : {"\"event\": \"world_model\"", "\"event\": \"world_model_filtered\"", "\"event\": \"logged\"",
+                            "\"event\": \"realism_world_model_filtered\""})
+    EXPECT_NE(world_metrics.find(event), std::string::npos) << event << "\n" << world_metrics;
+  const Result bad_world = run("eval-world " + pt + " --set eval_world.world_model=" + (dir_ / "none.pt").string());
+  EXPECT_NE(bad_world.code, 0);
+  EXPECT_NE(bad_world.output.find("eval_world.world_model"), std::string::npos) << bad_world.output;
+  const Result bad_draws = run("eval-world " + pt + " --set eval_world.filter.draws=0");
+  EXPECT_NE(bad_draws.code, 0);
+  EXPECT_NE(bad_draws.output.find("eval_world.filter.draws must be in [1, 1024], got 0"), std::string::npos) << bad_draws.output;
   const Result bad_host = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
                               (dir_ / "none.pt").string());
   EXPECT_NE(bad_host.code, 0);

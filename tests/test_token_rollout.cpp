@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "rollout/token_feasibility.h"
 #include "rollout/token_rollout.h"
 #include "tests/test_support.h"
 #include "scenario/scenario_generator.h"
@@ -96,6 +97,125 @@ TEST(Sampling, GreedyTopKTemperatureAndLogProb) {
   // Temperature 2: p proportional to 1 and sqrt(3).
   sample_token(logits, 2, 2.0, 0, false, 0.99, &lp);
   EXPECT_NEAR(lp, std::log(1.0 / (1.0 + std::sqrt(3.0))), 1e-6);
+}
+
+TEST(Sampling, FeasibleTokensAreRedrawnFromTheRestOfTheDistribution) {
+  const float logits[3] = {float(std::log(0.5)), float(std::log(0.3)), float(std::log(0.2))};
+  const auto not_zero = [](int k) { return k != 0; };
+  const auto never = [](int) { return false; };
+  // Inverse CDF over (0.5, 0.3, 0.2): u < 0.5 -> 0, u < 0.8 -> 1, else 2.
+  const auto draws = [](std::vector<double> u) { return [u](int a) { return u.at(a); }; };
+  double lp = 0.0;
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.1, 0.6}), 8, not_zero, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.3), 1e-6);  // under the unfiltered distribution
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.1, 0.3, 0.9}), 8, not_zero, &lp), 2);
+  EXPECT_NEAR(lp, std::log(0.2), 1e-6);
+  // No draw passes: the first draw's token.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.7, 0.1, 0.9}), 3, never, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.3), 1e-6);
+  // Top-2 renormalises to (0.625, 0.375): u = 0.7 is token 1 there.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 2, false, draws({0.7}), 1, not_zero, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.375), 1e-6);
+  // Greedy: the most likely token that passes, among the `draws` most likely.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 8, not_zero, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.3), 1e-6);
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 1, not_zero, &lp), 0);
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 8, never, &lp), 0);
+  EXPECT_NEAR(lp, std::log(0.5), 1e-6);
+  // With every token feasible it is sample_token.
+  for (double u : {0.05, 0.45, 0.55, 0.95}) {
+    double a = 0.0, b = 0.0;
+    EXPECT_EQ(sample_feasible_token(logits, 3, 0.7, 0, false, draws({u}), 8, [](int) { return true; }, &a),
+              sample_token(logits, 3, 0.7, 0, false, u, &b));
+    EXPECT_DOUBLE_EQ(a, b);
+  }
+}
+
+// The restricted distribution, by a naive loop: redrawing until a feasible
+// token comes up samples p(k) / P(feasible) on the feasible tokens.
+TEST(Sampling, RedrawingSamplesTheFeasibleRestrictedDistribution) {
+  const float logits[4] = {float(std::log(0.4)), float(std::log(0.3)), float(std::log(0.2)), float(std::log(0.1))};
+  const auto feasible = [](int k) { return k == 1 || k == 3; };
+  std::vector<double> count(4, 0.0);
+  const int n = 20000;
+  for (int i = 0; i < n; ++i) {
+    const auto u = [i](int a) { return crn_uniform(7, 11, i, a, 0); };
+    ++count[sample_feasible_token(logits, 4, 1.0, 0, false, u, 64, feasible, nullptr)];
+  }
+  EXPECT_EQ(count[0] + count[2], 0.0);
+  EXPECT_NEAR(count[1] / n, 0.3 / 0.4, 0.015);
+  EXPECT_NEAR(count[3] / n, 0.1 / 0.4, 0.015);
+}
+
+// Vehicle tokens: standing, 5 m ahead, and 5 m ahead drifting 4 m left.
+TokenVocabulary drift_vocab() {
+  TokenVocabulary v = small_vocab();
+  MotionToken drift;
+  for (int j = 0; j < kStepsPerToken; ++j) drift.poses[j] = Pose2(1.0 * (j + 1), 0.8 * (j + 1), 0.0);
+  v.tokens[0] = {straight_token(0.0), straight_token(5.0), drift};
+  v.finalize();
+  return v;
+}
+
+RolloutState state_of(const RolloutBatch& batch, const Scene& s) {
+  RolloutState st;
+  st.batch = &batch;
+  const size_t n = s.agents.size();
+  st.pose.resize(n);
+  st.velocity.resize(n);
+  st.alive.assign(n, 0);
+  st.type.resize(n);
+  st.last_token.assign(n, -1);
+  for (size_t i = 0; i < n; ++i) st.place(i, s.agents[i], s.history_steps);
+  return st;
+}
+
+TEST(Feasibility, KeepOnRoadRejectsLeavingTheRoadNotStayingOut) {
+  const TokenVocabulary v = drift_vocab();
+  Scene s = straight_road_scene({});  // drivable for |y| <= 3.5
+  s.agents.push_back(straight_agent(10.0, 0.0, 10.0, s.num_steps));
+  s.agents.push_back(straight_agent(100.0, 5.0, 0.0, s.num_steps));  // already 2.45 m out with its left corners
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  const RolloutState st = state_of(batch, s);
+  TokenFeasibility f(v);
+  f.begin_step(st);
+  FeasibilityOptions road;
+  road.keep_on_road = true;
+  EXPECT_TRUE(f.feasible(0, 1, road));
+  EXPECT_FALSE(f.feasible(0, 2, road));  // ends at y = 4: corners at 4.95 m
+  EXPECT_TRUE(f.feasible(0, 2, FeasibilityOptions{}));
+  EXPECT_TRUE(f.feasible(1, 0, road));   // standing out there goes no further out
+  EXPECT_TRUE(f.feasible(1, 1, road));
+  EXPECT_FALSE(f.feasible(1, 2, road));
+  road.offroad_margin = 2.0;
+  EXPECT_TRUE(f.feasible(0, 2, road));  // 1.45 m out is within a 2 m margin
+}
+
+TEST(Feasibility, AvoidContactSeesCommittedTokensAndSkipsAgentsInContact) {
+  const TokenVocabulary v = drift_vocab();
+  Scene s = straight_road_scene({});
+  s.agents.push_back(straight_agent(10.0, 0.0, 10.0, s.num_steps));  // at x = 30 at the history end
+  s.agents.push_back(straight_agent(36.0, 0.0, 0.0, s.num_steps));   // stands 1.5 m ahead of agent 0's front
+  s.agents.push_back(straight_agent(10.0, -30.0, 0.0, s.num_steps));  // far off: never in the way
+  const RolloutBatch batch = RolloutBatch::make({&s}, 1);
+  const RolloutState st = state_of(batch, s);
+  TokenFeasibility f(v);
+  f.begin_step(st);
+  FeasibilityOptions contact;
+  contact.avoid_contact = true;
+  EXPECT_FALSE(f.feasible(0, 1, contact));  // 5 m ahead ends inside agent 1
+  EXPECT_TRUE(f.feasible(0, 0, contact));
+  EXPECT_TRUE(f.feasible(0, 1, FeasibilityOptions{}));
+  f.commit(1, 1);  // agent 1 drives 5 m ahead too: the gap stays
+  EXPECT_TRUE(f.feasible(0, 1, contact));
+  f.begin_step(st);  // a new step forgets the commits
+  EXPECT_FALSE(f.feasible(0, 1, contact));
+
+  // Agents already in contact are not checked against each other.
+  s.agents[1] = straight_agent(33.0, 0.0, 0.0, s.num_steps);
+  const RolloutState touching = state_of(batch, s);
+  f.begin_step(touching);
+  EXPECT_TRUE(f.feasible(0, 1, contact));
 }
 
 TEST(Sampling, AStandingAgentDepartsWhenStandingThroughTheHorizonIsTheLessLikely) {

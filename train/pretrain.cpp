@@ -221,45 +221,15 @@ PretrainResult run_pretraining(const PretrainConfig& c, const ModelConfig& m, co
     std::vector<const Scene*> scenes;
     for (size_t i = 0; i < std::min<size_t>(val.size(), c.open_loop_scenes); ++i) scenes.push_back(&val[i]);
     LearnedTokenPolicy world(model, vocab, io);
-    result.open_loop = evaluate_open_loop(world, vocab, scenes, 6, c.seed);
-    if (c.open_loop_top_k > 0) {
-      SamplingOptions top_k;
-      top_k.top_k = c.open_loop_top_k;
-      LearnedTokenPolicy world_k(model, vocab, io, top_k);
-      result.open_loop_top_k = evaluate_open_loop(world_k, vocab, scenes, 6, c.seed);
-    }
-    ConstantVelocityTokenPolicy cv(vocab);
-    result.constant_velocity = evaluate_open_loop(cv, vocab, scenes, 1, c.seed);
-    result.logged = evaluate_logged_open_loop(scenes);
-    LogReplayTokenPolicy replay(vocab);
-    result.logged_tokens = evaluate_open_loop(replay, vocab, scenes, 1, c.seed);
-    std::vector<const Scene*> halves[2];
-    for (size_t i = 0; i < scenes.size(); ++i) halves[i % 2].push_back(scenes[i]);
-    result.logged_even = evaluate_logged_open_loop(halves[0]);
-    result.logged_odd = evaluate_logged_open_loop(halves[1]);
+    SamplingOptions top_k;
+    top_k.top_k = c.open_loop_top_k;
+    LearnedTokenPolicy world_k(model, vocab, io, top_k);
+    std::vector<OpenLoopPolicy> policies = {{"world model, 6 samples", "open_loop", &world, 6}};
+    if (c.open_loop_top_k > 0)
+      policies.push_back({fmt::format("world model, top-{} x 6", c.open_loop_top_k), "open_loop_top_k", &world_k, 6});
+    result.open_loop = open_loop_table(policies, vocab, scenes, c.seed);
     model->train();
-    for (const auto& [name, f] : {std::pair<const char*, const OpenLoopFigures&>{"open_loop", result.open_loop},
-                                  {"open_loop_top_k", result.open_loop_top_k},
-                                  {"constant_velocity", result.constant_velocity}, {"logged", result.logged},
-                                  {"logged_tokens", result.logged_tokens}})
-      if (f.vehicles > 0) run.log_metrics(name, {{"min_ade", f.min_ade}, {"min_fde", f.min_fde}, {"collision_rate", f.collision_rate},
-                             {"collision_vehicle", f.collision_with[0]}, {"collision_pedestrian", f.collision_with[1]},
-                             {"collision_cyclist", f.collision_with[2]}, {"collision_object", f.collision_with[3]},
-                             {"offroad_rate", f.offroad_rate}, {"offroad_road_edge", f.offroad_at[1]},
-                             {"offroad_junction", f.offroad_at[2]}, {"offroad_away", f.offroad_at[3]},
-                             {"vehicles", double(f.vehicles)}});
-    std::vector<std::pair<const char*, std::array<double, kNumRealismFeatures>>> divergences = {
-        {"realism_world_model", realism_divergence(result.open_loop, result.logged)}};
-    if (result.open_loop_top_k.vehicles > 0)
-      divergences.push_back({"realism_world_model_top_k", realism_divergence(result.open_loop_top_k, result.logged)});
-    divergences.push_back({"realism_constant_velocity", realism_divergence(result.constant_velocity, result.logged)});
-    divergences.push_back({"realism_log_halves", realism_divergence(result.logged_even, result.logged_odd)});
-    for (const auto& [name, d] : divergences) {
-      std::vector<std::pair<std::string, double>> fields;
-      for (int f = 0; f < kNumRealismFeatures; ++f)
-        fields.emplace_back(std::string("jsd_") + realism_feature_name(static_cast<RealismFeature>(f)), d[f]);
-      run.log_metrics(name, fields);
-    }
+    for (const auto& [event, fields] : open_loop_table_metrics(result.open_loop)) run.log_metrics(event, fields);
   }
   result.steps_done = step;
   result.seconds = watch.seconds();

@@ -105,16 +105,10 @@ struct PretrainResult {
   double final_loss = 0.0;
   int skipped_steps = 0;  ///< updates dropped under pretrain.nonfinite = skip
   PretrainValidation validation;
-  /// World model only: open-loop 8 s rollouts on val14 (6 samples), and
-  /// constant velocity on the same scenes.
-  OpenLoopFigures open_loop, constant_velocity, logged;
-  OpenLoopFigures open_loop_top_k;  ///< the world model sampled from its top-k tokens (vehicles 0 when not run)
-  /// The log on the even and on the odd open-loop scenes: their realism
-  /// divergence is the floor that sampling alone gives.
-  OpenLoopFigures logged_even, logged_odd;  ///< logged: the same rates of the logs themselves
-  /// The logs replayed through the vocabulary (LogReplayTokenPolicy): the
-  /// rates the token quantisation alone gives, a world model's floor.
-  OpenLoopFigures logged_tokens;
+  /// World model only: open-loop 8 s rollouts on val14 (6 samples; whole
+  /// vocabulary and top-k) next to constant velocity and the log (models
+  /// empty when not run).
+  OpenLoopTable open_loop;
   double seconds = 0.0;
   std::string checkpoint;
 };

@@ -1,0 +1,82 @@
+// A realism filter on sampled motion tokens (docs/models.md, stop 37): a
+// token that takes a vehicle off the road, or into another agent's box, is
+// drawn again from the rest of the policy's distribution. The world model's
+// sampler applies it (SamplingOptions::feasibility); it is a property of the
+// sampler, not of the network, and is off unless a config turns it on.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rollout/token_rollout.h"
+
+namespace awm {
+
+struct FeasibilityOptions {
+  /// Vehicles: reject a token whose middle or end box has a corner more than
+  /// offroad_margin outside the drivable area, unless the vehicle is that
+  /// far out already and the token does not take it further.
+  bool keep_on_road = false;
+  /// Reject a token whose middle or end box meets another agent's forecast
+  /// box (agents in contact at the step's start are not checked together).
+  bool avoid_contact = false;
+  double offroad_margin = 0.3;  ///< m, as the open-loop and nuPlan drivable-area checks
+  int draws = 8;                ///< redraws (sampling) or candidates by likelihood (greedy) before giving up
+  bool any() const { return keep_on_road || avoid_contact; }
+
+  template <class V>
+  void visit(V& v) {
+    v("keep_on_road", keep_on_road,
+      "vehicles: redraw a token whose box (at 0.3 s or 0.5 s) has a corner more than offroad_margin outside the "
+      "drivable area, unless it is that far out already and goes no further");
+    v("avoid_contact", avoid_contact,
+      "redraw a token whose box meets another agent's forecast box (constant velocity, or the token already "
+      "drawn for it this step)");
+    v("offroad_margin", offroad_margin, "metres outside the drivable area keep_on_road tolerates (0.3: as the metrics)");
+    v("draws", draws, "redraws (sampling), or most likely tokens tried (greedy), before the unfiltered pick is kept");
+  }
+};
+
+/// "road", "contact", "road + contact" or "none": the checks that are on.
+std::string filter_name(const FeasibilityOptions& o);
+/// Throws std::invalid_argument naming `<section>.draws` / `.offroad_margin`
+/// when out of range.
+void validate(const FeasibilityOptions& o, const std::string& section);
+
+/// The checks of one token step of a rollout batch. Every slot is forecast
+/// over the step's 0.5 s at constant velocity (standing, for agents without
+/// tokens) until its own token is committed; from then on, its token's
+/// poses. Slots decided earlier in a step are thus seen as they will move.
+class TokenFeasibility {
+ public:
+  explicit TokenFeasibility(const TokenVocabulary& vocab) : vocab_(vocab) {}
+  /// Starts step state.token_step of state.batch: forecasts every slot, and
+  /// indexes the maps when the batch is new.
+  void begin_step(const RolloutState& state);
+  /// Whether token `token` (of the slot's type vocabulary) passes the
+  /// checks `options` asks for.
+  bool feasible(size_t slot, int token, const FeasibilityOptions& options) const;
+  /// The slot's token is decided: others are checked against its poses.
+  void commit(size_t slot, int token);
+
+ private:
+  struct Forecast {
+    OrientedBox middle, end;  ///< boxes at sub-steps 3 and 5 of the step
+  };
+  Forecast token_forecast(size_t slot, int token) const;
+  static double worst_corner_outside(const OrientedBox& box, const MapIndex& map);
+
+  const TokenVocabulary& vocab_;
+  const RolloutState* state_ = nullptr;
+  const RolloutBatch* batch_ = nullptr;
+  std::map<const Scene*, std::unique_ptr<MapIndex>> maps_;
+  std::vector<const MapIndex*> map_of_;   ///< [B]
+  std::vector<OrientedBox> now_;          ///< [B * N] boxes at the step's start
+  std::vector<Forecast> forecast_;        ///< [B * N]
+  std::vector<double> outside_now_;       ///< [B * N] vehicles' worst corner distance outside the drivable area (capped)
+};
+
+}  // namespace awm
