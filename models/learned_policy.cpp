@@ -96,12 +96,8 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       if (so.feasibility.any()) {
         auto feasible = [&](int k) { return feasibility_->feasible(slot, k, so.feasibility); };
         if (!feasible(token)) {
-          auto uniform = [&](int draw) {
-            return draw == 0 ? u : crn_uniform(seed ^ (0x5851F42D4C957F2Dull * uint64_t(draw)), rb.scenes[b]->seed, n,
-                                               s.token_step, rb.sample[b]);
-          };
-          token = sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, uniform,
-                                        so.feasibility.draws, feasible, &lp);
+          const double u_redraw = crn_uniform(~seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
+          token = sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, u, u_redraw, feasible, &lp);
         }
         feasibility_->commit(slot, token);
       }

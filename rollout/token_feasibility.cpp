@@ -1,6 +1,7 @@
 #include "rollout/token_feasibility.h"
 
 #include <algorithm>
+#include <sstream>
 #include <stdexcept>
 
 namespace awm {
@@ -23,10 +24,9 @@ std::string filter_name(const FeasibilityOptions& o) {
 }
 
 void validate(const FeasibilityOptions& o, const std::string& section) {
-  if (o.draws < 1 || o.draws > 1024)
-    throw std::invalid_argument(section + ".draws must be in [1, 1024], got " + std::to_string(o.draws));
   if (!(o.offroad_margin >= 0.0 && o.offroad_margin <= 5.0))
-    throw std::invalid_argument(section + ".offroad_margin must be in [0, 5] m, got " + std::to_string(o.offroad_margin));
+    throw std::invalid_argument(section + ".offroad_margin must be in [0, 5] m, got " +
+                                (std::ostringstream() << o.offroad_margin).str());
 }
 
 void TokenFeasibility::begin_step(const RolloutState& state) {

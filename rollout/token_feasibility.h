@@ -24,7 +24,6 @@ struct FeasibilityOptions {
   /// box (agents in contact at the step's start are not checked together).
   bool avoid_contact = false;
   double offroad_margin = 0.3;  ///< m, as the open-loop and nuPlan drivable-area checks
-  int draws = 8;                ///< redraws (sampling) or candidates by likelihood (greedy) before giving up
   bool any() const { return keep_on_road || avoid_contact; }
 
   template <class V>
@@ -36,14 +35,13 @@ struct FeasibilityOptions {
       "redraw a token whose box meets another agent's forecast box (constant velocity, or the token already "
       "drawn for it this step)");
     v("offroad_margin", offroad_margin, "metres outside the drivable area keep_on_road tolerates (0.3: as the metrics)");
-    v("draws", draws, "redraws (sampling), or most likely tokens tried (greedy), before the unfiltered pick is kept");
   }
 };
 
 /// "road", "contact", "road + contact" or "none": the checks that are on.
 std::string filter_name(const FeasibilityOptions& o);
-/// Throws std::invalid_argument naming `<section>.draws` / `.offroad_margin`
-/// when out of range.
+/// Throws std::invalid_argument naming `<section>.offroad_margin` when out
+/// of range.
 void validate(const FeasibilityOptions& o, const std::string& section);
 
 /// The checks of one token step of a rollout batch. Every slot is forecast

@@ -97,6 +97,7 @@ struct TopKDistribution {
     return i;
   }
   double log_prob(int position) const { return std::log(p[position] / z); }
+
 };
 
 // log softmax(logits)[k] at temperature 1.
@@ -122,33 +123,38 @@ int sample_token(const float* logits, int K, double temperature, int top_k, bool
   return d.order[pick];
 }
 
-int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy,
-                          const std::function<double(int)>& uniform, int draws,
-                          const std::function<bool(int)>& feasible, double* log_prob) {
-  if (K <= 0) throw std::invalid_argument("sample_feasible_token: no logits");
-  if (greedy) {
-    const TopKDistribution d(logits, K, 1.0, std::max(1, draws));
-    int chosen = d.order[0];
-    for (int k : d.order)
-      if (feasible(k)) {
-        chosen = k;
-        break;
-      }
-    if (log_prob) *log_prob = full_log_prob(logits, K, chosen);
-    return chosen;
-  }
-  const TopKDistribution d(logits, K, temperature, top_k);
-  int first = -1;
-  for (int a = 0; a < std::max(1, draws); ++a) {
-    const int pick = d.pick(uniform(a));
-    if (first < 0) first = pick;
-    if (feasible(d.order[pick])) {
-      first = pick;
-      break;
+int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u,
+                          double u_redraw, const std::function<bool(int)>& feasible, double* log_prob) {
+  double plain_lp = 0.0;
+  const int plain = sample_token(logits, K, temperature, top_k, greedy, u, &plain_lp);
+  if (log_prob) *log_prob = plain_lp;
+  if (feasible(plain)) return plain;
+  // The distribution the pick came from, then (none of it passing) the
+  // whole vocabulary's at the same temperature.
+  const bool one_stage = greedy || top_k <= 0 || top_k >= K;
+  for (const int k : {one_stage ? K : top_k, K}) {
+    const TopKDistribution d(logits, K, greedy ? 1.0 : temperature, k);
+    std::vector<uint8_t> ok(d.order.size());
+    double mass = 0.0;
+    for (size_t i = 0; i < d.order.size(); ++i) {
+      if (greedy && mass > 0.0) break;  // the most likely token that passes
+      if ((ok[i] = feasible(d.order[i]))) mass += d.p[i];
     }
+    if (mass <= 0.0) continue;
+    const double target = u_redraw * mass;
+    double acc = 0.0;
+    size_t pick = 0;
+    for (size_t i = 0; i < d.order.size(); ++i) {
+      if (!ok[i]) continue;
+      pick = i;
+      acc += d.p[i];
+      if (greedy || target < acc) break;
+    }
+    const int token = d.order[pick];
+    if (log_prob) *log_prob = greedy ? full_log_prob(logits, K, token) : d.log_prob(static_cast<int>(pick));
+    return token;
   }
-  if (log_prob) *log_prob = d.log_prob(first);
-  return d.order[first];
+  return plain;
 }
 
 std::vector<uint8_t> standing_tokens(const std::vector<MotionToken>& tokens) {

@@ -73,16 +73,15 @@ double crn_uniform(uint64_t seed, uint64_t scene_seed, int agent, int token_step
 /// distribution.
 int sample_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u, double* log_prob);
 
-/// sample_token under a feasibility predicate (TokenFeasibility). Sampling:
-/// draws with uniform(0), uniform(1), ... (up to `draws`) and keeps the
-/// first feasible token, which samples the distribution restricted to the
-/// feasible tokens. Greedy: the most likely feasible token among the `draws`
-/// most likely. When none passes, the plain pick (uniform(0), or the argmax).
-/// The log-probability written is the pick's under the unfiltered
-/// distribution, the one training recomputes log-probabilities under.
-int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy,
-                          const std::function<double(int)>& uniform, int draws,
-                          const std::function<bool(int)>& feasible, double* log_prob);
+/// sample_token under a feasibility predicate (TokenFeasibility): the
+/// plain pick (at u) when it passes; else a draw at u_redraw from the same
+/// distribution restricted to the tokens that pass (greedy: the most likely
+/// of them), and when none of the top_k passes, from the whole vocabulary's
+/// restricted so; when no token passes, the plain pick. The log-probability
+/// written is the pick's under the unfiltered distribution it was drawn
+/// from (the top k, or the whole vocabulary at that temperature).
+int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u,
+                          double u_redraw, const std::function<bool(int)>& feasible, double* log_prob);
 
 /// A standing token moves its agent less than this in its 0.5 s.
 constexpr double kStandingDisplacement = 0.1;

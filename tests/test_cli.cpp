@@ -161,9 +161,10 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result bad_world = run("eval-world " + pt + " --set eval_world.world_model=" + (dir_ / "none.pt").string());
   EXPECT_NE(bad_world.code, 0);
   EXPECT_NE(bad_world.output.find("eval_world.world_model"), std::string::npos) << bad_world.output;
-  const Result bad_draws = run("eval-world " + pt + " --set eval_world.filter.draws=0");
-  EXPECT_NE(bad_draws.code, 0);
-  EXPECT_NE(bad_draws.output.find("eval_world.filter.draws must be in [1, 1024], got 0"), std::string::npos) << bad_draws.output;
+  const Result bad_margin = run("eval-world " + pt + " --set eval_world.filter.offroad_margin=-1");
+  EXPECT_NE(bad_margin.code, 0);
+  EXPECT_NE(bad_margin.output.find("eval_world.filter.offroad_margin must be in [0, 5] m, got -1"), std::string::npos)
+      << bad_margin.output;
   const Result bad_host = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
                               (dir_ / "none.pt").string());
   EXPECT_NE(bad_host.code, 0);

@@ -103,45 +103,50 @@ TEST(Sampling, FeasibleTokensAreRedrawnFromTheRestOfTheDistribution) {
   const float logits[3] = {float(std::log(0.5)), float(std::log(0.3)), float(std::log(0.2))};
   const auto not_zero = [](int k) { return k != 0; };
   const auto never = [](int) { return false; };
-  // Inverse CDF over (0.5, 0.3, 0.2): u < 0.5 -> 0, u < 0.8 -> 1, else 2.
-  const auto draws = [](std::vector<double> u) { return [u](int a) { return u.at(a); }; };
+  const auto always = [](int) { return true; };
   double lp = 0.0;
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.1, 0.6}), 8, not_zero, &lp), 1);
+  // Inverse CDF over (0.5, 0.3, 0.2): u = 0.6 is token 1, which passes.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, 0.6, 0.99, not_zero, &lp), 1);
+  EXPECT_NEAR(lp, std::log(0.3), 1e-6);
+  // u = 0.1 is token 0, which fails: the redraw is over (0.3, 0.2) / 0.5,
+  // u_redraw = 0.5 -> token 1, 0.7 -> token 2.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, 0.1, 0.5, not_zero, &lp), 1);
   EXPECT_NEAR(lp, std::log(0.3), 1e-6);  // under the unfiltered distribution
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.1, 0.3, 0.9}), 8, not_zero, &lp), 2);
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, 0.1, 0.7, not_zero, &lp), 2);
   EXPECT_NEAR(lp, std::log(0.2), 1e-6);
-  // No draw passes: the first draw's token.
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, draws({0.7, 0.1, 0.9}), 3, never, &lp), 1);
+  // Nothing passes: the plain pick.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, 0.7, 0.1, never, &lp), 1);
   EXPECT_NEAR(lp, std::log(0.3), 1e-6);
-  // Top-2 renormalises to (0.625, 0.375): u = 0.7 is token 1 there.
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 2, false, draws({0.7}), 1, not_zero, &lp), 1);
+  // Top-1 holds only token 0: the redraw goes to the whole vocabulary.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 1, false, 0.3, 0.7, not_zero, &lp), 2);
+  EXPECT_NEAR(lp, std::log(0.2), 1e-6);
+  // Top-2 renormalises to (0.625, 0.375): the redraw stays in it.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 2, false, 0.3, 0.99, not_zero, &lp), 1);
   EXPECT_NEAR(lp, std::log(0.375), 1e-6);
-  // Greedy: the most likely token that passes, among the `draws` most likely.
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 8, not_zero, &lp), 1);
+  // Greedy: the most likely token that passes, its full-softmax log-probability.
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, 0.0, 0.99, not_zero, &lp), 1);
   EXPECT_NEAR(lp, std::log(0.3), 1e-6);
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 1, not_zero, &lp), 0);
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, draws({}), 8, never, &lp), 0);
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, 0.0, 0.0, [](int k) { return k == 2; }, &lp), 2);
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, true, 0.0, 0.0, never, &lp), 0);
   EXPECT_NEAR(lp, std::log(0.5), 1e-6);
   // With every token feasible it is sample_token.
   for (double u : {0.05, 0.45, 0.55, 0.95}) {
     double a = 0.0, b = 0.0;
-    EXPECT_EQ(sample_feasible_token(logits, 3, 0.7, 0, false, draws({u}), 8, [](int) { return true; }, &a),
-              sample_token(logits, 3, 0.7, 0, false, u, &b));
+    EXPECT_EQ(sample_feasible_token(logits, 3, 0.7, 0, false, u, 0.5, always, &a), sample_token(logits, 3, 0.7, 0, false, u, &b));
     EXPECT_DOUBLE_EQ(a, b);
   }
 }
 
-// The restricted distribution, by a naive loop: redrawing until a feasible
-// token comes up samples p(k) / P(feasible) on the feasible tokens.
-TEST(Sampling, RedrawingSamplesTheFeasibleRestrictedDistribution) {
+// By a naive loop over many draws: the filtered sampler samples
+// p(k) / P(feasible) on the feasible tokens, 0 elsewhere.
+TEST(Sampling, TheFilteredSamplerSamplesTheRestrictedDistribution) {
   const float logits[4] = {float(std::log(0.4)), float(std::log(0.3)), float(std::log(0.2)), float(std::log(0.1))};
   const auto feasible = [](int k) { return k == 1 || k == 3; };
   std::vector<double> count(4, 0.0);
   const int n = 20000;
-  for (int i = 0; i < n; ++i) {
-    const auto u = [i](int a) { return crn_uniform(7, 11, i, a, 0); };
-    ++count[sample_feasible_token(logits, 4, 1.0, 0, false, u, 64, feasible, nullptr)];
-  }
+  for (int i = 0; i < n; ++i)
+    ++count[sample_feasible_token(logits, 4, 1.0, 0, false, crn_uniform(7, 11, i, 0, 0), crn_uniform(7, 11, i, 1, 0),
+                                  feasible, nullptr)];
   EXPECT_EQ(count[0] + count[2], 0.0);
   EXPECT_NEAR(count[1] / n, 0.3 / 0.4, 0.015);
   EXPECT_NEAR(count[3] / n, 0.1 / 0.4, 0.015);

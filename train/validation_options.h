@@ -12,7 +12,12 @@ namespace awm {
 /// from the eval section (cli: validation_options).
 struct ValidationOptions {
   ClosedLoopOptions loop;
-  PlanningOptions planning{8};  ///< 8 scenes per batched rollout unless the eval section says otherwise
+  /// 8 scenes per batched rollout unless the eval section says otherwise.
+  PlanningOptions planning = [] {
+    PlanningOptions p;
+    p.batch_scenes = 8;
+    return p;
+  }();
 };
 
 }  // namespace awm
