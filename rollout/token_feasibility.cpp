@@ -9,7 +9,7 @@ namespace awm {
 namespace {
 
 constexpr double kOutsideCap = 5.0;  // m: distances outside the drivable area are measured up to this
-constexpr int kMiddle = 2, kEnd = kStepsPerToken - 1;  // sub-steps 3 and 5 of a token (0.3 s, 0.5 s)
+constexpr double kSubstepDt = 0.1;
 
 bool overlap(const OrientedBox& a, const OrientedBox& b) {
   const double rr = a.radius() + b.radius();
@@ -56,9 +56,8 @@ void TokenFeasibility::begin_step(const RolloutState& state) {
       now_[s] = {p.position(), p.heading, a.length, a.width};
       const bool moves = token_type_index(state.type[s]) >= 0;
       const Vec2 v = moves ? state.velocity[s] : Vec2{0.0, 0.0};
-      const double dt = 0.1;
-      forecast_[s].middle = {p.position() + v * (dt * (kMiddle + 1)), p.heading, a.length, a.width};
-      forecast_[s].end = {p.position() + v * (dt * (kEnd + 1)), p.heading, a.length, a.width};
+      for (int j = 0; j < kStepsPerToken; ++j)
+        forecast_[s][j] = {p.position() + v * (kSubstepDt * (j + 1)), p.heading, a.length, a.width};
       if (state.type[s] == AgentType::kVehicle)
         outside_now_[s] = worst_corner_outside(now_[s], *map_of_[b]);
     }
@@ -78,8 +77,12 @@ TokenFeasibility::Forecast TokenFeasibility::token_forecast(size_t slot, int tok
   const MotionToken& tok = vocab_.tokens[type].at(token);
   const Pose2& p = state_->pose[slot];
   const OrientedBox& now = now_[slot];
-  const Pose2 m = p.compose(tok.poses[kMiddle]), e = p.compose(tok.poses[kEnd]);
-  return {{m.position(), m.heading, now.length, now.width}, {e.position(), e.heading, now.length, now.width}};
+  Forecast f;
+  for (int j = 0; j < kStepsPerToken; ++j) {
+    const Pose2 q = p.compose(tok.poses[j]);
+    f[j] = {q.position(), q.heading, now.length, now.width};
+  }
+  return f;
 }
 
 bool TokenFeasibility::feasible(size_t slot, int token, const FeasibilityOptions& options) const {
@@ -90,14 +93,16 @@ bool TokenFeasibility::feasible(size_t slot, int token, const FeasibilityOptions
   if (options.keep_on_road && state_->type[slot] == AgentType::kVehicle) {
     const MapIndex& map = *map_of_[b];
     const double allowed = std::max(options.offroad_margin, outside_now_[slot]);
-    if (worst_corner_outside(f.middle, map) > allowed || worst_corner_outside(f.end, map) > allowed) return false;
+    for (const OrientedBox& box : f)
+      if (worst_corner_outside(box, map) > allowed) return false;
   }
   if (options.avoid_contact) {
     const int agents = std::min<int>(rb.N, static_cast<int>(rb.scenes[b]->agents.size()));
     for (int j = 0; j < agents; ++j) {
       const size_t o = size_t(b) * rb.N + j;
       if (o == slot || !state_->alive[o] || overlap(now_[slot], now_[o])) continue;
-      if (overlap(f.middle, forecast_[o].middle) || overlap(f.end, forecast_[o].end)) return false;
+      for (int k = 0; k < kStepsPerToken; ++k)
+        if (overlap(f[k], forecast_[o][k])) return false;
     }
   }
   return true;

@@ -5,6 +5,7 @@
 // sampler, not of the network, and is off unless a config turns it on.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -16,12 +17,13 @@
 namespace awm {
 
 struct FeasibilityOptions {
-  /// Vehicles: reject a token whose middle or end box has a corner more than
+  /// Vehicles: reject a token whose box at a sub-step has a corner more than
   /// offroad_margin outside the drivable area, unless the vehicle is that
   /// far out already and the token does not take it further.
   bool keep_on_road = false;
-  /// Reject a token whose middle or end box meets another agent's forecast
-  /// box (agents in contact at the step's start are not checked together).
+  /// Reject a token whose box at a sub-step meets another agent's forecast
+  /// box there (agents in contact at the step's start are not checked
+  /// together).
   bool avoid_contact = false;
   double offroad_margin = 0.3;  ///< m, as the open-loop and nuPlan drivable-area checks
   bool any() const { return keep_on_road || avoid_contact; }
@@ -29,7 +31,7 @@ struct FeasibilityOptions {
   template <class V>
   void visit(V& v) {
     v("keep_on_road", keep_on_road,
-      "vehicles: redraw a token whose box (at 0.3 s or 0.5 s) has a corner more than offroad_margin outside the "
+      "vehicles: redraw a token whose box (at any 0.1 s sub-step) has a corner more than offroad_margin outside the "
       "drivable area, unless it is that far out already and goes no further");
     v("avoid_contact", avoid_contact,
       "redraw a token whose box meets another agent's forecast box (constant velocity, or the token already "
@@ -61,9 +63,7 @@ class TokenFeasibility {
   void commit(size_t slot, int token);
 
  private:
-  struct Forecast {
-    OrientedBox middle, end;  ///< boxes at sub-steps 3 and 5 of the step
-  };
+  using Forecast = std::array<OrientedBox, kStepsPerToken>;  ///< boxes at the step's 5 sub-steps
   Forecast token_forecast(size_t slot, int token) const;
   static double worst_corner_outside(const OrientedBox& box, const MapIndex& map);
 

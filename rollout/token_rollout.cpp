@@ -130,14 +130,16 @@ int sample_feasible_token(const float* logits, int K, double temperature, int to
   if (log_prob) *log_prob = plain_lp;
   if (feasible(plain)) return plain;
   // The distribution the pick came from, then (none of it passing) the
-  // whole vocabulary's at the same temperature.
+  // whole vocabulary's at the same temperature, its most likely token.
   const bool one_stage = greedy || top_k <= 0 || top_k >= K;
-  for (const int k : {one_stage ? K : top_k, K}) {
+  for (const int stage : {0, 1}) {
+    const int k = stage == 0 && !one_stage ? top_k : K;
+    const bool most_likely = greedy || (stage == 1 && !one_stage);
     const TopKDistribution d(logits, K, greedy ? 1.0 : temperature, k);
     std::vector<uint8_t> ok(d.order.size());
     double mass = 0.0;
     for (size_t i = 0; i < d.order.size(); ++i) {
-      if (greedy && mass > 0.0) break;  // the most likely token that passes
+      if (most_likely && mass > 0.0) break;  // the most likely token that passes
       if ((ok[i] = feasible(d.order[i]))) mass += d.p[i];
     }
     if (mass <= 0.0) continue;
@@ -148,7 +150,7 @@ int sample_feasible_token(const float* logits, int K, double temperature, int to
       if (!ok[i]) continue;
       pick = i;
       acc += d.p[i];
-      if (greedy || target < acc) break;
+      if (most_likely || target < acc) break;
     }
     const int token = d.order[pick];
     if (log_prob) *log_prob = greedy ? full_log_prob(logits, K, token) : d.log_prob(static_cast<int>(pick));

@@ -76,10 +76,12 @@ int sample_token(const float* logits, int K, double temperature, int top_k, bool
 /// sample_token under a feasibility predicate (TokenFeasibility): the
 /// plain pick (at u) when it passes; else a draw at u_redraw from the same
 /// distribution restricted to the tokens that pass (greedy: the most likely
-/// of them), and when none of the top_k passes, from the whole vocabulary's
-/// restricted so; when no token passes, the plain pick. The log-probability
-/// written is the pick's under the unfiltered distribution it was drawn
-/// from (the top k, or the whole vocabulary at that temperature).
+/// of them); when none of the top_k passes, the most likely token of the
+/// whole vocabulary that passes (a draw from the vocabulary's low-mass tail
+/// moves agents erratically: docs/models.md, stop 37); when no token passes,
+/// the plain pick. The log-probability written is the pick's under the
+/// unfiltered distribution it was taken from (the top k, or the whole
+/// vocabulary at that temperature).
 int sample_feasible_token(const float* logits, int K, double temperature, int top_k, bool greedy, double u,
                           double u_redraw, const std::function<bool(int)>& feasible, double* log_prob);
 

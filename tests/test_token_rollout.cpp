@@ -117,8 +117,13 @@ TEST(Sampling, FeasibleTokensAreRedrawnFromTheRestOfTheDistribution) {
   // Nothing passes: the plain pick.
   EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 0, false, 0.7, 0.1, never, &lp), 1);
   EXPECT_NEAR(lp, std::log(0.3), 1e-6);
-  // Top-1 holds only token 0: the redraw goes to the whole vocabulary.
-  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 1, false, 0.3, 0.7, not_zero, &lp), 2);
+  // Top-1 holds only token 0: the whole vocabulary's most likely token that
+  // passes, whatever u_redraw.
+  for (double u_redraw : {0.1, 0.7, 0.99}) {
+    EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 1, false, 0.3, u_redraw, not_zero, &lp), 1);
+    EXPECT_NEAR(lp, std::log(0.3), 1e-6);
+  }
+  EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 1, false, 0.3, 0.1, [](int k) { return k == 2; }, &lp), 2);
   EXPECT_NEAR(lp, std::log(0.2), 1e-6);
   // Top-2 renormalises to (0.625, 0.375): the redraw stays in it.
   EXPECT_EQ(sample_feasible_token(logits, 3, 1.0, 2, false, 0.3, 0.99, not_zero, &lp), 1);
