@@ -97,7 +97,13 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
         auto feasible = [&](int k) { return feasibility_->feasible(slot, k, so.feasibility); };
         if (!feasible(token)) {
           const double u_redraw = crn_uniform(~seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
-          token = sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, u, u_redraw, feasible, &lp);
+          double passing_lp = 0.0;
+          const int passing =
+              sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, u, u_redraw, feasible, &passing_lp);
+          if (feasible(passing)) {  // else no token passes: the pick stays (the departing one too)
+            token = passing;
+            lp = passing_lp;
+          }
         }
         feasibility_->commit(slot, token);
       }

@@ -97,7 +97,6 @@ struct TopKDistribution {
     return i;
   }
   double log_prob(int position) const { return std::log(p[position] / z); }
-
 };
 
 // log softmax(logits)[k] at temperature 1.
@@ -133,6 +132,7 @@ int sample_feasible_token(const float* logits, int K, double temperature, int to
   // whole vocabulary's at the same temperature, its most likely token.
   const bool one_stage = greedy || top_k <= 0 || top_k >= K;
   for (const int stage : {0, 1}) {
+    if (stage == 1 && one_stage) break;  // stage 0 was the whole vocabulary already
     const int k = stage == 0 && !one_stage ? top_k : K;
     const bool most_likely = greedy || (stage == 1 && !one_stage);
     const TopKDistribution d(logits, K, greedy ? 1.0 : temperature, k);

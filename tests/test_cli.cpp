@@ -154,6 +154,14 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   for (const char* row : {"world model, top-5 x 2", "filtered (road + contact)", "constant velocity", "log, replayed as tokens",
                           "log, even vs odd scenes"})
     EXPECT_NE(world.output.find(row), std::string::npos) << row << "\n" << world.output;
+  // The filter acts: the filtered row's figures are not the plain row's again.
+  const auto row_of = [&](const std::string& name) {
+    const size_t at = world.output.find(name);
+    if (at == std::string::npos) return std::string("missing");
+    const size_t figures = world.output.find_first_not_of(' ', at + name.size());
+    return world.output.substr(figures, world.output.find('\n', at) - figures);
+  };
+  EXPECT_NE(row_of("world model, top-5 x 2"), row_of("  filtered (road + contact)")) << world.output;
   const std::string world_metrics = slurp(experiment / "eval-world" / "metrics.jsonl");
   for (const char* event : {"\"event\": \"world_model\"", "\"event\": \"world_model_filtered\"", "\"event\": \"logged\"",
                             "\"event\": \"realism_world_model_filtered\""})
