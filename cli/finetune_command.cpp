@@ -39,8 +39,8 @@ int run_finetune(const AwmConfig& given, bool resume) {
   Log::info("{:<40} {:>10.2f}", "best (iteration " + std::to_string(r.best_iteration) + ")", r.best_score);
   Log::info("");
   Log::info("last iteration: reward {:.3f} (comfort {:.3f}, ttc {:.3f}, speed {:.3f}, progress {:.3f}), collision {:.3f}, "
-            "off-road {:.3f}, kl {:.4f}, clip {:.3f}, entropy {:.3f}",
-            t.reward, t.comfort, t.ttc, t.speed_limit, t.progress, t.collision_rate, t.offroad_rate, t.kl,
+            "off-road {:.3f}, no progress {:.3f}, kl {:.4f}, clip {:.3f}, entropy {:.3f}",
+            t.reward, t.comfort, t.ttc, t.speed_limit, t.progress, t.collision_rate, t.offroad_rate, t.no_progress_rate, t.kl,
             t.clip_fraction, t.entropy);
   if (total > 0)
     Log::info("throughput: {:.2f} rollouts (scene x sample) per second of GRPO work; rollout {:.0f}%, reward {:.0f}%, "

@@ -120,9 +120,10 @@ int main(int argc, char** argv) {
   try {
     if (*config_cmd) {
       const awm::AwmConfig cfg = awm::load_config(config_args.file, config_args.overrides);
+      const awm::AwmConfig defaults;
       if (docs)
-        std::fputs(awm::config::markdown_reference(awm::config::describe(awm::AwmConfig{}),
-                                                   "Configuration reference").c_str(), stdout);
+        std::fputs(awm::config::markdown_reference(awm::config::describe(defaults), "Configuration reference").c_str(),
+                   stdout);
       else
         std::fputs(awm::config::to_yaml(cfg).c_str(), stdout);
       return 0;

@@ -4,7 +4,9 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <stdexcept>
 
+#include "core/config_checks.h"
 #include "rollout/agent_signals.h"
 #include "scenario/comfort.h"
 
@@ -21,6 +23,8 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
   out.T = rec.T;
   const size_t n = size_t(rec.B) * rec.T;
   out.progress.assign(n, 0.f);
+  out.ego_metres.assign(n, 0.f);
+  out.expert_metres.assign(n, 0.f);
   out.at_fault.assign(n, 0.f);
   for (auto& c : out.cost) c.assign(n, 0.f);
   const int K = kStepsPerToken * rec.T + 1;
@@ -49,6 +53,8 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
       if (s1 < scene.num_steps && ego.valid[s0] && ego.valid[s1])
         expert = (Vec2(ego.states[s1].x, ego.states[s1].y) - Vec2(ego.states[s0].x, ego.states[s0].y)).norm();
       const double mine = rec.ego_progress[i];
+      out.ego_metres[i] = static_cast<float>(mine);
+      out.expert_metres[i] = static_cast<float>(expert);
       out.progress[i] = static_cast<float>(expert < 0.5 ? (mine > -0.5 ? 1.0 : 0.0) : std::clamp(mine / expert, 0.0, 1.0));
       double wrong = 0.0, over = 0.0;
       bool uncomfortable = false;
@@ -116,11 +122,47 @@ std::vector<float> scene_utility(const StepTerms& terms, const UtilityConfig& cf
   return U;
 }
 
-void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask, bool at_fault_only) {
+std::vector<float> rollout_progress_ratio(const StepTerms& terms) {
+  constexpr double kFloor = 2.0;  // m, nuPlan's score_progress_threshold and Plan-R1's progress_threshold
+  const size_t n = size_t(terms.B) * terms.T;
+  if (terms.ego_metres.size() != n || terms.expert_metres.size() != n)
+    throw std::invalid_argument("rollout_progress_ratio: the terms carry no per-step metres (ego_metres, expert_metres)");
+  std::vector<float> ratio(terms.B, 1.f);
+  for (int b = 0; b < terms.B; ++b) {
+    double ego = 0.0, expert = 0.0;
+    for (int t = 0; t < terms.T; ++t) {
+      ego += terms.at(terms.ego_metres, b, t);
+      expert += terms.at(terms.expert_metres, b, t);
+    }
+    ratio[b] = static_cast<float>(std::min(1.0, std::max(ego, kFloor) / std::max(expert, kFloor)));
+  }
+  return ratio;
+}
+
+void validate(const Planr1RewardOptions& o, const std::string& section) {
+  const SectionChecks check(section);
+  check.in_range("comfort_weight", o.comfort_weight, 0.0, 1e6);
+  check.in_range("ttc_weight", o.ttc_weight, 0.0, 1e6);
+  check.in_range("speed_limit_weight", o.speed_limit_weight, 0.0, 1e6);
+  check.in_range("progress_weight", o.progress_weight, 0.0, 1e6);
+  if (!(o.comfort_weight + o.ttc_weight + o.speed_limit_weight + o.progress_weight > 0.0))
+    throw std::invalid_argument(section + ": at least one of the four reward weights must be > 0");
+  if (o.progress != "step" && o.progress != "outcome")
+    throw std::invalid_argument(section + ".progress must be step or outcome, got '" + o.progress + "'");
+  check.in_range("making_progress", o.making_progress, 0.0, 1.0);
+}
+
+void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vector<float>* mask, bool at_fault_only,
+                   const Planr1RewardOptions& o) {
   const size_t n = terms.progress.size();
   reward->assign(n, 0.f);
   mask->assign(n, 1.f);
+  const double total = o.comfort_weight + o.ttc_weight + o.speed_limit_weight + o.progress_weight;
+  const bool outcome = o.progress == "outcome";
+  const std::vector<float> ratio =
+      outcome || o.making_progress > 0.0 ? rollout_progress_ratio(terms) : std::vector<float>(terms.B, 1.f);
   for (int b = 0; b < terms.B; ++b) {
+    const double making = o.making_progress > 0.0 && ratio[b] < o.making_progress ? 0.0 : 1.0;
     bool ended = false;
     for (int t = 0; t < terms.T; ++t) {
       const size_t i = size_t(b) * terms.T + t;
@@ -130,9 +172,11 @@ void planr1_reward(const StepTerms& terms, std::vector<float>* reward, std::vect
       }
       const double on_road = 1.0 - terms.cost[kCostOffroad][i];
       const double no_collision = 1.0 - (at_fault_only ? terms.at_fault[i] : terms.cost[kCostCollision][i]);
-      const double weighted = 2.0 * (1.0 - terms.cost[kCostComfort][i]) + 5.0 * (1.0 - terms.cost[kCostTtc][i]) +
-                              4.0 * (1.0 - terms.cost[kCostSpeed][i]) + 2.0 * terms.progress[i];
-      (*reward)[i] = static_cast<float>(on_road * no_collision * weighted / 13.0);
+      const double progress = outcome ? ratio[b] : terms.progress[i];
+      const double weighted = o.comfort_weight * (1.0 - terms.cost[kCostComfort][i]) +
+                              o.ttc_weight * (1.0 - terms.cost[kCostTtc][i]) +
+                              o.speed_limit_weight * (1.0 - terms.cost[kCostSpeed][i]) + o.progress_weight * progress;
+      (*reward)[i] = static_cast<float>(making * on_road * no_collision * weighted / total);
       ended = on_road < 1.0 || terms.cost[kCostCollision][i] > 0.f;
     }
   }

@@ -199,6 +199,25 @@ TEST(GrpoTrainer, IterationsAreDeterministicAndMoveThePlanner) {
                std::invalid_argument);
 }
 
+TEST(GrpoTrainer, RewardOptionsChangeTheRewardNotTheRollouts) {
+  const Data& d = data();
+  const std::vector<const Scene*> scenes{&d.trimmed[0], &d.trimmed[2]};
+  FinetuneConfig c = short_run(1);
+  GrpoTrainer plain(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
+  const GrpoStats a = plain.iterate(scenes, 9);
+  c.reward.comfort_weight = c.reward.ttc_weight = c.reward.speed_limit_weight = 0.0;  // progress alone
+  GrpoTrainer progress_only(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
+  const GrpoStats b = progress_only.iterate(scenes, 9);
+  EXPECT_EQ(a.progress, b.progress);  // the same rollouts...
+  EXPECT_EQ(a.counted_steps, b.counted_steps);
+  EXPECT_EQ(a.no_progress_rate, b.no_progress_rate);
+  EXPECT_NE(a.reward, b.reward);  // ...paid for their progress alone (nothing on a step that ends them)
+  EXPECT_LE(b.reward, b.progress + 1e-9);
+  EXPECT_GT(b.reward, 0.5 * b.progress);
+  EXPECT_GE(a.no_progress_rate, 0.0);
+  EXPECT_LE(a.no_progress_rate, 1.0);
+}
+
 TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
   // Two rollouts of one scene; the first collides at step 1.
   StepTerms terms;

@@ -449,6 +449,77 @@ TEST(Utility, PlanR1RewardAndMask) {
   EXPECT_FLOAT_EQ(mask[3], 0.f);
 }
 
+// Two rollouts of four steps, no costs: rollout 0 covers 5 m where the log
+// covers 20 m (ratio max(5, 2) / 20 = 0.25), rollout 1 stands where the log
+// covers 1 m (both under the 2 m floor: ratio 1).
+StepTerms progress_terms() {
+  StepTerms t;
+  t.B = 2;
+  t.T = 4;
+  t.progress = {0.1f, 0.1f, 0.1f, 0.1f, 1.f, 1.f, 1.f, 1.f};
+  t.ego_metres = {1.25f, 1.25f, 1.25f, 1.25f, 0.f, 0.f, 0.f, 0.f};
+  t.expert_metres = {5.f, 5.f, 5.f, 5.f, 0.f, 0.f, 0.f, 1.f};
+  for (auto& c : t.cost) c.assign(8, 0.f);
+  t.at_fault.assign(8, 0.f);
+  return t;
+}
+
+TEST(Utility, PlanR1RewardOptionsWeightsOutcomeProgressAndMakingProgress) {
+  const StepTerms terms = progress_terms();
+  const std::vector<float> ratio = rollout_progress_ratio(terms);
+  EXPECT_FLOAT_EQ(ratio[0], 0.25f);
+  EXPECT_FLOAT_EQ(ratio[1], 1.f);
+  std::vector<float> reward, mask;
+  Planr1RewardOptions o;
+  o.progress = "outcome";  // every step carries the rollout's ratio
+  planr1_reward(terms, &reward, &mask, true, o);
+  for (int t = 0; t < 4; ++t) {
+    EXPECT_FLOAT_EQ(reward[t], (2.f + 5.f + 4.f + 2.f * 0.25f) / 13.f) << t;
+    EXPECT_FLOAT_EQ(reward[4 + t], 1.f) << t;
+  }
+  o.making_progress = 0.3;  // rollout 0 is under the threshold: nothing at any step, still counted
+  planr1_reward(terms, &reward, &mask, true, o);
+  for (int t = 0; t < 4; ++t) {
+    EXPECT_FLOAT_EQ(reward[t], 0.f) << t;
+    EXPECT_FLOAT_EQ(mask[t], 1.f) << t;
+    EXPECT_FLOAT_EQ(reward[4 + t], 1.f) << t;
+  }
+  o.making_progress = 0.25;  // at the threshold it makes progress
+  planr1_reward(terms, &reward, &mask, true, o);
+  EXPECT_FLOAT_EQ(reward[0], (2.f + 5.f + 4.f + 2.f * 0.25f) / 13.f);
+  Planr1RewardOptions progress_only;  // the step form, progress alone
+  progress_only.comfort_weight = progress_only.ttc_weight = progress_only.speed_limit_weight = 0.0;
+  progress_only.progress_weight = 3.0;
+  planr1_reward(terms, &reward, &mask, true, progress_only);
+  for (int i = 0; i < 8; ++i) EXPECT_FLOAT_EQ(reward[i], terms.progress[i]) << i;
+  // Terms without per-step metres cannot give an outcome.
+  EXPECT_THROW(rollout_progress_ratio(hand_terms()), std::invalid_argument);
+}
+
+TEST(Utility, PlanR1RewardOptionsNameTheBadKey) {
+  auto message = [](const Planr1RewardOptions& o) {
+    try {
+      validate(o, "finetune.reward");
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  Planr1RewardOptions o;
+  EXPECT_EQ(message(o), "");
+  o.ttc_weight = -1.0;
+  EXPECT_NE(message(o).find("finetune.reward.ttc_weight"), std::string::npos) << message(o);
+  o = {};
+  o.comfort_weight = o.ttc_weight = o.speed_limit_weight = o.progress_weight = 0.0;
+  EXPECT_NE(message(o).find("finetune.reward"), std::string::npos);
+  o = {};
+  o.making_progress = 1.5;
+  EXPECT_NE(message(o).find("finetune.reward.making_progress"), std::string::npos) << message(o);
+  o = {};
+  o.progress = "total";
+  EXPECT_NE(message(o).find("finetune.reward.progress"), std::string::npos) << message(o);
+}
+
 TEST(Utility, StepAndSceneUtility) {
   UtilityConfig cfg;
   cfg.progress_weight = 2.0;
@@ -476,6 +547,9 @@ TEST(Utility, TermsFromARollout) {
   const RolloutRecord r = rollout(batch, v, cv, cv, 8, 0);
   const StepTerms terms = step_terms(batch, r);
   EXPECT_FLOAT_EQ(terms.progress[0], 1.f);                                 // 5 m like the expert
+  EXPECT_FLOAT_EQ(terms.ego_metres[0], 5.f);
+  EXPECT_FLOAT_EQ(terms.expert_metres[0], 5.f);
+  EXPECT_FLOAT_EQ(rollout_progress_ratio(terms)[0], 1.f);
   EXPECT_NEAR(terms.cost[kCostSpeed][0], 2.0 / 2.23, 1e-5);                 // 10 m/s on an 8 m/s lane
   EXPECT_FLOAT_EQ(terms.cost[kCostCollision][5], 1.f);
   EXPECT_FLOAT_EQ(terms.cost[kCostCollision][4], 0.f);

@@ -83,6 +83,7 @@ void validate(const FinetuneConfig& c) {
       fail(std::string("focus_types: ") + e.what());
     }
   }
+  validate(c.reward, "finetune.reward");
   const SectionChecks check("finetune");
   check.positive("lr", c.lr);
   check.positive("clip_norm", c.clip_norm);
@@ -174,7 +175,7 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
     run.log_metrics("train", {{"iteration", done}, {"lr", lr}, {"reward", st.reward}, {"comfort", st.comfort}, {"ttc", st.ttc},
                               {"speed_limit", st.speed_limit}, {"progress", st.progress},
                               {"collision_rate", st.collision_rate}, {"offroad_rate", st.offroad_rate},
-                              {"counted_steps", st.counted_steps}, {"loss", st.loss}, {"surrogate", st.surrogate},
+                              {"no_progress_rate", st.no_progress_rate}, {"counted_steps", st.counted_steps}, {"loss", st.loss}, {"surrogate", st.surrogate},
                               {"kl", st.kl}, {"clip_fraction", st.clip_fraction}, {"entropy", st.entropy},
                               {"grad_norm", st.grad_norm}, {"rollout_s", st.rollout_s}, {"reward_s", st.reward_s},
                               {"update_s", st.update_s}, {"skipped_updates", double(st.skipped_updates)}});

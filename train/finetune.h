@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "rollout/utility.h"
 #include "scenario/scene.h"
 #include "train/validation_options.h"
 
@@ -31,6 +32,7 @@ struct FinetuneConfig {
   int top_k = 50;
   bool world_greedy = true;  ///< pi_pred greedy (else sampled at temperature 1)
   std::string collision = "any";  ///< contacts that zero the reward: "any" or "at_fault"
+  Planr1RewardOptions reward;     ///< the reward's weights, progress form and making-progress multiplier
   int epochs = 2;            ///< updates over the same rollouts
   double clip = 0.2;         ///< PPO ratio clip epsilon
   double kl_beta = 0.1;
@@ -69,6 +71,7 @@ struct FinetuneConfig {
     v("world_greedy", world_greedy, "the world model picks its most likely token (else samples)");
     v.choice("collision", collision, {"any", "at_fault"},
              "contacts that zero Plan-R1's reward: any, or at-fault ones only (nuPlan's classification); both end the rollout");
+    v("reward", reward, "Plan-R1's reward: term weights, the progress term's form, nuPlan's making-progress multiplier");
     v("epochs", epochs, "optimiser steps over the same rollouts");
     v("clip", clip, "PPO ratio clip epsilon");
     v("kl_beta", kl_beta, "weight of the KL to the frozen reference planner");
@@ -128,6 +131,7 @@ struct GrpoStats {
   double comfort = 0.0, ttc = 0.0, speed_limit = 0.0, progress = 0.0;  ///< its terms, per counted step
   double collision_rate = 0.0;    ///< rollouts whose ego collides
   double offroad_rate = 0.0;      ///< rollouts whose ego leaves the drivable area
+  double no_progress_rate = 0.0;  ///< rollouts under nuPlan's making-progress threshold (whole-horizon ratio < 0.2)
   double counted_steps = 0.0;     ///< share of steps before the first collision / off-road
   double loss = 0.0, surrogate = 0.0, kl = 0.0, clip_fraction = 0.0, entropy = 0.0, grad_norm = 0.0;  ///< last epoch
   double rollout_s = 0.0, reward_s = 0.0, update_s = 0.0;  ///< where the time went

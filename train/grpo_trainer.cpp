@@ -67,9 +67,11 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   watch.restart();
   const StepTerms terms = step_terms(batch, rec);
   std::vector<float> reward, mask;
-  planr1_reward(terms, &reward, &mask, c.collision == "at_fault");
+  planr1_reward(terms, &reward, &mask, c.collision == "at_fault", c.reward);
   const std::vector<int64_t> tokens = rec.ego_tokens();
+  const std::vector<float> progress_ratio = rollout_progress_ratio(terms);
   for (int b = 0; b < batch.B; ++b) {
+    st.no_progress_rate += progress_ratio[b] < 0.2f;
     bool collided = false, offroad = false;
     for (int t = 0; t < T; ++t) {
       const size_t i = size_t(b) * T + t;
@@ -91,6 +93,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   for (double* v : {&st.reward, &st.comfort, &st.ttc, &st.speed_limit, &st.progress}) *v /= counted;
   st.collision_rate /= batch.B;
   st.offroad_rate /= batch.B;
+  st.no_progress_rate /= batch.B;
   st.counted_steps /= double(batch.B) * T;
   const torch::Tensor mask_t = torch::tensor(mask).reshape({batch.B, T});
   GroupAdvantageOptions ao;
