@@ -31,7 +31,11 @@ void validate(const FeasibilityOptions& o, const std::string& section) {
 
 void TokenFeasibility::begin_step(const RolloutState& state) {
   const RolloutBatch& rb = *state.batch;
-  if (batch_ != state.batch || state.token_step == 0) {
+  if (state.maps.size() == size_t(rb.B)) {  // the rollout's own indices
+    maps_.clear();
+    map_of_ = state.maps;
+    batch_ = nullptr;
+  } else if (batch_ != state.batch || state.token_step == 0) {
     batch_ = state.batch;
     maps_.clear();
     map_of_.assign(rb.B, nullptr);
@@ -45,7 +49,7 @@ void TokenFeasibility::begin_step(const RolloutState& state) {
   const size_t slots = size_t(rb.B) * rb.N;
   now_.assign(slots, {});
   forecast_.assign(slots, {});
-  outside_now_.assign(slots, 0.0);
+  outside_now_.assign(slots, kNotYet);
   for (int b = 0; b < rb.B; ++b) {
     const Scene& scene = *rb.scenes[b];
     for (int n = 0; n < rb.N && n < static_cast<int>(scene.agents.size()); ++n) {
@@ -58,8 +62,6 @@ void TokenFeasibility::begin_step(const RolloutState& state) {
       const Vec2 v = moves ? state.velocity[s] : Vec2{0.0, 0.0};
       for (int j = 0; j < kStepsPerToken; ++j)
         forecast_[s][j] = {p.position() + v * (kSubstepDt * (j + 1)), p.heading, a.length, a.width};
-      if (state.type[s] == AgentType::kVehicle)
-        outside_now_[s] = worst_corner_outside(now_[s], *map_of_[b]);
     }
   }
 }
@@ -92,6 +94,7 @@ bool TokenFeasibility::feasible(size_t slot, int token, const FeasibilityOptions
   const Forecast f = token_forecast(slot, token);
   if (options.keep_on_road && state_->type[slot] == AgentType::kVehicle) {
     const MapIndex& map = *map_of_[b];
+    if (outside_now_[slot] == kNotYet) outside_now_[slot] = worst_corner_outside(now_[slot], map);
     const double allowed = std::max(options.offroad_margin, outside_now_[slot]);
     for (const OrientedBox& box : f)
       if (worst_corner_outside(box, map) > allowed) return false;

@@ -53,8 +53,9 @@ void validate(const FeasibilityOptions& o, const std::string& section);
 class TokenFeasibility {
  public:
   explicit TokenFeasibility(const TokenVocabulary& vocab) : vocab_(vocab) {}
-  /// Starts step state.token_step of state.batch: forecasts every slot, and
-  /// indexes the maps when the batch is new.
+  /// Starts step state.token_step of state.batch: forecasts every slot; maps
+  /// from state.maps, or indexed here when the batch is new and the state
+  /// has none.
   void begin_step(const RolloutState& state);
   /// Whether token `token` (of the slot's type vocabulary) passes the
   /// checks `options` asks for.
@@ -74,7 +75,10 @@ class TokenFeasibility {
   std::vector<const MapIndex*> map_of_;   ///< [B]
   std::vector<OrientedBox> now_;          ///< [B * N] boxes at the step's start
   std::vector<Forecast> forecast_;        ///< [B * N]
-  std::vector<double> outside_now_;       ///< [B * N] vehicles' worst corner distance outside the drivable area (capped)
+  /// [B * N] vehicles' worst corner distance outside the drivable area
+  /// (capped) at the step's start, computed when keep_on_road first asks.
+  mutable std::vector<double> outside_now_;
+  static constexpr double kNotYet = -1.0;
 };
 
 }  // namespace awm

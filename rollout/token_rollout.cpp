@@ -223,13 +223,18 @@ void IdmTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& 
                          std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   const RolloutBatch& batch = *state.batch;
   const double horizon = kStepsPerToken * kSubstepDt;
-  // Map indices for this call only: scene pointers may be reused between calls.
-  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
+  // The rollout's map indices, else indices for this call only (scene
+  // pointers may be reused between calls).
+  std::map<const Scene*, std::unique_ptr<MapIndex>> own;
   for (int b = 0; b < batch.B; ++b) {
     const Scene& scene = *batch.scenes[b];
-    auto it = maps.find(&scene);
-    if (it == maps.end()) it = maps.emplace(&scene, std::make_unique<MapIndex>(scene.map)).first;
-    const MapIndex& map = *it->second;
+    const MapIndex* index = state.maps.size() == size_t(batch.B) ? state.maps[b] : nullptr;
+    if (!index) {
+      auto& m = own[&scene];
+      if (!m) m = std::make_unique<MapIndex>(scene.map);
+      index = m.get();
+    }
+    const MapIndex& map = *index;
     for (int i = 0; i < batch.N; ++i) {
       const size_t slot = size_t(b) * batch.N + i;
       if (!control[slot]) continue;
@@ -335,7 +340,9 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
     if (h + kStepsPerToken * T >= scene.num_steps)
       throw std::invalid_argument("rollout: scene " + std::to_string(scene.seed) + " is too short for " +
                                   std::to_string(T) + " tokens");
-    if (!maps.count(batch.scenes[b])) maps[batch.scenes[b]] = std::make_unique<MapIndex>(scene.map);
+    auto& index = maps[batch.scenes[b]];
+    if (!index) index = std::make_unique<MapIndex>(scene.map);
+    state.maps.push_back(index.get());
     for (int i = 0; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
       const size_t s = size_t(b) * N + i;
       const Agent& a = scene.agents[i];

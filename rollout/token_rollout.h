@@ -58,6 +58,10 @@ struct RolloutState {
   std::vector<uint8_t> alive;         ///< slot holds an agent valid at the start
   std::vector<AgentType> type;
   std::vector<int32_t> last_token;    ///< -1 before the first step
+  /// [B] the scenes' map indices when the caller has them (rollout() does;
+  /// empty otherwise): policies and the realism filter read these instead
+  /// of indexing the maps again.
+  std::vector<const MapIndex*> maps;
 
   /// Puts agent `a` at scene step `step` into `slot`: its type, and when it
   /// is valid there its pose and velocity, alive. Returns whether it is.

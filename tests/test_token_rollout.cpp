@@ -199,6 +199,20 @@ TEST(Feasibility, KeepOnRoadRejectsLeavingTheRoadNotStayingOut) {
   EXPECT_FALSE(f.feasible(1, 2, road));
   road.offroad_margin = 2.0;
   EXPECT_TRUE(f.feasible(0, 2, road));  // 1.45 m out is within a 2 m margin
+
+  // The map index a rollout hands over (RolloutState::maps) is the one read:
+  // on a 12 m wide road the drift stays on it.
+  StraightRoad wide_road;
+  wide_road.drivable_half_width = 6.f;
+  const Scene wide = straight_road_scene(wide_road);
+  const MapIndex wide_index(wide.map);
+  RolloutState handed = st;
+  handed.maps = {&wide_index};
+  road.offroad_margin = 0.3;
+  f.begin_step(handed);
+  EXPECT_TRUE(f.feasible(0, 2, road));
+  f.begin_step(st);  // without it, the filter indexes the scene's own map again
+  EXPECT_FALSE(f.feasible(0, 2, road));
 }
 
 TEST(Feasibility, AvoidContactSeesCommittedTokensAndSkipsAgentsInContact) {
