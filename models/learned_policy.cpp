@@ -86,20 +86,21 @@ void ModelTokenPolicy::act(const RolloutState& s, const std::vector<uint8_t>& co
       const double u = crn_uniform(seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
       double lp = 0.0;
       const SamplingOptions& so = sampling(rb.roles[slot]);
-      const bool departs = so.greedy && so.departure_horizon > 0;
+      const bool greedy = so.greedy || rb.sample[b] < so.greedy_samples;
+      const bool departs = greedy && so.departure_horizon > 0;
       const float* row = data + slot * V;
       int32_t& token = (*tokens)[slot];
       if (departs)
         token = departing_greedy_token(row, K, stands_[ty].data(), so.departure_horizon, &lp);
       else
-        token = sample_token(row, K, so.temperature, so.top_k, so.greedy, u, &lp);
+        token = sample_token(row, K, so.temperature, so.top_k, greedy, u, &lp);
       if (so.feasibility.any()) {
         auto feasible = [&](int k) { return feasibility_->feasible(slot, k, so.feasibility); };
         if (!feasible(token)) {
           const double u_redraw = crn_uniform(~seed, rb.scenes[b]->seed, n, s.token_step, rb.sample[b]);
           double passing_lp = 0.0;
           const int passing =
-              sample_feasible_token(row, K, so.temperature, so.top_k, so.greedy || departs, u, u_redraw, feasible, &passing_lp);
+              sample_feasible_token(row, K, so.temperature, so.top_k, greedy, u, u_redraw, feasible, &passing_lp);
           if (feasible(passing)) {  // else no token passes: the pick stays (the departing one too)
             token = passing;
             lp = passing_lp;

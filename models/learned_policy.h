@@ -24,6 +24,10 @@ struct SamplingOptions {
   double temperature = 1.0;
   int top_k = 0;        ///< <= 0: the whole vocabulary
   bool greedy = false;  ///< argmax instead of sampling
+  /// Rollouts whose sample index within their group (RolloutBatch::sample)
+  /// is below this take the argmax whatever `greedy` says: GRPO's greedy
+  /// members (finetune.greedy_samples), the decoding the closed loop uses.
+  int greedy_samples = 0;
   /// Greedy only; 0: off. A standing token is taken only when the model
   /// gives at least even odds of standing through this many token steps
   /// (departing_greedy_token): per-step greedy decoding never takes a small

@@ -218,6 +218,27 @@ TEST(GrpoTrainer, RewardOptionsChangeTheRewardNotTheRollouts) {
   EXPECT_LE(a.no_progress_rate, 1.0);
 }
 
+TEST(GrpoTrainer, GreedySamplesLeaveASampledRolloutInEveryGroup) {
+  FinetuneConfig c = short_run(1);  // groups of 2
+  c.greedy_samples = 1;
+  EXPECT_NO_THROW(validate(c));
+  c.greedy_samples = 2;
+  try {
+    validate(c);
+    ADD_FAILURE() << "a group of greedy rollouts only was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("finetune.greedy_samples"), std::string::npos) << e.what();
+  }
+  // A greedy member changes the rollouts and so the reward.
+  const Data& d = data();
+  const std::vector<const Scene*> scenes{&d.trimmed[0], &d.trimmed[2]};
+  c.greedy_samples = 0;
+  GrpoTrainer sampled(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
+  c.greedy_samples = 1;
+  GrpoTrainer with_greedy(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
+  EXPECT_NE(sampled.iterate(scenes, 9).progress, with_greedy.iterate(scenes, 9).progress);
+}
+
 TEST(GrpoTrainer, StepsAfterACollisionCarryNoAdvantage) {
   // Two rollouts of one scene; the first collides at step 1.
   StepTerms terms;

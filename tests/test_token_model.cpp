@@ -679,6 +679,31 @@ TEST(TokenModel, BranchesWithOneRoleTableRollOutAlikeWhereverTheySit) {
   EXPECT_EQ(row(rollout(a, f.vocab, all_greedy, all_greedy, 6, 9).tokens, 1, T), row(ra.tokens, 1, T));
 }
 
+TEST(TokenModel, GreedySamplesTakeTheArgmaxAndTheOthersSample) {
+  // Two scenes x two samples; sample 0 of each group decodes greedily.
+  const testing::TokenFixture& f = fixture();
+  torch::manual_seed(0);
+  TokenModel model(tiny_options());
+  InputOptions io;
+  io.max_polygons = 64;
+  SamplingOptions mixed, greedy;
+  mixed.greedy_samples = 1;
+  greedy.greedy = true;
+  LearnedTokenPolicy policy(model, f.vocab, io, mixed), all_greedy(model, f.vocab, io, greedy);
+  const RolloutBatch batch = RolloutBatch::make({&f.scenes[0], &f.scenes[1]}, 2);
+  const RolloutRecord a = rollout(batch, f.vocab, policy, policy, 6, 11), b = rollout(batch, f.vocab, policy, policy, 6, 12);
+  const RolloutRecord g = rollout(batch, f.vocab, all_greedy, all_greedy, 6, 11);
+  const size_t per = size_t(batch.N) * 6;
+  auto rows = [&](const RolloutRecord& r, int b) {
+    return std::vector<int32_t>(r.tokens.begin() + b * per, r.tokens.begin() + (b + 1) * per);
+  };
+  for (int r : {0, 2}) {  // sample 0 of scenes 0 and 1
+    EXPECT_EQ(rows(a, r), rows(g, r)) << r;
+    EXPECT_EQ(rows(b, r), rows(g, r)) << r;
+  }
+  for (int r : {1, 3}) EXPECT_NE(rows(a, r), rows(b, r)) << r;  // sample 1 draws with the seed
+}
+
 TEST(TokenModel, LearnedPolicyRollsOutAndSharesRandomNumbers) {
   const testing::TokenFixture& f = fixture();
   torch::manual_seed(0);

@@ -89,6 +89,7 @@ void validate(const FinetuneConfig& c) {
   check.positive("clip_norm", c.clip_norm);
   check.at_least("kl_beta", c.kl_beta, 0.0);
   check.at_least("top_k", c.top_k, 0);
+  check.in_range("greedy_samples", c.greedy_samples, 0, c.group_size - 1);
   check.at_least("val_scenes", c.val_scenes, 0);
   check.at_least("threads", c.threads, 0);
 }

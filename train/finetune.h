@@ -30,6 +30,7 @@ struct FinetuneConfig {
   int horizon_tokens = 16;   ///< 8 s
   double temperature = 1.0;  ///< planner sampling temperature (also of the log-probs in the loss)
   int top_k = 50;
+  int greedy_samples = 0;    ///< of each group's G rollouts, this many take the planner's argmax
   bool world_greedy = true;  ///< pi_pred greedy (else sampled at temperature 1)
   std::string collision = "any";  ///< contacts that zero the reward: "any" or "at_fault"
   Planr1RewardOptions reward;     ///< the reward's weights, progress form and making-progress multiplier
@@ -68,6 +69,9 @@ struct FinetuneConfig {
     v("horizon_tokens", horizon_tokens, "tokens per rollout (16 = 8 s)");
     v("temperature", temperature, "planner sampling temperature");
     v("top_k", top_k, "planner sampling: the k most likely tokens (<= 0: all)");
+    v("greedy_samples", greedy_samples,
+      "of each scene's group_size rollouts, this many decode the planner greedily (the argmax the closed loop "
+      "drives by) and the rest sample; 0: all sample (Plan-R1)");
     v("world_greedy", world_greedy, "the world model picks its most likely token (else samples)");
     v.choice("collision", collision, {"any", "at_fault"},
              "contacts that zero Plan-R1's reward: any, or at-fault ones only (nuPlan's classification); both end the rollout");

@@ -45,6 +45,7 @@ GrpoStats GrpoTrainer::iterate(const std::vector<const Scene*>& scenes, uint64_t
   SamplingOptions ps;
   ps.temperature = c.temperature;
   ps.top_k = c.top_k;
+  ps.greedy_samples = c.greedy_samples;
   SamplingOptions ws;
   ws.greedy = c.world_greedy;
   // Top-k shapes the sampling only. The ratio and the KL use the full
