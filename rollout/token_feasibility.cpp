@@ -31,19 +31,10 @@ void validate(const FeasibilityOptions& o, const std::string& section) {
 
 void TokenFeasibility::begin_step(const RolloutState& state) {
   const RolloutBatch& rb = *state.batch;
-  if (state.maps.size() == size_t(rb.B)) {  // the rollout's own indices
-    maps_.clear();
-    map_of_ = state.maps;
-    batch_ = nullptr;
-  } else if (batch_ != state.batch || state.token_step == 0) {
-    batch_ = state.batch;
-    maps_.clear();
-    map_of_.assign(rb.B, nullptr);
-    for (int b = 0; b < rb.B; ++b) {
-      auto& m = maps_[rb.scenes[b]];
-      if (!m) m = std::make_unique<MapIndex>(rb.scenes[b]->map);
-      map_of_[b] = m.get();
-    }
+  const bool given = state.maps.size() == size_t(rb.B);  // the rollout's own indices
+  if (given || batch_ != state.batch || state.token_step == 0) {
+    map_of_ = map_indices(rb, state.maps, &maps_);
+    batch_ = given ? nullptr : state.batch;  // indexed here: kept while the batch lasts
   }
   state_ = &state;
   const size_t slots = size_t(rb.B) * rb.N;

@@ -71,7 +71,7 @@ class TokenFeasibility {
   const TokenVocabulary& vocab_;
   const RolloutState* state_ = nullptr;
   const RolloutBatch* batch_ = nullptr;
-  std::map<const Scene*, std::unique_ptr<MapIndex>> maps_;
+  MapIndexCache maps_;
   std::vector<const MapIndex*> map_of_;   ///< [B]
   std::vector<OrientedBox> now_;          ///< [B * N] boxes at the step's start
   std::vector<Forecast> forecast_;        ///< [B * N]

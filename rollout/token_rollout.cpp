@@ -219,22 +219,29 @@ void ConstantVelocityTokenPolicy::act(const RolloutState& state, const std::vect
   }
 }
 
+std::vector<const MapIndex*> map_indices(const RolloutBatch& batch, const std::vector<const MapIndex*>& given,
+                                         MapIndexCache* own) {
+  if (given.size() == size_t(batch.B)) return given;
+  own->clear();
+  std::vector<const MapIndex*> out(batch.B);
+  for (int b = 0; b < batch.B; ++b) {
+    auto& m = (*own)[batch.scenes[b]];
+    if (!m) m = std::make_unique<MapIndex>(batch.scenes[b]->map);
+    out[b] = m.get();
+  }
+  return out;
+}
+
 void IdmTokenPolicy::act(const RolloutState& state, const std::vector<uint8_t>& control, uint64_t,
                          std::vector<int32_t>* tokens, std::vector<float>* log_probs) {
   const RolloutBatch& batch = *state.batch;
   const double horizon = kStepsPerToken * kSubstepDt;
-  // The rollout's map indices, else indices for this call only (scene
-  // pointers may be reused between calls).
-  std::map<const Scene*, std::unique_ptr<MapIndex>> own;
+  // The rollout's map indices, else indices for this call only.
+  MapIndexCache own;
+  const std::vector<const MapIndex*> maps = map_indices(batch, state.maps, &own);
   for (int b = 0; b < batch.B; ++b) {
     const Scene& scene = *batch.scenes[b];
-    const MapIndex* index = state.maps.size() == size_t(batch.B) ? state.maps[b] : nullptr;
-    if (!index) {
-      auto& m = own[&scene];
-      if (!m) m = std::make_unique<MapIndex>(scene.map);
-      index = m.get();
-    }
-    const MapIndex& map = *index;
+    const MapIndex& map = *maps[b];
     for (int i = 0; i < batch.N; ++i) {
       const size_t slot = size_t(b) * batch.N + i;
       if (!control[slot]) continue;
@@ -330,7 +337,6 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
   state.alive.assign(slots, 0);
   state.type.assign(slots, AgentType::kStatic);
   state.last_token.assign(slots, -1);
-  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
   int start = -1;
   for (int b = 0; b < B; ++b) {
     const Scene& scene = *batch.scenes[b];
@@ -340,9 +346,6 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
     if (h + kStepsPerToken * T >= scene.num_steps)
       throw std::invalid_argument("rollout: scene " + std::to_string(scene.seed) + " is too short for " +
                                   std::to_string(T) + " tokens");
-    auto& index = maps[batch.scenes[b]];
-    if (!index) index = std::make_unique<MapIndex>(scene.map);
-    state.maps.push_back(index.get());
     for (int i = 0; i < N && i < static_cast<int>(scene.agents.size()); ++i) {
       const size_t s = size_t(b) * N + i;
       const Agent& a = scene.agents[i];
@@ -351,6 +354,8 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
       rec.states[s * K] = a.states[h];
     }
   }
+  MapIndexCache maps;
+  state.maps = map_indices(batch, {}, &maps);
   state.scene_step = start;
 
   std::vector<uint8_t> ego_ctrl(slots), world_ctrl(slots);
@@ -385,7 +390,7 @@ RolloutRecord rollout(const RolloutBatch& batch, const TokenVocabulary& vocab, T
       if (!alive_before[e]) continue;
       const Scene& scene = *batch.scenes[b];
       const Agent& ego = scene.ego();
-      const MapIndex& map = *maps.at(batch.scenes[b]);
+      const MapIndex& map = *state.maps[b];
       const Vec2 d = state.pose[e].position() - before[e].position();
       rec.ego_progress[size_t(b) * T + t] = static_cast<float>(d.dot(unit_from_angle(before[e].heading)));
       for (int j = 0; j < kStepsPerToken; ++j) {

@@ -8,6 +8,8 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <memory>
 #include <vector>
 
 #include "scenario/map_index.h"
@@ -47,6 +49,15 @@ struct RolloutBatch {
   /// The rollouts `branches` in their order, N = the most agents of any scene.
   static RolloutBatch from_branches(const std::vector<Branch>& branches);
 };
+
+/// Map indices owned by their user, one per distinct scene.
+using MapIndexCache = std::map<const Scene*, std::unique_ptr<MapIndex>>;
+
+/// [B] the map index of each rollout's scene: `given` when it holds one per
+/// rollout (RolloutState::maps), else indices built into `own` (cleared
+/// first: scene pointers may be reused between batches).
+std::vector<const MapIndex*> map_indices(const RolloutBatch& batch, const std::vector<const MapIndex*>& given,
+                                         MapIndexCache* own);
 
 /// The state at token step t (scene step start + 5 t), [B * N] each.
 struct RolloutState {

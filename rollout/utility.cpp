@@ -28,12 +28,12 @@ StepTerms step_terms(const RolloutBatch& batch, const RolloutRecord& rec) {
   out.at_fault.assign(n, 0.f);
   for (auto& c : out.cost) c.assign(n, 0.f);
   const int K = kStepsPerToken * rec.T + 1;
-  std::map<const Scene*, std::unique_ptr<MapIndex>> maps;
+  MapIndexCache own;
+  const std::vector<const MapIndex*> maps = map_indices(batch, {}, &own);
   const ComfortBounds bounds;
   for (int b = 0; b < rec.B; ++b) {
     const Scene& scene = *batch.scenes[b];
-    if (!maps.count(&scene)) maps[&scene] = std::make_unique<MapIndex>(scene.map);
-    const MapIndex& map = *maps[&scene];
+    const MapIndex& map = *maps[b];
     const Agent& ego = scene.ego();
     const int start = scene.history_steps;
     std::vector<AgentState> ego_states(K);
