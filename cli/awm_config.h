@@ -48,6 +48,7 @@ struct EvalConfig {
   bool stopping_check = false;
   int departure_horizon = 0;
   bool braking_forecasts = false;
+  bool planned_history = false;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -98,6 +99,10 @@ struct EvalConfig {
     v("braking_forecasts", braking_forecasts,
       "learned planners: plans (and the stopping check) are scored against agents that brake over the last 0.5 s "
       "forecast braking on at that rate to a stop, not keeping their speed (PDM-Closed keeps it)");
+    v("planned_history", planned_history,
+      "learned planners: the models see the ego's past as the motion it planned (each 0.5 s the plan it followed "
+      "there, chained and placed onto its tracked pose now), not as the tracked motion re-tokenised; tracking, "
+      "scoring and the stopping check still read the tracked state (the validations plan so too)");
     v("plan_filter", plan_filter,
       "learned planners: a realism filter on the ego's own plan tokens (greedy and sampled candidates; off by "
       "default; the validations plan so too)");

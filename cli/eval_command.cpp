@@ -34,6 +34,7 @@ PlanningOptions planning_options(const EvalConfig& ec) {
   p.stopping_check = ec.stopping_check;
   p.departure_horizon = ec.departure_horizon;
   p.braking_forecasts = ec.braking_forecasts;
+  p.planned_history = ec.planned_history;
   p.plan_filter = ec.plan_filter;
   p.world_filter = ec.world_filter;
   return p;

@@ -19,6 +19,7 @@ struct PlanningOptions {
   bool stopping_check = false;  ///< PlanCandidates::stopping_check
   int departure_horizon = 0;    ///< the greedy plan's SamplingOptions::departure_horizon
   bool braking_forecasts = false;  ///< PlanCandidates::braking_forecasts
+  bool planned_history = false;    ///< PlanCandidates::planned_history
   FeasibilityOptions plan_filter;   ///< on the ego's plan tokens (greedy and candidates)
   FeasibilityOptions world_filter;  ///< on the world model's tokens inside the plans
 };

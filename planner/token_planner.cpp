@@ -12,6 +12,20 @@ namespace {
 
 constexpr int kFollowSteps = 2 * kStepsPerToken;  // the stopping check's slack: one replanning
 
+/// `to` in `from`'s frame: its pose relative to from's, its velocity rotated so.
+AgentState relative_state(const AgentState& from, const AgentState& to) {
+  const Pose2 p = from.pose().relative(to.pose());
+  const Vec2 v = Vec2{to.vx, to.vy}.rotated(-from.heading);
+  return {float(p.x), float(p.y), float(p.heading), float(v.x), float(v.y)};
+}
+
+/// The inverse of relative_state: `local` in `frame`'s frame, in the world.
+AgentState placed_state(const Pose2& frame, const AgentState& local) {
+  const Pose2 p = frame.compose(local.pose());
+  const Vec2 v = Vec2{local.vx, local.vy}.rotated(frame.heading);
+  return {float(p.x), float(p.y), float(p.heading), float(v.x), float(v.y)};
+}
+
 }  // namespace
 
 PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler) {
@@ -20,6 +34,7 @@ PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<
   c.candidates = planning.candidates;
   c.stopping_check = planning.stopping_check;
   c.braking_forecasts = planning.braking_forecasts;
+  c.planned_history = planning.planned_history;
   c.sampler = std::move(sampler);
   return c;
 }
@@ -79,6 +94,7 @@ TokenPlanner::TokenPlanner(std::shared_ptr<TokenPolicy> planner, std::shared_ptr
 
 void TokenPlanner::reset_batch(const std::vector<const Scene*>& logs) {
   rolled_.assign(logs.size(), Rollout{});
+  executed_.assign(logs.size(), ExecutedPlans{});
   routes_.clear();
   if (candidates_.scored())
     for (const Scene* log : logs) routes_.emplace_back(*log, log->ego().states[log->history_steps].pose());
@@ -86,8 +102,33 @@ void TokenPlanner::reset_batch(const std::vector<const Scene*>& logs) {
 
 PlannedTrajectory TokenPlanner::plan(const PlannerInput& in) { return plan_batch({in}, {0}).front(); }
 
-Scene TokenPlanner::view(const PlannerInput& in, int t0, int tokens) const {
+Scene TokenPlanner::view(const PlannerInput& in, int t0, int tokens, const ExecutedPlans* executed) const {
   Scene view = in.world;
+  const int start = in.world.history_steps;
+  Agent& ego = view.agents.front();
+  auto tracked_throughout = [&] {
+    return std::all_of(ego.valid.begin(), ego.valid.begin() + t0 + 1, [](uint8_t v) { return v != 0; });
+  };
+  if (executed && start % kStepsPerToken == 0 && t0 > start && tracked_throughout()) {
+    // The token intervals since the start, each the relative motion planned
+    // there (the tracked one where no plan was recorded), chained from the
+    // start and moved rigidly onto the tracked pose at t0.
+    std::vector<AgentState> chain(t0 + 1);
+    chain[start] = ego.states[start];
+    for (int j = start; j < t0; j += kStepsPerToken) {
+      const size_t token = j / kStepsPerToken;
+      const bool planned = token < executed->recorded.size() && executed->recorded[token];
+      for (int m = 1; m <= kStepsPerToken; ++m)
+        chain[j + m] = placed_state(chain[j].pose(), planned ? executed->relative[token][m - 1]
+                                                            : relative_state(ego.states[j], ego.states[j + m]));
+    }
+    const Pose2 onto = ego.states[t0].pose().compose(chain[t0].pose().inverse());
+    const AgentState tracked = ego.states[t0];
+    for (int k = 0; k <= t0; ++k) ego.states[k] = placed_state(onto, k <= start ? ego.states[k] : chain[k]);
+    // Never slower than tracked: a tracker lagging a brake leaves the ego
+    // faster than planned (docs/models.md, stop 39).
+    if (tracked.speed() > ego.states[t0].speed()) ego.states[t0] = tracked;
+  }
   view.history_steps = t0;
   view = with_nearest_agents(std::move(view), max_agents_);
   // The planner knows the signals now, not their schedule: they hold their
@@ -107,6 +148,16 @@ Scene TokenPlanner::view(const PlannerInput& in, int t0, int tokens) const {
     view.num_steps = needed;
   }
   return view;
+}
+
+void TokenPlanner::record_executed(const Rollout& r, ExecutedPlans* executed) {
+  const size_t token = r.t0 / kStepsPerToken;
+  if (executed->recorded.size() <= token) {
+    executed->recorded.resize(token + 1, 0);
+    executed->relative.resize(token + 1);
+  }
+  for (int m = 1; m <= kStepsPerToken; ++m) executed->relative[token][m - 1] = relative_state(r.ego[0], r.ego[m]);
+  executed->recorded[token] = 1;
 }
 
 void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
@@ -182,7 +233,14 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     const int t0 = in.now - in.now % kStepsPerToken;
     const Rollout& r = rolled_[slot];
     if (r.world == &in.world && r.seed == in.world.seed && r.t0 == t0) continue;
-    views.push_back(view(in, t0, rollout_tokens_));
+    ExecutedPlans* executed = nullptr;
+    if (candidates_.planned_history) {
+      if (slot >= static_cast<int>(executed_.size())) executed_.resize(slot + 1);
+      executed = &executed_[slot];
+      if (executed->world != &in.world || executed->seed != in.world.seed)
+        *executed = ExecutedPlans{&in.world, in.world.seed, {}, {}};
+    }
+    views.push_back(view(in, t0, rollout_tokens_, executed));
     stale.push_back(i);
   }
   if (!stale.empty()) {
@@ -208,15 +266,18 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
       for (int k = 0; k < rollout_states_; ++k) r.ego.push_back(rec.state(int(b), 0, k));
-      if (!candidates_.scored()) continue;
-      if (slots[stale[b]] >= static_cast<int>(routes_.size()))
-        throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
-                               " before reset_batch gave it a route");
-      if (routes_[slots[stale[b]]].empty()) continue;
-      std::vector<std::vector<AgentState>> drawn(sampled);
-      for (int c = 0; c < sampled; ++c)
-        for (int k = 0; k < rollout_states_; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
-      choose(in, routes_[slots[stale[b]]], drawn, &r);
+      if (candidates_.scored()) {
+        if (slots[stale[b]] >= static_cast<int>(routes_.size()))
+          throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
+                                 " before reset_batch gave it a route");
+        if (!routes_[slots[stale[b]]].empty()) {
+          std::vector<std::vector<AgentState>> drawn(sampled);
+          for (int c = 0; c < sampled; ++c)
+            for (int k = 0; k < rollout_states_; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
+          choose(in, routes_[slots[stale[b]]], drawn, &r);
+        }
+      }
+      if (candidates_.planned_history) record_executed(r, &executed_[slots[stale[b]]]);
     }
   }
   std::vector<PlannedTrajectory> out(inputs.size());

@@ -7,6 +7,7 @@
 // proposal scoring ranks first (planner/proposal_scorer.h).
 #pragma once
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -43,6 +44,15 @@ struct PlanCandidates {
   /// Plans are scored against braking forecasts of braking agents
   /// (score_proposals' braking_forecasts), not constant-speed ones.
   bool braking_forecasts = false;
+  /// The ego's history as the models see it is the motion it planned, not
+  /// the motion tracking made of it: from the start of the closed loop, each
+  /// token interval's relative motion is the plan followed there (the chosen
+  /// candidate, or the brake), chained and placed so that it ends at the
+  /// ego's tracked pose now; its speed now is the planned one, or the
+  /// tracked one when that is higher (a brake the tracker lags). The
+  /// tracker, the scoring and the stopping check still read the tracked
+  /// state. With perfect tracking nothing changes.
+  bool planned_history = false;
   /// Whether plans are scored at all (candidates to choose from, or the
   /// stopping check on the greedy plan).
   bool scored() const { return candidates > 1 || stopping_check; }
@@ -86,8 +96,20 @@ class TokenPlanner : public Planner {
     int t0 = -1;
     std::vector<AgentState> ego;  ///< [5 * (plan_tokens + 1) + 1]
   };
-  /// The world up to t0 as the models see it, extended past the log's end.
-  Scene view(const PlannerInput& input, int t0, int tokens) const;
+  /// What a slot's ego planned in each token interval of the closed loop:
+  /// the followed plan's 5 states relative to its start pose (velocities in
+  /// that frame), indexed by token step (PlanCandidates::planned_history).
+  struct ExecutedPlans {
+    const Scene* world = nullptr;
+    uint64_t seed = 0;
+    std::vector<std::array<AgentState, kStepsPerToken>> relative;  ///< [token steps]
+    std::vector<uint8_t> recorded;                                ///< [token steps]
+  };
+  /// The world up to t0 as the models see it, extended past the log's end;
+  /// with `executed`, the ego's history is the planned one.
+  Scene view(const PlannerInput& input, int t0, int tokens, const ExecutedPlans* executed) const;
+  /// Records r's first token interval into `executed`.
+  static void record_executed(const Rollout& r, ExecutedPlans* executed);
   /// Replaces r.ego by the best of the greedy plan (r.ego) and `sampled`
   /// (each [5 * (plan_tokens + 1) + 1] from t0), as scored from `input`'s now.
   void choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
@@ -109,6 +131,7 @@ class TokenPlanner : public Planner {
   int rollout_tokens_, rollout_states_;
   std::vector<Rollout> rolled_;  ///< [scene slots]
   std::vector<RoutePath> routes_;  ///< [scene slots], with candidates
+  std::vector<ExecutedPlans> executed_;  ///< [scene slots], with planned_history
 };
 
 }  // namespace awm

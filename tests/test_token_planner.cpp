@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <memory>
 
 #include "planner/planner_spec.h"
@@ -207,6 +209,126 @@ TEST(TokenPlanner, ALongerPlanBeginsWithTheShorterOne) {
                std::invalid_argument);
   one_token.stopping_check = false;  // without the check the same plan is fine
   EXPECT_NO_THROW(TokenPlanner(greedy_policy(m.planner), nullptr, m.vocab, "learned", 12, 1, one_token));
+}
+
+/// What a planner's rollouts saw: the ego's history in each rollout's scene
+/// (its view), and the ego's pose at the rollout start and one token later
+/// (the motion planned for the first interval; batch of one, no candidates).
+class ViewRecorder : public TokenPolicy {
+ public:
+  explicit ViewRecorder(std::shared_ptr<TokenPolicy> inner) : inner_(std::move(inner)) {}
+  void act(const RolloutState& s, const std::vector<uint8_t>& control, uint64_t seed, std::vector<int32_t>* tokens,
+           std::vector<float>* log_probs) override {
+    if (s.token_step == 0) {
+      const Scene& view = *s.batch->scenes[0];
+      history.emplace_back(view.agents[0].states.begin(), view.agents[0].states.begin() + view.history_steps + 1);
+      starts.push_back(s.pose[0]);
+    } else if (s.token_step == 1) {
+      first_token_ends.push_back(s.pose[0]);
+      first_token_speeds.push_back(s.velocity[0].norm());
+    }
+    inner_->act(s, control, seed, tokens, log_probs);
+  }
+  std::vector<std::vector<AgentState>> history;
+  std::vector<Pose2> starts, first_token_ends;
+  std::vector<double> first_token_speeds;
+
+ private:
+  std::shared_ptr<TokenPolicy> inner_;
+};
+
+struct RecordedLoop {
+  std::vector<std::vector<AgentState>> tracked;  ///< the ego's tracked states up to each boundary
+  std::shared_ptr<ViewRecorder> views;
+  std::vector<AgentState> ego;
+};
+
+RecordedLoop drive_recorded(const Scene& scene, bool planned_history, bool perfect_tracking) {
+  torch::NoGradGuard no_grad;
+  const Models& m = models();
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 40;
+  o.perfect_tracking = perfect_tracking;
+  RecordedLoop out;
+  out.views = std::make_shared<ViewRecorder>(greedy_policy(m.planner));
+  PlanCandidates c;
+  c.planned_history = planned_history;
+  TokenPlanner planner(out.views, greedy_policy(m.world), m.vocab, "learned", m.io.max_agents, 1, c);
+  ClosedLoopEpisode episode(scene, o);
+  planner.reset(scene);
+  while (!episode.done()) {
+    if (episode.plan_due()) {
+      const PlannerInput in = episode.planner_input();
+      const Agent& ego = in.world.ego();
+      out.tracked.emplace_back(ego.states.begin(), ego.states.begin() + in.now + 1);
+      episode.set_plan(planner.plan(in), planner.name());
+    }
+    episode.step();
+  }
+  out.ego = episode.finish().ego;
+  return out;
+}
+
+double pose_gap(const Pose2& a, const Pose2& b) {
+  return std::max({std::abs(a.x - b.x), std::abs(a.y - b.y), std::abs(std::remainder(a.heading - b.heading, 2 * M_PI))});
+}
+
+TEST(TokenPlanner, PlannedHistoryIsThePlannedMotionEndingAtTheTrackedPose) {
+  // With planned_history the ego's past in every view is, interval by
+  // interval, the motion its plans made from each boundary (pose at the
+  // rollout start to one token on), chained, and ending at the tracked pose
+  // now; before the closed loop's start the log keeps its shape. Without
+  // it, the view holds the tracked motion, which differs from the plans.
+  // The speed now is the planned one unless the tracked one is higher.
+  const Scene& scene = models().scenes[0];
+  const int start = scene.history_steps;
+  for (bool planned : {true, false}) {
+    const RecordedLoop r = drive_recorded(scene, planned, false);
+    const ViewRecorder& v = *r.views;
+    ASSERT_EQ(v.history.size(), 8u);  // 4 s of 0.5 s boundaries
+    ASSERT_EQ(v.first_token_ends.size(), 8u);
+    double largest_tracking_gap = 0.0;
+    int planned_faster = 0, tracked_faster = 0;
+    for (size_t n = 1; n < v.history.size(); ++n) {
+      const std::vector<AgentState>& h = v.history[n];
+      const std::vector<AgentState>& tracked = r.tracked[n];
+      const int t0 = start + int(n) * kStepsPerToken;
+      ASSERT_EQ(int(h.size()), t0 + 1);
+      EXPECT_LT(pose_gap(h[t0].pose(), tracked[t0].pose()), 1e-4) << n;
+      const double planned_speed = v.first_token_speeds[n - 1];
+      const double expected_speed = planned ? std::max(planned_speed, tracked[t0].speed()) : tracked[t0].speed();
+      EXPECT_NEAR(h[t0].speed(), expected_speed, 1e-4) << n;
+      if (planned && planned_speed > tracked[t0].speed() + 1e-3) ++planned_faster;
+      if (planned && planned_speed < tracked[t0].speed() - 1e-3) ++tracked_faster;
+      EXPECT_LT(pose_gap(h[0].pose().relative(h[start].pose()), tracked[0].pose().relative(tracked[start].pose())),
+                1e-4) << n;
+      for (size_t m = 0; m < n; ++m) {
+        const int tm = start + int(m) * kStepsPerToken;
+        const Pose2 seen = h[tm].pose().relative(h[tm + kStepsPerToken].pose());
+        const Pose2 plan = v.starts[m].relative(v.first_token_ends[m]);
+        const Pose2 moved = tracked[tm].pose().relative(tracked[tm + kStepsPerToken].pose());
+        EXPECT_LT(pose_gap(seen, planned ? plan : moved), 1e-4) << "view " << n << " interval " << m;
+        largest_tracking_gap = std::max(largest_tracking_gap, pose_gap(plan, moved));
+      }
+    }
+    EXPECT_GT(largest_tracking_gap, 1e-2) << "the tracker follows the plans exactly: the test shows nothing";
+    if (planned) {
+      EXPECT_GT(planned_faster, 0) << "no view took the planned speed";
+      EXPECT_GT(tracked_faster, 0) << "no view kept the tracked speed";
+    }
+  }
+}
+
+TEST(TokenPlanner, PlannedHistoryChangesNothingUnderPerfectTracking) {
+  for (const Scene& scene : {models().scenes[0], models().scenes[1]}) {
+    const RecordedLoop planned = drive_recorded(scene, true, true), tracked = drive_recorded(scene, false, true);
+    ASSERT_EQ(planned.ego.size(), tracked.ego.size());
+    for (size_t k = 0; k < planned.ego.size(); ++k) {
+      EXPECT_NEAR(planned.ego[k].x, tracked.ego[k].x, 1e-3) << k;
+      EXPECT_NEAR(planned.ego[k].y, tracked.ego[k].y, 1e-3) << k;
+    }
+  }
 }
 
 TEST(TokenPlanner, AFailingSceneOfABatchIsNamed) {
