@@ -84,6 +84,7 @@ int run_eval(const AwmConfig& cfg) {
     if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-') ch = '_';
   if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
   if (learned && ec.stopping_check) label += "_stopping_check";
+  if (learned && ec.planned_history) label += "_planned_history";
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =
@@ -100,6 +101,8 @@ int run_eval(const AwmConfig& cfg) {
               "PDM-Closed scores its proposals",
               ec.candidates, ec.candidates - 1, ec.candidate_top_k, ec.candidate_temperature);
   if (learned && ec.stopping_check) Log::info("stopping check: the chosen plan, followed 1 s and braked from there, must stay clear of forecast agents, else the ego brakes now");
+  if (learned && ec.planned_history)
+    Log::info("planned history: the models see the ego's past as the plans it followed, ending at its tracked pose");
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

@@ -277,7 +277,9 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
           choose(in, routes_[slots[stale[b]]], drawn, &r);
         }
       }
-      if (candidates_.planned_history) record_executed(r, &executed_[slots[stale[b]]]);
+      // A rollout made after its boundary (a replanning interval that is
+      // no multiple of 5) was not followed from the boundary on: not recorded.
+      if (candidates_.planned_history && in.now == r.t0) record_executed(r, &executed_[slots[stale[b]]]);
     }
   }
   std::vector<PlannedTrajectory> out(inputs.size());
