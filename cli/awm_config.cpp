@@ -43,6 +43,7 @@ void validate(const AwmConfig& cfg) {
     eval.positive("candidate_temperature", cfg.eval.candidate_temperature);
     eval.in_range("departure_horizon", cfg.eval.departure_horizon, 0, 64);
     eval.at_least("accel_time_constant", cfg.eval.accel_time_constant, 0.0);
+    eval.in_range("plan_smoothing", cfg.eval.plan_smoothing, 0.0, 1000.0);
     validate(cfg.eval.host_filter, "eval.host_filter");
     validate(cfg.eval.plan_filter, "eval.plan_filter");
     validate(cfg.eval.world_filter, "eval.world_filter");

@@ -49,6 +49,7 @@ struct EvalConfig {
   int departure_horizon = 0;
   bool braking_forecasts = false;
   bool planned_history = false;
+  double plan_smoothing = 0.0;
   bool save_runs = false;
   bool score_final_state = false;
   bool comfort_lateral_accel = false;
@@ -103,6 +104,11 @@ struct EvalConfig {
       "learned planners: the models see the ego's past as the motion it planned (each 0.5 s the plan it followed "
       "there, chained and placed onto its tracked pose now), not as the tracked motion re-tokenised; tracking, "
       "scoring and the stopping check still read the tracked state (the validations plan so too)");
+    v("plan_smoothing", plan_smoothing,
+      "learned planners, s^4: the followed plan is re-timed along its own path before the tracker reads it, its speeds "
+      "fitted by least squares with this weight on the squared jerk, from the ego's tracked speed and "
+      "acceleration now (the token speeds jump at every boundary and replanning); the stopping check's brake is "
+      "followed as it is; 0: off (the validations plan so too)");
     v("plan_filter", plan_filter,
       "learned planners: a realism filter on the ego's own plan tokens (greedy and sampled candidates; off by "
       "default; the validations plan so too)");

@@ -35,6 +35,7 @@ PlanningOptions planning_options(const EvalConfig& ec) {
   p.departure_horizon = ec.departure_horizon;
   p.braking_forecasts = ec.braking_forecasts;
   p.planned_history = ec.planned_history;
+  p.plan_smoothing = ec.plan_smoothing;
   p.plan_filter = ec.plan_filter;
   p.world_filter = ec.world_filter;
   return p;
@@ -85,6 +86,7 @@ int run_eval(const AwmConfig& cfg) {
   if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
   if (learned && ec.stopping_check) label += "_stopping_check";
   if (learned && ec.planned_history) label += "_planned_history";
+  if (learned && ec.plan_smoothing > 0.0) label += "_smoothed";
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =
@@ -103,6 +105,8 @@ int run_eval(const AwmConfig& cfg) {
   if (learned && ec.stopping_check) Log::info("stopping check: the chosen plan, followed 1 s and braked from there, must stay clear of forecast agents, else the ego brakes now");
   if (learned && ec.planned_history)
     Log::info("planned history: the models see the ego's past as the plans it followed, ending at its tracked pose");
+  if (learned && ec.plan_smoothing > 0.0)
+    Log::info("plan smoothing: the followed plan is re-timed along its path, jerk weight {} s^4, from the tracked speed and acceleration", ec.plan_smoothing);
 
   ClosedLoopOptions options = closed_loop_options(ec);
   options.mode = agent_mode_from_name(ec.mode);

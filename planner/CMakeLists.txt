@@ -7,6 +7,7 @@ awm_add_library(awm_planner
     proposal_scorer.cpp
     route_path.cpp
     rule_planners.cpp
+    speed_smoothing.cpp
     token_planner.cpp
   DEPS
     awm_models

@@ -20,6 +20,7 @@ struct PlanningOptions {
   int departure_horizon = 0;    ///< the greedy plan's SamplingOptions::departure_horizon
   bool braking_forecasts = false;  ///< PlanCandidates::braking_forecasts
   bool planned_history = false;    ///< PlanCandidates::planned_history
+  double plan_smoothing = 0.0;     ///< PlanCandidates::plan_smoothing
   FeasibilityOptions plan_filter;   ///< on the ego's plan tokens (greedy and candidates)
   FeasibilityOptions world_filter;  ///< on the world model's tokens inside the plans
 };

@@ -5,6 +5,7 @@
 
 #include "core/random.h"
 #include "planner/proposal_scorer.h"
+#include "planner/speed_smoothing.h"
 
 namespace awm {
 
@@ -35,6 +36,7 @@ PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<
   c.stopping_check = planning.stopping_check;
   c.braking_forecasts = planning.braking_forecasts;
   c.planned_history = planning.planned_history;
+  c.plan_smoothing = planning.plan_smoothing;
   c.sampler = std::move(sampler);
   return c;
 }
@@ -194,6 +196,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
   if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
+    r->braked = true;
   } else if (best > 0) {
     r->ego = sampled[best - 1];
   }
@@ -265,6 +268,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.seed = in.world.seed;
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
+      r.braked = false;
       for (int k = 0; k < rollout_states_; ++k) r.ego.push_back(rec.state(int(b), 0, k));
       if (candidates_.scored()) {
         if (slots[stale[b]] >= static_cast<int>(routes_.size()))
@@ -288,6 +292,13 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     const int skip = inputs[i].now - r.t0;
     out[i].dt = inputs[i].world.dt;
     out[i].states.assign(r.ego.begin() + skip + 1, r.ego.begin() + skip + 1 + candidates_.plan_tokens * kStepsPerToken);
+    if (candidates_.plan_smoothing > 0.0 && !r.braked) {
+      const Agent& ego = inputs[i].world.ego();
+      const int now = inputs[i].now;
+      const double v0 = ego.states[now].speed();
+      const double a0 = now > 0 && ego.valid[now - 1] ? (v0 - ego.states[now - 1].speed()) / out[i].dt : 0.0;
+      out[i].states = smooth_speed_along_path(r.ego[skip], out[i].states, v0, a0, out[i].dt, candidates_.plan_smoothing);
+    }
   }
   return out;
 }

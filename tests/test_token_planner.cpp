@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "planner/planner_spec.h"
+#include "planner/speed_smoothing.h"
 #include "planner/token_planner.h"
 #include "sim/closed_loop.h"
 #include "sim/evaluation.h"
@@ -329,6 +330,46 @@ TEST(TokenPlanner, PlannedHistoryChangesNothingUnderPerfectTracking) {
       EXPECT_NEAR(planned.ego[k].y, tracked.ego[k].y, 1e-3) << k;
     }
   }
+}
+
+TEST(TokenPlanner, PlanSmoothingReTimesTheFollowedPlanFromTheTrackedSpeed) {
+  // With plan_smoothing the tracker gets the greedy plan re-timed along its
+  // own path (smooth_speed_along_path) from the ego's tracked speed and
+  // acceleration now; without it, the plan as rolled out.
+  torch::NoGradGuard no_grad;
+  const Models& m = models();
+  const Scene& scene = m.scenes[0];
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 20;
+  ClosedLoopEpisode episode(scene, o);
+  PlanCandidates plain, smoothed;
+  smoothed.plan_smoothing = 1.0;
+  TokenPlanner raw(greedy_policy(m.planner), greedy_policy(m.world), m.vocab, "learned", m.io.max_agents, 1, plain);
+  TokenPlanner timed(greedy_policy(m.planner), greedy_policy(m.world), m.vocab, "learned", m.io.max_agents, 1, smoothed);
+  raw.reset(scene);
+  timed.reset(scene);
+  double largest_gap = 0.0;
+  while (!episode.done()) {
+    if (episode.plan_due()) {
+      const PlannerInput in = episode.planner_input();
+      const PlannedTrajectory a = raw.plan(in), b = timed.plan(in);
+      const AgentState& now = in.world.ego().states[in.now];
+      const double a0 = (now.speed() - in.world.ego().states[in.now - 1].speed()) / in.world.dt;
+      const std::vector<AgentState> expected = smooth_speed_along_path(now, a.states, now.speed(), a0, in.world.dt, 1.0);
+      ASSERT_EQ(b.states.size(), expected.size());
+      for (size_t k = 0; k < expected.size(); ++k) {
+        EXPECT_NEAR(b.states[k].x, expected[k].x, 1e-3) << in.now << " " << k;
+        EXPECT_NEAR(b.states[k].y, expected[k].y, 1e-3) << in.now << " " << k;
+        EXPECT_NEAR(b.states[k].speed(), expected[k].speed(), 1e-2) << in.now << " " << k;
+        largest_gap = std::max(largest_gap, double(std::hypot(a.states[k].x - b.states[k].x, a.states[k].y - b.states[k].y)));
+      }
+      EXPECT_LE(std::abs(b.states[0].speed() - now.speed()), std::abs(a.states[0].speed() - now.speed()) + 1e-3);
+      episode.set_plan(a, raw.name());
+    }
+    episode.step();
+  }
+  EXPECT_GT(largest_gap, 1e-2) << "the plans were consistent with the ego already: the test shows nothing";
 }
 
 TEST(TokenPlanner, AFailingSceneOfABatchIsNamed) {
