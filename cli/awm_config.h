@@ -105,10 +105,10 @@ struct EvalConfig {
       "there, chained and placed onto its tracked pose now), not as the tracked motion re-tokenised; tracking, "
       "scoring and the stopping check still read the tracked state (the validations plan so too)");
     v("plan_smoothing", plan_smoothing,
-      "learned planners, s^4: the followed plan is re-timed along its own path before the tracker reads it, its speeds "
-      "fitted by least squares with this weight on the squared jerk, from the ego's tracked speed and "
-      "acceleration now (the token speeds jump at every boundary and replanning); the stopping check's brake is "
-      "followed as it is; 0: off (the validations plan so too)");
+      "learned planners, s^4: the followed plan (a candidate, or the stopping check's brake) is re-timed along its "
+      "own path before the tracker reads it, its speeds fitted by least squares with this weight on the squared "
+      "jerk, from the ego's tracked speed and acceleration now (the token speeds jump at every boundary and "
+      "replanning); 0: off (the validations plan so too)");
     v("plan_filter", plan_filter,
       "learned planners: a realism filter on the ego's own plan tokens (greedy and sampled candidates; off by "
       "default; the validations plan so too)");

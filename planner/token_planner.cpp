@@ -196,7 +196,6 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
   if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
-    r->braked = true;
   } else if (best > 0) {
     r->ego = sampled[best - 1];
   }
@@ -268,7 +267,6 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.seed = in.world.seed;
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
-      r.braked = false;
       for (int k = 0; k < rollout_states_; ++k) r.ego.push_back(rec.state(int(b), 0, k));
       if (candidates_.scored()) {
         if (slots[stale[b]] >= static_cast<int>(routes_.size()))
@@ -292,7 +290,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     const int skip = inputs[i].now - r.t0;
     out[i].dt = inputs[i].world.dt;
     out[i].states.assign(r.ego.begin() + skip + 1, r.ego.begin() + skip + 1 + candidates_.plan_tokens * kStepsPerToken);
-    if (candidates_.plan_smoothing > 0.0 && !r.braked) {
+    if (candidates_.plan_smoothing > 0.0) {
       const Agent& ego = inputs[i].world.ego();
       const int now = inputs[i].now;
       const double v0 = ego.states[now].speed();

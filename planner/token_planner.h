@@ -53,11 +53,10 @@ struct PlanCandidates {
   /// tracker, the scoring and the stopping check still read the tracked
   /// state. With perfect tracking nothing changes.
   bool planned_history = false;
-  /// s^4: the followed plan is re-timed along its own path before the
-  /// tracker reads it, its speeds fitted by jerk-penalised least squares
-  /// from the ego's tracked speed and acceleration now
-  /// (planner/speed_smoothing.h); the stopping check's brake is followed as
-  /// it is. 0: the plan's own timing.
+  /// s^4: the followed plan (a candidate, or the stopping check's brake) is
+  /// re-timed along its own path before the tracker reads it, its speeds
+  /// fitted by jerk-penalised least squares from the ego's tracked speed and
+  /// acceleration now (planner/speed_smoothing.h). 0: the plan's own timing.
   double plan_smoothing = 0.0;
   /// Whether plans are scored at all (candidates to choose from, or the
   /// stopping check on the greedy plan).
@@ -101,7 +100,6 @@ class TokenPlanner : public Planner {
     uint64_t seed = 0;
     int t0 = -1;
     std::vector<AgentState> ego;  ///< [5 * (plan_tokens + 1) + 1]
-    bool braked = false;          ///< the stopping check's brake replaced the plan
   };
   /// What a slot's ego planned in each token interval of the closed loop:
   /// the followed plan's 5 states relative to its start pose (velocities in
