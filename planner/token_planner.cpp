@@ -27,6 +27,15 @@ AgentState placed_state(const Pose2& frame, const AgentState& local) {
   return {float(p.x), float(p.y), float(p.heading), float(v.x), float(v.y)};
 }
 
+/// The acceleration the ego's tracked speed shows over the last step (0 at
+/// the first step of a log).
+double applied_accel(const PlannerInput& in) {
+  const Agent& ego = in.world.ego();
+  return in.now > 0 && ego.valid[in.now - 1]
+             ? (ego.states[in.now].speed() - ego.states[in.now - 1].speed()) / in.world.dt
+             : 0.0;
+}
+
 }  // namespace
 
 PlanCandidates plan_candidates(const PlanningOptions& planning, std::shared_ptr<TokenPolicy> sampler) {
@@ -188,9 +197,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
     if (best > 0) r->ego = sampled[best - 1];
     return;
   }
-  const Agent& ego = in.world.ego();
-  const double decel =
-      in.now > 0 && ego.valid[in.now - 1] ? (ego.states[in.now - 1].speed() - e.speed()) / in.world.dt : 0.0;
+  const double decel = -applied_accel(in);
   const PlannedTrajectory brake =
       emergency_brake(route, here.s, here.lateral, e.speed(), rollout_states_ - skip - 1, in.world.dt, decel);
   if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
@@ -291,11 +298,9 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
     out[i].dt = inputs[i].world.dt;
     out[i].states.assign(r.ego.begin() + skip + 1, r.ego.begin() + skip + 1 + candidates_.plan_tokens * kStepsPerToken);
     if (candidates_.plan_smoothing > 0.0) {
-      const Agent& ego = inputs[i].world.ego();
-      const int now = inputs[i].now;
-      const double v0 = ego.states[now].speed();
-      const double a0 = now > 0 && ego.valid[now - 1] ? (v0 - ego.states[now - 1].speed()) / out[i].dt : 0.0;
-      out[i].states = smooth_speed_along_path(r.ego[skip], out[i].states, v0, a0, out[i].dt, candidates_.plan_smoothing);
+      const double v0 = inputs[i].world.ego().states[inputs[i].now].speed();
+      out[i].states = smooth_speed_along_path(r.ego[skip], out[i].states, v0, applied_accel(inputs[i]), out[i].dt,
+                                              candidates_.plan_smoothing);
     }
   }
   return out;
