@@ -171,8 +171,8 @@ void TokenPlanner::record_executed(const Rollout& r, ExecutedPlans* executed) {
   executed->recorded[token] = 1;
 }
 
-void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
-                          const std::vector<std::vector<AgentState>>& sampled, Rollout* r) const {
+int TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
+                         const std::vector<std::vector<AgentState>>& sampled, Rollout* r) const {
   const int skip = in.now - r->t0;
   const int steps = candidates_.scored_steps;
   const AgentState& e = in.world.ego().states[in.now];
@@ -195,7 +195,7 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   bool brake_now = b.score <= 0.0 && b.first_infraction < candidates_.emergency_ttc;
   if (!brake_now && !candidates_.stopping_check) {
     if (best > 0) r->ego = sampled[best - 1];
-    return;
+    return best;
   }
   const double decel = -applied_accel(in);
   const PlannedTrajectory brake =
@@ -203,9 +203,10 @@ void TokenPlanner::choose(const PlannerInput& in, const RoutePath& route,
   if (!brake_now) brake_now = must_brake_now(in, route, best == 0 ? r->ego : sampled[best - 1], skip, brake);
   if (brake_now) {
     std::copy(brake.states.begin(), brake.states.end(), r->ego.begin() + skip + 1);
-  } else if (best > 0) {
-    r->ego = sampled[best - 1];
+    return -1;
   }
+  if (best > 0) r->ego = sampled[best - 1];
+  return best;
 }
 
 bool TokenPlanner::must_brake_now(const PlannerInput& in, const RoutePath& route, const std::vector<AgentState>& plan,
@@ -255,17 +256,28 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
   if (!stale.empty()) {
     std::vector<const Scene*> scenes;
     for (const Scene& v : views) scenes.push_back(&v);
-    const RolloutBatch batch = RolloutBatch::make(scenes, 1);
-    const RolloutRecord rec = rollout(batch, vocab_, *policy_, *world_, rollout_tokens_, 0);
+    const int boundary = inputs[stale.front()].now - inputs[stale.front()].now % kStepsPerToken;
+    RolloutBatch batch = RolloutBatch::make(scenes, 1);
+    uint64_t plan_seed = 0;
+    if (recording_) {
+      plan_seed = derive_seed(recording_->seed, static_cast<uint64_t>(boundary));
+      for (int b = 0; b < batch.B; ++b) {
+        const auto it = recording_->sample_of_world.find(scenes[b]->seed);
+        if (it != recording_->sample_of_world.end()) batch.sample[b] = it->second;
+      }
+    }
+    const RolloutRecord rec = rollout(batch, vocab_, *policy_, *world_, rollout_tokens_, plan_seed);
+    const bool record = recording_ && std::find(recording_->token_boundaries.begin(),
+                                                recording_->token_boundaries.end(), boundary) !=
+                                          recording_->token_boundaries.end();
     // The sampled candidates: rollout b * (K - 1) + c of one batch, random
     // numbers keyed by the token boundary (a pure function of the scene).
     const int sampled = candidates_.candidates - 1;
     RolloutRecord candidates;
     if (sampled > 0) {
-      const int t0 = inputs[stale.front()].now - inputs[stale.front()].now % kStepsPerToken;
       const RolloutBatch many = RolloutBatch::make(scenes, sampled);
       candidates = rollout(many, vocab_, *candidates_.sampler, *world_, rollout_tokens_,
-                           derive_seed(0xCA4D1DA7E5ULL, static_cast<uint64_t>(t0)));
+                           derive_seed(0xCA4D1DA7E5ULL, static_cast<uint64_t>(boundary)));
     }
     for (size_t b = 0; b < stale.size(); ++b) {
       const PlannerInput& in = inputs[stale[b]];
@@ -275,6 +287,7 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
       r.t0 = in.now - in.now % kStepsPerToken;
       r.ego.clear();
       for (int k = 0; k < rollout_states_; ++k) r.ego.push_back(rec.state(int(b), 0, k));
+      int chosen = 0;
       if (candidates_.scored()) {
         if (slots[stale[b]] >= static_cast<int>(routes_.size()))
           throw std::logic_error("TokenPlanner: a plan for scene slot " + std::to_string(slots[stale[b]]) +
@@ -283,8 +296,13 @@ std::vector<PlannedTrajectory> TokenPlanner::plan_batch(const std::vector<Planne
           std::vector<std::vector<AgentState>> drawn(sampled);
           for (int c = 0; c < sampled; ++c)
             for (int k = 0; k < rollout_states_; ++k) drawn[c].push_back(candidates.state(int(b) * sampled + c, 0, k));
-          choose(in, routes_[slots[stale[b]]], drawn, &r);
+          chosen = choose(in, routes_[slots[stale[b]]], drawn, &r);
         }
+      }
+      if (record && in.now == r.t0) {
+        const int agents = std::min<int>(batch.N, static_cast<int>(views[b].agents.size()));
+        recording_->plans.push_back(RecordedPlan{in.world.seed, r.t0, std::move(views[b]),
+                                                 gather_rollouts({{&rec, int(b)}}, agents), chosen == 0});
       }
       // A rollout made after its boundary (a replanning interval that is
       // no multiple of 5) was not followed from the boundary on: not recorded.

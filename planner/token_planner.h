@@ -8,6 +8,7 @@
 #pragma once
 
 #include <array>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -75,6 +76,29 @@ SamplingOptions greedy_plan_sampling(const PlanningOptions& planning);
 /// with planning's world filter.
 SamplingOptions world_plan_sampling(const PlanningOptions& planning);
 
+/// A plan rollout a TokenPlanner made at a token boundary, kept for
+/// training on the closed loop (finetune.rollouts = closed_loop,
+/// train/grpo_trainer.h): the view the models saw and what they rolled out.
+struct RecordedPlan {
+  uint64_t scene_seed = 0;  ///< the simulated world's seed: which run planned it
+  int t0 = 0;               ///< the token boundary (scene step) the plan starts at
+  Scene view;               ///< the world as the models saw it (history_steps = t0)
+  RolloutRecord record;     ///< B = 1: the plan rollout, the ego in slot 0
+  bool followed = true;     ///< false: the stopping check's brake (or a candidate) was followed instead
+};
+
+/// Which plans a TokenPlanner records, and how it draws them.
+struct PlanRecording {
+  /// The plan rollouts draw their random numbers from derive_seed(seed, t0)
+  /// (without a recording: seed 0), keyed by each world's seed.
+  uint64_t seed = 0;
+  std::vector<int> token_boundaries;  ///< scene steps whose plans are recorded
+  /// The rollout's sample index (RolloutBatch::sample: greedy members) of
+  /// the run whose world has this seed; absent: 0.
+  std::map<uint64_t, int> sample_of_world;
+  std::vector<RecordedPlan> plans;  ///< appended in planning order
+};
+
 class TokenPlanner : public Planner {
  public:
   /// `planner` drives the ego, `world` the other agents inside the plan (the
@@ -90,6 +114,10 @@ class TokenPlanner : public Planner {
   void reset_batch(const std::vector<const Scene*>& logs) override;
   std::vector<PlannedTrajectory> plan_batch(const std::vector<PlannerInput>& inputs,
                                             const std::vector<int>& slots) override;
+  /// From now on plans at recording->token_boundaries are appended to
+  /// recording->plans (null: none recorded). The recording must outlive
+  /// the plans.
+  void record_plans(PlanRecording* recording) { recording_ = recording; }
 
  private:
   /// A slot's last rollout: the ego's states from token boundary t0 on. A
@@ -117,8 +145,10 @@ class TokenPlanner : public Planner {
   static void record_executed(const Rollout& r, ExecutedPlans* executed);
   /// Replaces r.ego by the best of the greedy plan (r.ego) and `sampled`
   /// (each [5 * (plan_tokens + 1) + 1] from t0), as scored from `input`'s now.
-  void choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
-              Rollout* r) const;
+  /// Returns 0 when r.ego stays the greedy plan, c > 0 for sampled[c - 1],
+  /// -1 for the brake.
+  int choose(const PlannerInput& input, const RoutePath& route, const std::vector<std::vector<AgentState>>& sampled,
+             Rollout* r) const;
   /// PlanCandidates::stopping_check for `plan` (rollout states from the
   /// token boundary, `skip` of them behind the ego) against `brake`.
   bool must_brake_now(const PlannerInput& input, const RoutePath& route, const std::vector<AgentState>& plan, int skip,
@@ -137,6 +167,7 @@ class TokenPlanner : public Planner {
   std::vector<Rollout> rolled_;  ///< [scene slots]
   std::vector<RoutePath> routes_;  ///< [scene slots], with candidates
   std::vector<ExecutedPlans> executed_;  ///< [scene slots], with planned_history
+  PlanRecording* recording_ = nullptr;
 };
 
 }  // namespace awm

@@ -426,6 +426,47 @@ std::vector<int64_t> RolloutRecord::ego_tokens() const {
   return out;
 }
 
+RolloutRecord gather_rollouts(const std::vector<RolloutPick>& picks, int N) {
+  if (picks.empty()) throw std::invalid_argument("gather_rollouts: no rollouts picked");
+  const int B = static_cast<int>(picks.size()), T = picks.front().record->T, K = kStepsPerToken * T + 1;
+  RolloutRecord out;
+  out.B = B;
+  out.N = N;
+  out.T = T;
+  out.branch.assign(B, 0);
+  out.states.assign(size_t(B) * N * K, AgentState{});
+  out.tokens.assign(size_t(B) * N * T, -1);
+  out.log_probs.assign(size_t(B) * N * T, 0.f);
+  out.alive.assign(size_t(B) * N, 0);
+  out.present.assign(size_t(B) * N * T, 0);
+  for (auto* v : {&out.ego_collision, &out.ego_at_fault, &out.ego_offroad, &out.ego_progress}) v->assign(size_t(B) * T, 0.f);
+  for (int o = 0; o < B; ++o) {
+    const RolloutRecord& r = *picks[o].record;
+    const int b = picks[o].b;
+    if (r.T != T)
+      throw std::invalid_argument("gather_rollouts: pick " + std::to_string(o) + " has " + std::to_string(r.T) +
+                                  " tokens, the first " + std::to_string(T));
+    if (b < 0 || b >= r.B) throw std::invalid_argument("gather_rollouts: pick " + std::to_string(o) + " out of range");
+    out.branch[o] = r.branch.empty() ? 0 : r.branch[b];
+    for (int i = N; i < r.N; ++i)
+      if (r.alive[size_t(b) * r.N + i])
+        throw std::invalid_argument("gather_rollouts: pick " + std::to_string(o) + " holds an agent in slot " +
+                                    std::to_string(i) + ", beyond the " + std::to_string(N) + " slots gathered");
+    for (int i = 0; i < std::min(N, r.N); ++i) {
+      const size_t from = size_t(b) * r.N + i, to = size_t(o) * N + i;
+      std::copy_n(r.states.begin() + from * K, K, out.states.begin() + to * K);
+      std::copy_n(r.tokens.begin() + from * T, T, out.tokens.begin() + to * T);
+      std::copy_n(r.log_probs.begin() + from * T, T, out.log_probs.begin() + to * T);
+      std::copy_n(r.present.begin() + from * T, T, out.present.begin() + to * T);
+      out.alive[to] = r.alive[from];
+    }
+    for (auto [src, dst] : {std::pair{&r.ego_collision, &out.ego_collision}, std::pair{&r.ego_at_fault, &out.ego_at_fault},
+                            std::pair{&r.ego_offroad, &out.ego_offroad}, std::pair{&r.ego_progress, &out.ego_progress}})
+      std::copy_n(src->begin() + size_t(b) * T, T, dst->begin() + size_t(o) * T);
+  }
+  return out;
+}
+
 Scene record_scene(const RolloutBatch& batch, const RolloutRecord& record, int b) {
   Scene out = *batch.scenes.at(b);
   const int start = out.history_steps, K = 5 * record.T;

@@ -187,6 +187,17 @@ struct RolloutRecord {
   std::vector<int64_t> ego_tokens() const;
 };
 
+/// One rollout of a record: rollout `b` of `*record`.
+struct RolloutPick {
+  const RolloutRecord* record = nullptr;
+  int b = 0;
+};
+/// The picked rollouts as one record of B = picks.size() rollouts over N
+/// slots (all picks of one T): slot i of each pick in slot i, slots the pick
+/// lacks padded (not alive, token -1). Throws std::invalid_argument when the
+/// picks' T differ or a dropped slot (i >= N) holds an agent.
+RolloutRecord gather_rollouts(const std::vector<RolloutPick>& picks, int N);
+
 /// Rollout b of `record` as a scene (for scene files and scripts/render.py):
 /// its scene's log up to the history end, then the rolled-out 10 Hz states
 /// of every slot; the log ends with the rollout.

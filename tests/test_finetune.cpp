@@ -5,12 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <map>
 
 #include "models/checkpoint.h"
 #include "models/learned_policy.h"
 #include "models/model_inputs.h"
 #include "models/token_log_probs.h"
 #include "planner/planner_spec.h"
+#include "planner/token_planner.h"
 #include "sim/evaluation.h"
 #include "train/closed_loop_validation.h"
 #include "train/finetune.h"
@@ -109,6 +111,35 @@ TEST(RolloutInputs, FirstStepCarriesTheLoggedTokenThatEndedThere) {
   EXPECT_EQ(h.agent_token[0][0][now - 1].item<int64_t>(), log.tokens[now - 2]);
 }
 
+// One iteration of `c` on `scenes`, twice from the same models (planner and
+// reference random_model(1), world random_model(2), seed 9).
+struct TwoRuns {
+  GrpoStats stats[2];
+  std::vector<torch::Tensor> after[2];  ///< the planner's parameters after each
+};
+TwoRuns two_iterations(const FinetuneConfig& c, const std::vector<const Scene*>& scenes, const ValidationOptions& loop) {
+  const Data& d = data();
+  TwoRuns out;
+  for (int run = 0; run < 2; ++run) {
+    GrpoTrainer trainer(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs(), loop);
+    out.stats[run] = trainer.iterate(scenes, 9);
+    for (const auto& p : trainer.planner()->parameters()) out.after[run].push_back(p.detach().clone());
+  }
+  return out;
+}
+
+// Two runs' parameters (after[0], after[1]) are equal, and differ from `start`'s.
+void expect_reproduced_and_moved(const std::vector<torch::Tensor> (&after)[2], const TokenModel& start) {
+  bool moved = false;
+  const auto p0 = start->parameters();
+  ASSERT_EQ(after[0].size(), p0.size());
+  for (size_t i = 0; i < p0.size(); ++i) {
+    EXPECT_TRUE(torch::equal(after[0][i], after[1][i]));
+    moved |= !torch::equal(after[0][i], p0[i]);
+  }
+  EXPECT_TRUE(moved);
+}
+
 TEST(GrpoTrainer, UpdateRecomputesTheLogProbsTheRolloutSampled) {
   // Every slot's recorded log-probability, the ego's (top-k 7 at
   // temperature 0.7) and the world's (top-k 3, or greedy: the full softmax),
@@ -170,30 +201,17 @@ TEST(GrpoTrainer, IterationsAreDeterministicAndMoveThePlanner) {
   const Data& d = data();
   const std::vector<const Scene*> scenes{&d.trimmed[0], &d.trimmed[2]};
   FinetuneConfig c = short_run(1);
-  GrpoStats first, second;
-  std::vector<torch::Tensor> after[2];
-  for (int run = 0; run < 2; ++run) {
-    GrpoTrainer trainer(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs());
-    const GrpoStats st = trainer.iterate(scenes, 9);
-    (run ? second : first) = st;
-    for (const auto& p : trainer.planner()->parameters()) after[run].push_back(p.detach().clone());
-  }
-  EXPECT_EQ(first.reward, second.reward);
-  EXPECT_EQ(first.loss, second.loss);
+  const TwoRuns two = two_iterations(c, scenes, {});
+  const GrpoStats& first = two.stats[0];
+  EXPECT_EQ(first.reward, two.stats[1].reward);
+  EXPECT_EQ(first.loss, two.stats[1].loss);
   EXPECT_EQ(first.rollouts, 4);
   EXPECT_GE(first.kl, 0.0);
   EXPECT_GT(first.entropy, 0.0);
   EXPECT_GT(first.reward, 0.0);
   EXPECT_LE(first.reward, 1.0);
   EXPECT_GT(first.grad_norm, 0.0);
-  bool moved = false;
-  const TokenModel start = random_model(1);
-  const auto p0 = start->parameters();
-  for (size_t i = 0; i < p0.size(); ++i) {
-    EXPECT_TRUE(torch::equal(after[0][i], after[1][i]));
-    moved |= !torch::equal(after[0][i], p0[i]);
-  }
-  EXPECT_TRUE(moved);
+  expect_reproduced_and_moved(two.after, random_model(1));
   EXPECT_THROW(GrpoTrainer(random_model(1), random_model(1), random_model(2), d.vocab,
                            [] { FinetuneConfig g = short_run(1); g.group_size = 1; return g; }(), inputs()),
                std::invalid_argument);
@@ -396,6 +414,125 @@ TEST(Finetune, KeepValidatedWritesEverySnapshotBestPtIsOneOfThem) {
 
 // best.pt is chosen on what `awm eval` reports: the validation plans as the
 // eval section says (stopping check, best of K), not greedy and unchecked.
+ValidationOptions short_loop() {
+  ValidationOptions v;
+  v.loop.replan_interval = 5;
+  v.loop.horizon_steps = 40;
+  v.planning.batch_scenes = 2;
+  v.planning.stopping_check = true;
+  v.planning.planned_history = true;
+  v.planning.plan_smoothing = 0.1;
+  return v;
+}
+
+TEST(ClosedLoopGrpo, RecordedPlansRebuildToTheLogProbsTheyWereSampledWith) {
+  // The closed loop with the evaluation's planning (stopping check, planned
+  // history, smoothing) and sampled plans: every recorded plan, rebuilt from
+  // its view as the update rebuilds it, gives the log-probabilities the
+  // plan's ego tokens were drawn with (full softmax at temperature 0.7).
+  const Data& d = data();
+  TokenModel planner = random_model(1), world = random_model(2);
+  const ValidationOptions v = short_loop();
+  SamplingOptions ps;
+  ps.temperature = 0.7;
+  const InputOptions ego_inputs = planner_view(inputs());
+  auto run = [&](const std::vector<const Scene*>& scenes, PlanRecording* recording) {
+    TokenPlanner p(std::make_shared<LearnedTokenPolicy>(planner, d.vocab, ego_inputs, ps),
+                   std::make_shared<LearnedTokenPolicy>(world, d.vocab, inputs(), world_plan_sampling(v.planning)),
+                   d.vocab, "sampled", inputs().max_agents, 2, plan_candidates(v.planning, nullptr));
+    p.record_plans(recording);
+    return run_closed_loop_batch(scenes, p, v.loop);
+  };
+  const int start = d.train[0].history_steps;
+  PlanRecording rec;
+  rec.seed = 3;
+  rec.token_boundaries = {start, start + 10, start + 25};
+  const std::vector<ClosedLoopRun> runs = run({&d.train[0], &d.train[1]}, &rec);
+  ASSERT_EQ(rec.plans.size(), 6u);  // 3 boundaries x 2 scenes
+  std::map<int, std::vector<const RecordedPlan*>> by_boundary;
+  for (const RecordedPlan& p : rec.plans) by_boundary[p.t0].push_back(&p);
+  ASSERT_EQ(by_boundary.size(), 3u);
+  int checked = 0;
+  for (const auto& [t0, plans] : by_boundary) {
+    std::vector<const Scene*> views;
+    std::vector<RolloutPick> picks;
+    for (const RecordedPlan* p : plans) {
+      EXPECT_EQ(p->view.history_steps, t0);
+      views.push_back(&p->view);
+      picks.push_back({&p->record, 0});
+    }
+    const RolloutBatch batch = RolloutBatch::make(views, 1);
+    const RolloutRecord r = gather_rollouts(picks, batch.N);
+    int H = 0;
+    const ModelInputs in = RolloutInputs(batch, d.vocab, ego_inputs).record(r, temporal_reach(planner->options()), &H);
+    const std::vector<int64_t> tokens = r.ego_tokens();
+    torch::NoGradGuard no_grad;
+    const torch::Tensor logp = ego_token_log_probs(planner->forward(in), H, torch::tensor(tokens).reshape({r.B, r.T}),
+                                                   sampled_distribution(d.vocab, ps));
+    for (int b = 0; b < r.B; ++b)
+      for (int t = 0; t < r.T; ++t) {
+        if (tokens[size_t(b) * r.T + t] < 0) continue;
+        EXPECT_NEAR(logp[b][t].item<float>(), r.log_probs[size_t(b) * r.N * r.T + t], 1e-4) << t0 << " " << b << " " << t;
+        ++checked;
+      }
+  }
+  EXPECT_GE(checked, 6 * 8);
+  // The same seed draws the same plans; another seed, or another world seed, others.
+  PlanRecording again = rec, reseeded = rec;
+  again.plans.clear();
+  reseeded.plans.clear();
+  reseeded.seed = 4;
+  run({&d.train[0], &d.train[1]}, &again);
+  run({&d.train[0], &d.train[1]}, &reseeded);
+  Scene renamed = d.train[0];
+  renamed.seed += 1000;
+  PlanRecording other_world = rec;
+  other_world.plans.clear();
+  run({&renamed, &d.train[1]}, &other_world);
+  int same = 0, differs_seed = 0, differs_world = 0;
+  for (size_t i = 0; i < rec.plans.size(); ++i) {
+    same += again.plans[i].record.tokens == rec.plans[i].record.tokens;
+    differs_seed += reseeded.plans[i].record.tokens != rec.plans[i].record.tokens;
+    if (rec.plans[i].scene_seed == d.train[0].seed)
+      differs_world += other_world.plans[i].record.tokens != rec.plans[i].record.tokens;
+  }
+  EXPECT_EQ(same, 6);
+  EXPECT_GT(differs_seed, 0);
+  EXPECT_GT(differs_world, 0);
+}
+
+TEST(GrpoTrainer, ClosedLoopIterationsAreDeterministicAndMoveThePlanner) {
+  const Data& d = data();
+  const std::vector<const Scene*> scenes{&d.train[0], &d.train[2]};
+  FinetuneConfig c = short_run(1);
+  c.rollouts = "closed_loop";
+  c.decisions = 3;
+  const TwoRuns two = two_iterations(c, scenes, short_loop());
+  const GrpoStats& first = two.stats[0];
+  EXPECT_EQ(first.reward, two.stats[1].reward);
+  EXPECT_EQ(first.loss, two.stats[1].loss);
+  EXPECT_EQ(first.rollouts, 4);
+  EXPECT_GE(first.reward, 0.0);
+  EXPECT_LE(first.reward, 1.0);
+  EXPECT_GT(first.counted_steps, 0.0);  // the share of recorded plans followed
+  EXPECT_LE(first.counted_steps, 1.0);
+  EXPECT_GT(first.entropy, 0.0);
+  EXPECT_GT(first.grad_norm, 0.0);
+  expect_reproduced_and_moved(two.after, random_model(1));
+  // Plans are recorded at token boundaries only.
+  ValidationOptions off_boundary = short_loop();
+  off_boundary.loop.replan_interval = 3;
+  try {
+    GrpoTrainer(random_model(1), random_model(1), random_model(2), d.vocab, c, inputs(), off_boundary);
+    ADD_FAILURE() << "a replanning interval of 3 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("eval.replan_interval"), std::string::npos) << e.what();
+  }
+  FinetuneConfig none = c;
+  none.decisions = 0;
+  EXPECT_THROW(validate(none), std::invalid_argument);
+}
+
 TEST(ClosedLoopValidation, ScoresThePlannerAsAwmEvalRunsIt) {
   const Data& d = data();
   const auto root = std::filesystem::temp_directory_path() / "awm_test_validation_as_eval";

@@ -324,6 +324,48 @@ TEST(Rollout, CommonRandomNumbersAcrossBranches) {
   EXPECT_EQ(again.tokens, r.tokens);
 }
 
+TEST(Rollout, GatherRolloutsCopiesThePicksAndPadsTheirSlots) {
+  const TokenVocabulary v = small_vocab();
+  Scene two = road(2), three = road(3);
+  two.seed = 1;
+  three.seed = 2;
+  const RolloutBatch batch = RolloutBatch::make({&two, &three}, 2);  // N = 3
+  RandomWalk policy;
+  const RolloutRecord r = rollout(batch, v, policy, policy, 4, 7);
+  const RolloutRecord g = gather_rollouts({{&r, 3}, {&r, 0}}, 5);
+  ASSERT_EQ(g.B, 2);
+  ASSERT_EQ(g.N, 5);
+  ASSERT_EQ(g.T, 4);
+  const int K = 5 * 4 + 1;
+  const int from[2] = {3, 0};
+  for (int o = 0; o < 2; ++o) {
+    const int b = from[o];
+    for (int i = 0; i < 5; ++i) {
+      const bool copied = i < r.N;
+      EXPECT_EQ(g.alive[o * 5 + i], copied ? r.alive[b * r.N + i] : 0) << o << " " << i;
+      for (int t = 0; t < 4; ++t) {
+        EXPECT_EQ(g.tokens[(o * 5 + i) * 4 + t], copied ? r.tokens[(b * r.N + i) * 4 + t] : -1);
+        EXPECT_EQ(g.log_probs[(o * 5 + i) * 4 + t], copied ? r.log_probs[(b * r.N + i) * 4 + t] : 0.f);
+        EXPECT_EQ(g.present[(o * 5 + i) * 4 + t], copied ? r.present[(b * r.N + i) * 4 + t] : 0);
+      }
+      for (int k = 0; k < K; ++k)
+        EXPECT_EQ(g.states[(o * 5 + i) * K + k].x, copied ? r.states[(b * r.N + i) * K + k].x : 0.f);
+    }
+    for (int t = 0; t < 4; ++t) {
+      EXPECT_EQ(g.ego_progress[o * 4 + t], r.ego_progress[b * 4 + t]);
+      EXPECT_EQ(g.ego_collision[o * 4 + t], r.ego_collision[b * 4 + t]);
+    }
+  }
+  EXPECT_EQ(g.ego_tokens()[4], r.ego_tokens()[0]);  // pick 1 is rollout 0
+  // Rollout 0 plays `two`: its third slot is padding and may be dropped;
+  // rollout 2 plays `three`, whose third agent may not.
+  EXPECT_EQ(gather_rollouts({{&r, 0}}, 2).N, 2);
+  EXPECT_THROW(gather_rollouts({{&r, 2}}, 2), std::invalid_argument);
+  const RolloutRecord shorter = rollout(batch, v, policy, policy, 3, 7);
+  EXPECT_THROW(gather_rollouts({{&r, 0}, {&shorter, 0}}, 3), std::invalid_argument);
+  EXPECT_THROW(gather_rollouts({}, 3), std::invalid_argument);
+}
+
 TEST(Rollout, RecordSceneHoldsTheLogThenTheRolledOutStates) {
   const TokenVocabulary v = small_vocab();
   Scene s = road(4);

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -91,6 +92,7 @@ void validate(const FinetuneConfig& c) {
   check.at_least("top_k", c.top_k, 0);
   check.in_range("greedy_samples", c.greedy_samples, 0, c.group_size - 1);
   check.at_least("val_scenes", c.val_scenes, 0);
+  check.at_least("decisions", c.decisions, 1);
   check.at_least("threads", c.threads, 0);
 }
 
@@ -114,7 +116,9 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   const int threads = configure_torch_threads(c.threads, gemm_heavy(planner->options().hidden));
   // Log-probabilities are recomputed on the planner's inputs: its own map.
   const InputOptions io = with_map_selection(input_options(m), planner->options().map_route_ahead);
-  GrpoTrainer trainer(planner, reference, world, vocab, c, io);
+  ValidationOptions vo = val_options;
+  vo.loop.mode = agent_mode_from_name(c.val_mode);
+  GrpoTrainer trainer(planner, reference, world, vocab, c, io, vo);
   const std::vector<int> focus = scenes_of_types(train, c.focus_types, "finetune.focus_types");
   if (!focus.empty())
     Log::info("finetune: {:.0f} % of each iteration's scenes from {} training scenes of the focus types", 100.0 * c.focus_share,
@@ -132,8 +136,6 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   std::vector<const Scene*> val_scenes;
   const size_t nv = std::min<size_t>(val.size(), std::max(0, c.val_scenes));
   for (size_t i = 0; i < nv; ++i) val_scenes.push_back(&val[i * val.size() / nv]);
-  ValidationOptions vo = val_options;
-  vo.loop.mode = agent_mode_from_name(c.val_mode);
   // Closed-loop validation of a snapshot, scenes in parallel (one torch
   // thread each); the best snapshot is kept.
   auto closed_loop_score = [&](int iteration) {
@@ -162,7 +164,9 @@ FinetuneResult run_finetuning(const FinetuneConfig& c, const ModelConfig& m, con
   if (!resume || result.best_iteration < 0) result.initial_score = closed_loop_score(it);
   ProgressBar bar("finetune", c.iterations, it);
   for (; it < c.iterations; ++it) {
-    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, m.max_agents, focus, c.focus_share);
+    // Closed-loop rollouts keep every agent: the planner picks its own nearest.
+    const int agents = c.rollouts == "closed_loop" ? std::numeric_limits<int>::max() : m.max_agents;
+    const std::vector<Scene> scenes = iteration_scenes(train, c.seed, it, c.scenes_per_iteration, agents, focus, c.focus_share);
     std::vector<const Scene*> ptrs;
     for (const Scene& s : scenes) ptrs.push_back(&s);
     const double lr = iteration_lr(c.lr_schedule, c.lr, it, c.iterations, c.warmup_fraction, c.min_lr_ratio);

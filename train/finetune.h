@@ -56,6 +56,11 @@ struct FinetuneConfig {
   std::vector<std::string> focus_types;  ///< scenario types oversampled in the rollouts (empty: none)
   double focus_share = 0.5;              ///< share of each iteration's scenes drawn from focus_types
   bool keep_validated = false;           ///< also keep every validated snapshot as <run>/iteration_NNNN.pt
+  /// Where the rollouts happen: "token" (the token world of pi_pred,
+  /// Plan-R1's) or "closed_loop" (awm eval's simulator: its agents, tracker,
+  /// stopping check and metrics; the reward is each run's nuPlan score).
+  std::string rollouts = "token";
+  int decisions = 4;  ///< closed_loop: replannings per run whose plans enter the update (drawn per iteration)
 
   template <class V>
   void visit(V& v) {
@@ -103,6 +108,13 @@ struct FinetuneConfig {
       "(empty: every scene equally likely)");
     v("focus_share", focus_share,
       "with focus_types: share of each iteration's scenes drawn from those types (rounded; the rest from the whole split)");
+    v.choice("rollouts", rollouts, {"token", "closed_loop"},
+             "where the G rollouts of a scene happen: token = the token world, pi_pred driving the other agents "
+             "(Plan-R1); closed_loop = awm eval's simulator in val_mode (logged or reactive agents, the tracker, "
+             "the eval section's planning), the planner's plans sampled and each run's nuPlan score its reward");
+    v("decisions", decisions,
+      "closed_loop: replannings per run (the same ones for every run of an iteration, drawn per iteration) whose "
+      "sampled plans enter the update");
     v("keep_validated", keep_validated,
       "also keep every validated snapshot as <run>/iteration_NNNN.pt (to select best.pt again on a larger validation, "
       "e.g. with scripts/eval_checkpoints.py)");
