@@ -228,6 +228,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const Result tuned_eval = run("eval " + pt + " --set eval.planner=ckpt:" + (ft_dir / "best.pt").string() +
                                 " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random");
   ASSERT_EQ(tuned_eval.code, 0) << tuned_eval.output;
+  // GRPO whose rollouts are closed-loop runs (another experiment, inputs named).
+  const std::string named_inputs = " --set finetune.planner=" + planner_ckpt.string() + " --set finetune.world_model=" + ckpt;
+  const Result closed = run("finetune " + pt + " --set run.name=closed --set eval.replan_interval=5" + named_inputs +
+                            " --set finetune.rollouts=closed_loop --set finetune.iterations=1 --set finetune.decisions=2");
+  ASSERT_EQ(closed.code, 0) << closed.output;
+  EXPECT_NE(slurp(fs::path(runs) / "closed" / "grpo" / "metrics.jsonl").find("\"event\": \"train\", \"iteration\": 1"),
+            std::string::npos);
+  const Result off_boundary = run("finetune " + pt + " --set run.name=closed2 --set eval.replan_interval=3" + named_inputs +
+                                  " --set finetune.rollouts=closed_loop --set finetune.iterations=1");
+  EXPECT_NE(off_boundary.code, 0);
+  EXPECT_NE(off_boundary.output.find("eval.replan_interval must be a multiple of 5"), std::string::npos) << off_boundary.output;
   const Result bad_group = run("finetune " + ft + " --set finetune.group_size=1");
   EXPECT_NE(bad_group.code, 0);
   EXPECT_NE(bad_group.output.find("finetune.group_size must be >= 2, got 1"), std::string::npos) << bad_group.output;
