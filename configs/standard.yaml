@@ -55,7 +55,7 @@ eval:
   stopping_check: true  # the learned planners' reported form; validations plan so too
   braking_forecasts: true  # braking agents forecast braking on (stop 34: +3.46 +- 1.93 on seed 3)
   planned_history: true  # the models see the ego's past as planned (stop 39: +2.76 +- 1.20 over 3 seeds)
-  plan_smoothing: 0.1  # the followed plan re-timed for the tracker (stop 40; chosen on val14)
+  plan_smoothing: 0.3  # the followed plan re-timed for the tracker (stop 40); 0.3 over 0.1 by the 3-seed val14 mean (stop 41: +0.65 +- 1.10, inside its interval)
 stage_b:    # reads the seed's grpo/best.pt, stage-a/awm.pt and world/
   iterations: 40
   scenes_per_iteration: 4
