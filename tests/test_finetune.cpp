@@ -499,6 +499,25 @@ TEST(ClosedLoopGrpo, RecordedPlansRebuildToTheLogProbsTheyWereSampledWith) {
   EXPECT_EQ(same, 6);
   EXPECT_GT(differs_seed, 0);
   EXPECT_GT(differs_world, 0);
+  // A greedy member (sample_of_world below greedy_samples) plans as the
+  // greedy decoding does; the other member still samples.
+  ps.greedy_samples = 1;
+  PlanRecording members = rec;
+  members.plans.clear();
+  members.sample_of_world = {{d.train[0].seed, 0}, {d.train[1].seed, 1}};
+  run({&d.train[0], &d.train[1]}, &members);
+  ps = SamplingOptions{};
+  ps.greedy = true;
+  PlanRecording greedy = rec;
+  greedy.plans.clear();
+  run({&d.train[0], &d.train[1]}, &greedy);
+  int greedy_member = 0, sampled_member = 0;
+  for (size_t i = 0; i < rec.plans.size(); ++i) {
+    const bool same_plan = members.plans[i].record.tokens == greedy.plans[i].record.tokens;
+    (members.plans[i].scene_seed == d.train[0].seed ? greedy_member : sampled_member) += same_plan;
+  }
+  EXPECT_EQ(greedy_member, 3);
+  EXPECT_LT(sampled_member, 3);
 }
 
 TEST(GrpoTrainer, ClosedLoopIterationsAreDeterministicAndMoveThePlanner) {

@@ -12,10 +12,10 @@
 #include "models/checkpoint.h"
 #include "models/model_inputs.h"
 #include "models/threads.h"
-#include "planner/token_planner.h"
 #include "models/token_log_probs.h"
 #include "rollout/utility.h"
 #include "sim/evaluation.h"
+#include "train/closed_loop_validation.h"
 #include "train/optimizer.h"
 
 namespace awm {
@@ -162,7 +162,6 @@ GrpoStats GrpoTrainer::iterate_token_world(const std::vector<const Scene*>& scen
   return st;
 }
 
-
 namespace {
 
 /// The scene steps of a closed loop from `start` where the planner is
@@ -180,8 +179,6 @@ std::vector<int> drawn_boundaries(int start, const ClosedLoopOptions& loop, int 
 
 /// One token boundary's recorded plans, rebuilt as model inputs.
 struct PlanGroup {
-  std::vector<const Scene*> views;
-  RolloutBatch batch;
   ModelInputs inputs;
   int history = 0;
   torch::Tensor tokens, mask, advantage, ref_logp, old_logp;  // [B, T]
@@ -242,10 +239,7 @@ GrpoStats GrpoTrainer::iterate_closed_loop(const std::vector<const Scene*>& scen
           recording->seed = seed;
           recording->token_boundaries = boundaries;
           recording->sample_of_world = sample_of_world;
-          auto planner = std::make_unique<TokenPlanner>(
-              std::make_shared<LearnedTokenPolicy>(snapshot, vocab_, planner_view(inputs_), ps),
-              std::make_shared<LearnedTokenPolicy>(world_, vocab_, inputs_, world_plan_sampling(p)), vocab_, "grpo",
-              inputs_.max_agents, p.batch_scenes, plan_candidates(p, nullptr));
+          auto planner = learned_token_planner(snapshot, world_, vocab_, inputs_, p, ps, "grpo");
           planner->record_plans(recording.get());
           recordings.push_back(std::move(recording));
           return planner;
@@ -276,8 +270,9 @@ GrpoStats GrpoTrainer::iterate_closed_loop(const std::vector<const Scene*>& scen
   GroupAdvantageOptions ao;
   ao.scale = c.advantage_scale;
   ao.group_std = c.advantage == "group_std";
-  const torch::Tensor run_advantage =
-      group_advantages(torch::tensor(score).reshape({S, G, 1}), torch::ones({S, G, 1}), ao).reshape({S * G});
+  const torch::Tensor advantage_t =
+      group_advantages(torch::tensor(score).reshape({S, G, 1}), torch::ones({S, G, 1}), ao).reshape({S * G}).contiguous();
+  const std::vector<float> run_advantage(advantage_t.data_ptr<float>(), advantage_t.data_ptr<float>() + S * G);
   st.reward_s = watch.seconds();
 
   // Update: the recorded plans of each token boundary rebuilt as one batch;
@@ -298,19 +293,20 @@ GrpoStats GrpoTrainer::iterate_closed_loop(const std::vector<const Scene*>& scen
   const InputOptions ego_inputs = planner_view(inputs_);
   for (auto& [t0, plans] : by_boundary) {
     PlanGroup g;
+    std::vector<const Scene*> views;
     std::vector<RolloutPick> picks;
     std::vector<float> adv;
     for (const RecordedPlan* p : plans) {
-      g.views.push_back(&p->view);
+      views.push_back(&p->view);
       picks.push_back({&p->record, 0});
     }
-    g.batch = RolloutBatch::make(g.views, 1);
-    const RolloutRecord rec = gather_rollouts(picks, g.batch.N);
-    g.inputs = RolloutInputs(g.batch, vocab_, ego_inputs).record(rec, temporal_reach(planner_->options()), &g.history);
+    const RolloutBatch batch = RolloutBatch::make(views, 1);
+    const RolloutRecord rec = gather_rollouts(picks, batch.N);
+    g.inputs = RolloutInputs(batch, vocab_, ego_inputs).record(rec, temporal_reach(planner_->options()), &g.history);
     const std::vector<int64_t> tokens = rec.ego_tokens();
     std::vector<float> mask(tokens.size());
     for (int b = 0; b < rec.B; ++b) {
-      const float a = run_advantage[run_of_world.at(plans[b]->scene_seed)].item<float>();
+      const float a = run_advantage[run_of_world.at(plans[b]->scene_seed)];
       for (int t = 0; t < rec.T; ++t) {
         const size_t i = size_t(b) * rec.T + t;
         mask[i] = plans[b]->followed && tokens[i] >= 0 ? 1.f : 0.f;
