@@ -249,5 +249,44 @@ TEST(ProposalScorer, TheStoppingCheckBrakesInTimeWhereTheEmergencyRuleIsTooLate)
   EXPECT_LT(run_closed_loop(s, *make_planner("tokens:constant-velocity", res), o).metrics.no_at_fault_collisions, 1.0);
 }
 
+TEST(ProposalScorer, RecordedPlansSayWhetherTheStoppingCheckReplacedThem) {
+  // Recorded at every token boundary (finetune.rollouts = closed_loop): the
+  // constant-velocity plans are followed while the standing vehicle is far,
+  // and marked not followed from the boundary on where the stopping check
+  // brakes instead; there the ego slows, where it was followed it holds 20 m/s.
+  const Scene s = stopped_lead_scene(20.0, 220.0);
+  const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
+  ClosedLoopOptions o;
+  o.replan_interval = 5;
+  o.horizon_steps = 150;
+  PlanCandidates c;
+  c.stopping_check = true;
+  TokenPlanner planner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
+  PlanRecording rec;
+  for (int t = s.history_steps; t < s.history_steps + o.horizon_steps; t += 5) rec.token_boundaries.push_back(t);
+  planner.record_plans(&rec);
+  const ClosedLoopRun run = run_closed_loop(s, planner, o);
+  ASSERT_EQ(rec.plans.size(), rec.token_boundaries.size());
+  int followed = 0, braked = 0, first_braked = -1;
+  for (const RecordedPlan& p : rec.plans) {
+    const int k = p.t0 - s.history_steps;  // run.ego[k]: the ego at scene step p.t0
+    ASSERT_LT(k + 5, static_cast<int>(run.ego.size()));
+    const double slowed = run.ego[k].speed() - run.ego[k + 5].speed();
+    if (p.followed) {
+      ++followed;
+      if (first_braked < 0) EXPECT_LT(std::abs(slowed), 0.2) << "t0 " << p.t0;
+    } else {
+      ++braked;
+      if (first_braked < 0) first_braked = p.t0;
+      if (run.ego[k].speed() > 1.0) EXPECT_GT(slowed, 0.5) << "t0 " << p.t0;
+    }
+  }
+  EXPECT_GE(followed, 5);
+  EXPECT_GE(braked, 3);
+  // The check braked in time: the run before its first brake went on at 20 m/s.
+  ASSERT_GT(first_braked, s.history_steps);
+  EXPECT_EQ(run.metrics.no_at_fault_collisions, 1.0);
+}
+
 }  // namespace
 }  // namespace awm
