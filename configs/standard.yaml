@@ -39,7 +39,7 @@ finetune:   # reads the seed's planner/ and world/ (runs/standard-s<SEED>/)
   group_size: 4
   lr: 1.0e-4
   val_every: 20
-  val_scenes: 28
+  val_scenes: 280  # all of val14: on 28 scenes seed 1's iteration 40 led 86.13 to 83.36, on all 280 it trails 77.78 to 81.90 (stop 42)
   checkpoint_every: 10
 stage_a:    # reads the seed's world/ and grpo/best.pt
   iterations: 60
