@@ -86,7 +86,7 @@ int run_eval(const AwmConfig& cfg) {
   if (learned && ec.candidates > 1) label += "_best_of_" + std::to_string(ec.candidates);
   if (learned && ec.stopping_check) label += "_stopping_check";
   if (learned && ec.planned_history) label += "_planned_history";
-  if (learned && ec.plan_smoothing > 0.0) label += "_smoothed";
+  if (learned && ec.plan_smoothing > 0.0) label += fmt::format("_smoothed{:g}", ec.plan_smoothing);
   const DatasetReader reader(file);
   if (ec.per_type < 0) throw config::ConfigError("eval.per_type must be >= 0, got " + std::to_string(ec.per_type));
   const std::vector<size_t> indices =

@@ -134,6 +134,17 @@ TEST_F(Cli, GenerateSmokeSuiteEndToEnd) {
   const auto table = [](const std::string& out) { return out.substr(out.find("scenario type"), out.find(" scenarios in") - out.find("scenario type")); };
   const std::string native_table = table(learned.output), scripted_table = table(scripted.output);
   EXPECT_EQ(native_table.substr(0, native_table.find("\nckpt:")), scripted_table.substr(0, scripted_table.find("\nts:")));
+  // The smoothing weight is part of the CSV's name, so two weights keep two files.
+  for (const char* w : {"0.3", "1"}) {
+    const Result smoothed = run("eval " + pt + " --set eval.planner=ckpt:" + (run_dir / "checkpoint.pt").string() +
+                                " --set eval.replan_interval=50 --set eval.max_scenes=1 --set eval.split=test14-random" +
+                                " --set eval.plan_smoothing=" + w);
+    ASSERT_EQ(smoothed.code, 0) << smoothed.output;
+    bool found = false;
+    for (const auto& f : fs::directory_iterator(fs::path(runs) / "smoke" / "eval"))
+      found |= f.path().filename().string().find(std::string("_smoothed") + w + ".csv") != std::string::npos;
+    EXPECT_TRUE(found) << w;
+  }
   // The world model hosting the other agents around a rule planner, and a
   // missing host checkpoint named.
   const Result hosted = run("eval " + pt + " --set eval.planner=idm --set eval.mode=host --set eval.host_model=" +
