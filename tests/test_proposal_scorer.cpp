@@ -213,27 +213,39 @@ TEST(ProposalScorer, ACandidateKeepsTheTokenPlannerOffTheStoppedLead) {
                std::invalid_argument);
 }
 
+// The ego at 20 m/s, 200 m behind a standing vehicle, replanning every
+// token for 15 s, its plans (and candidates) at constant velocity.
+struct FastApproach {
+  Scene s = stopped_lead_scene(20.0, 220.0);
+  TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
+  ClosedLoopOptions o = [] {
+    ClosedLoopOptions loop;
+    loop.replan_interval = 5;
+    loop.horizon_steps = 150;
+    return loop;
+  }();
+  TokenPlanner planner(int candidates, bool stopping_check) const {
+    PlanCandidates c;
+    c.candidates = candidates;
+    c.stopping_check = stopping_check;
+    if (candidates > 1) c.sampler = std::make_shared<ConstantVelocityTokenPolicy>(vocab);
+    return TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
+  }
+};
+
 TEST(ProposalScorer, TheStoppingCheckBrakesInTimeWhereTheEmergencyRuleIsTooLate) {
   // At 20 m/s the brake needs about 55 m; the emergency rule fires once the
   // constant-velocity plan meets the standing vehicle within 2 s (40 m), too
   // late. The stopping check brakes once the plan followed for 1 s more and
   // braked from there would meet it.
-  const Scene s = stopped_lead_scene(20.0, 220.0);
-  const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
-  ClosedLoopOptions o;
-  o.replan_interval = 5;
-  o.horizon_steps = 150;
-  auto planner = [&](int candidates, bool brake) {
-    PlanCandidates c;
-    c.candidates = candidates;
-    c.stopping_check = brake;
-    if (candidates > 1) c.sampler = std::make_shared<ConstantVelocityTokenPolicy>(vocab);
-    return TokenPlanner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
-  };
-  TokenPlanner emergency_only = planner(2, false);
+  const FastApproach f;
+  const Scene& s = f.s;
+  const TokenVocabulary& vocab = f.vocab;
+  const ClosedLoopOptions& o = f.o;
+  TokenPlanner emergency_only = f.planner(2, false);
   const ClosedLoopRun late = run_closed_loop(s, emergency_only, o);
   EXPECT_LT(late.metrics.no_at_fault_collisions, 1.0);
-  TokenPlanner with_brake = planner(1, true);
+  TokenPlanner with_brake = f.planner(1, true);
   const ClosedLoopRun kept = run_closed_loop(s, with_brake, o);
   EXPECT_EQ(kept.metrics.no_at_fault_collisions, 1.0);
   EXPECT_LT(kept.ego.back().x, 217.5 - 2.5);
@@ -254,14 +266,10 @@ TEST(ProposalScorer, RecordedPlansSayWhetherTheStoppingCheckReplacedThem) {
   // constant-velocity plans are followed while the standing vehicle is far,
   // and marked not followed from the boundary on where the stopping check
   // brakes instead; there the ego slows, where it was followed it holds 20 m/s.
-  const Scene s = stopped_lead_scene(20.0, 220.0);
-  const TokenVocabulary vocab = testing::fitted_vocabulary(testing::generated_scenes(3, 21), 64);
-  ClosedLoopOptions o;
-  o.replan_interval = 5;
-  o.horizon_steps = 150;
-  PlanCandidates c;
-  c.stopping_check = true;
-  TokenPlanner planner(std::make_shared<ConstantVelocityTokenPolicy>(vocab), nullptr, vocab, "cv", 8, 1, c);
+  const FastApproach f;
+  const Scene& s = f.s;
+  const ClosedLoopOptions& o = f.o;
+  TokenPlanner planner = f.planner(1, true);
   PlanRecording rec;
   for (int t = s.history_steps; t < s.history_steps + o.horizon_steps; t += 5) rec.token_boundaries.push_back(t);
   planner.record_plans(&rec);
@@ -274,11 +282,15 @@ TEST(ProposalScorer, RecordedPlansSayWhetherTheStoppingCheckReplacedThem) {
     const double slowed = run.ego[k].speed() - run.ego[k + 5].speed();
     if (p.followed) {
       ++followed;
-      if (first_braked < 0) EXPECT_LT(std::abs(slowed), 0.2) << "t0 " << p.t0;
+      if (first_braked < 0) {
+        EXPECT_LT(std::abs(slowed), 0.2) << "t0 " << p.t0;
+      }
     } else {
       ++braked;
       if (first_braked < 0) first_braked = p.t0;
-      if (run.ego[k].speed() > 1.0) EXPECT_GT(slowed, 0.5) << "t0 " << p.t0;
+      if (run.ego[k].speed() > 1.0) {
+        EXPECT_GT(slowed, 0.5) << "t0 " << p.t0;
+      }
     }
   }
   EXPECT_GE(followed, 5);
