@@ -63,6 +63,7 @@ void validate(const AwmConfig& cfg) {
     probe.in_range("batch_scenes", cfg.probe.batch_scenes, 1, 4096);
     probe.at_least("samples", cfg.probe.samples, 0);
     probe.at_least("save_worst", cfg.probe.save_worst, 0);
+    probe.at_least("threads", cfg.probe.threads, 0);
     validate(cfg.stage_a);
     validate(cfg.stage_b);
   } catch (const std::invalid_argument& e) {

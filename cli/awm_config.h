@@ -174,6 +174,7 @@ struct ProbeConfig {
   uint64_t seed = 1;
   int samples = 0;
   int save_worst = 0;
+  int threads = 0;
   CoalitionOptions coalition;
 
   ProbeConfig() {
@@ -197,6 +198,7 @@ struct ProbeConfig {
     v("save_worst", save_worst,
       "with samples > 0: write the normal, top-1 and pair rollouts (sample 0) of the N scenes the AWM hurts most to "
       "branches_<split>.h5 for scripts/render.py --attackers");
+    v("threads", threads, "torch threads; 0 = one per core");
     v("coalition", coalition, "the coalition search");
   }
 };

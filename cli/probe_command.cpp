@@ -143,7 +143,7 @@ int run_probe(const AwmConfig& given) {
   greedy.greedy = true;
   LearnedTokenPolicy planner(planner_model, vocab, planner_view(io), greedy);
   CoalitionSearch& search = *awm.search;
-  configure_torch_threads(0);
+  configure_torch_threads(pc.threads);
   RunDirectory run = open_stage(cfg, "probe");
   Log::info("awm probe: coalitions of {} scenes of {} (world model {}, reference planner {}), selector {}, coalition {}",
             n, file, pc.world_model, pc.planner, co.selector, co.coalition);

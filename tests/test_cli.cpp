@@ -475,6 +475,7 @@ TEST_F(Cli, BadConfigInputsAreRefusedWithTheirKey) {
   refused("config " + smoke() + " --set pretrain.lr=.inf", "key 'pretrain.lr' has value '.inf', expected finite float");
   refused("config " + smoke() + " --set pretrain.warmup_steps=-1", "pretrain.warmup_steps must be >= 0, got -1");
   refused("config " + smoke() + " --set pretrain.threads=-2", "pretrain.threads must be >= 0, got -2");
+  refused("config " + smoke() + " --set probe.threads=-1", "probe.threads must be >= 0, got -1");
   refused("config " + smoke() + " --set pretrain.departure_weight=0.5", "pretrain.departure_weight must be >= 1");
   refused("config " + smoke() + " --set model.max_agents=0", "model.max_agents must be in [1, 4096], got 0");
   refused("config " + smoke() + " --set generate.output_dir=", "generate.output_dir: is empty");
