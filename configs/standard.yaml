@@ -48,7 +48,7 @@ stage_a:    # reads the seed's world/ and grpo/best.pt
   samples: 3
   selector_warmup: 10
   val_every: 20
-  val_scenes: 28
+  val_scenes: 140  # on 28 scenes Stage I kept iteration 0 (the untrained host) in all three credit runs of seed 3 and in seed 2's broadcast run (stop 43)
   checkpoint_every: 10
 eval:
   replan_interval: 5
