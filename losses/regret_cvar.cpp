@@ -30,4 +30,11 @@ torch::Tensor retention_weight(const torch::Tensor& margin, double eps_norm) {
   return 2.0 * torch::relu(-eps_norm - margin.detach());
 }
 
+torch::Tensor margin_surrogate_weight(const torch::Tensor& margin, double eps_norm, double lambda_margin,
+                                      const torch::Tensor& divisor, const torch::Tensor& tokens, double discount_sum) {
+  if (!(discount_sum > 0.0))
+    throw std::invalid_argument("margin_surrogate_weight: the discount sum Z must be positive, got " + std::to_string(discount_sum));
+  return lambda_margin * retention_weight(margin, eps_norm) * divisor.detach() * tokens.detach() / discount_sum;
+}
+
 }  // namespace awm

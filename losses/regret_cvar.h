@@ -37,4 +37,16 @@ torch::Tensor retention_penalty(const torch::Tensor& margin, double eps_norm);
 /// the divisor of its advantages).
 torch::Tensor retention_weight(const torch::Tensor& margin, double eps_norm);
 
+/// The extra weight on the normal branch's surrogate l_norm through which
+/// lambda_margin psi reaches theta, per scene, detached:
+/// lambda_margin retention_weight(m) sigma n / Z. l_norm is the token mean
+/// of the clipped surrogate over a group whose advantages are reward-to-go
+/// sums of centred step utilities over `divisor` sigma [S], with `tokens`
+/// n [S] the mean counted tokens per rollout of the group; J = sum_t gamma^t
+/// u_t / Z with Z = `discount_sum`. At ratio 1, d l_norm = -(1 / (sigma n))
+/// d E[sum_t u_t] and d J = (1 / Z) d E[sum_t u_t] (gamma = 1; below 1 the
+/// surrogate's undiscounted sums approximate J's), hence the factor.
+torch::Tensor margin_surrogate_weight(const torch::Tensor& margin, double eps_norm, double lambda_margin,
+                                      const torch::Tensor& divisor, const torch::Tensor& tokens, double discount_sum);
+
 }  // namespace awm

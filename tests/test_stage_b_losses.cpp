@@ -10,6 +10,7 @@
 
 #include <torch/torch.h>
 
+#include "losses/grpo.h"
 #include "losses/regret_cvar.h"
 #include "losses/safety_duals.h"
 
@@ -143,6 +144,54 @@ TEST(RetentionMargin, ScoreFunctionFormGivesTheExactGradientOnABandit) {
   const torch::Tensor w3 = retention_weight(ja.mean() - j_ref, eps);
   (w3 * -((ja - ja.mean()) * logp3.index_select(0, a)).mean()).backward();
   EXPECT_TRUE(torch::allclose(th3.grad(), exact, 0.0, 0.03)) << th3.grad() << exact;
+}
+
+// A T-step bandit, the shape of Stage B's normal branch: every step draws
+// an action from pi_theta = softmax(theta) (three actions, utilities u(a)),
+// J = sum_t u_t / Z (gamma = 1, Z = T). The loss the trainer builds is the
+// token mean over the group of the clipped surrogate with reward-to-go
+// advantages of u_t centred on the group mean and divided by sigma, times
+// lambda_pg + margin_surrogate_weight. Taken exactly over all 27 action
+// sequences, its margin part must give lambda_margin d psi(E J) / d theta;
+// a weight without the tokens-per-rollout factor n is T times too small.
+TEST(RetentionMargin, MarginWeightOnTheTokenMeanSurrogateGivesTheExactGradientOverSteps) {
+  const int T = 3;
+  const std::vector<float> u = {1.0f, -2.0f, 0.5f};
+  const double j_ref = 0.8, eps = 0.1, lambda_margin = 10.0, sigma = 0.25;
+  const torch::Tensor theta = t1({0.2f, 0.9f, -0.3f});
+
+  torch::Tensor th = theta.clone().requires_grad_();
+  const torch::Tensor expected_u = (torch::softmax(th, 0) * t1(u)).sum();
+  const torch::Tensor expected_j = expected_u * double(T) / double(T);  // sum_t E u_t / Z
+  (lambda_margin * retention_penalty(expected_j - j_ref, eps)).backward();
+  const torch::Tensor exact = th.grad().clone();
+  ASSERT_GT(exact.abs().sum().item<double>(), 1e-3);
+
+  torch::Tensor th2 = theta.clone().requires_grad_();
+  const torch::Tensor logp = torch::log_softmax(th2, 0);
+  const std::vector<float> prob = {logp[0].exp().item<float>(), logp[1].exp().item<float>(), logp[2].exp().item<float>()};
+  const double b = prob[0] * u[0] + prob[1] * u[1] + prob[2] * u[2];  // the group mean of u_t
+  std::vector<torch::Tensor> token_logp;
+  std::vector<float> advantage, weight;
+  for (int seq = 0; seq < 27; ++seq) {
+    const int a[T] = {seq % 3, (seq / 3) % 3, seq / 9};
+    const double p_seq = double(prob[a[0]]) * prob[a[1]] * prob[a[2]];
+    for (int t = 0; t < T; ++t) {
+      double to_go = 0.0;
+      for (int k = t; k < T; ++k) to_go += u[a[k]] - b;
+      token_logp.push_back(logp[a[t]]);
+      advantage.push_back(static_cast<float>(to_go / sigma));
+      weight.push_back(static_cast<float>(p_seq / T));  // the token mean over a rollout's T tokens, in expectation
+    }
+  }
+  const torch::Tensor lp = torch::stack(token_logp);
+  const torch::Tensor margin = t1({static_cast<float>(b - j_ref)});
+  const torch::Tensor w = margin_surrogate_weight(margin, eps, lambda_margin, t1({static_cast<float>(sigma)}),
+                                                  t1({static_cast<float>(T)}), /*discount_sum=*/T);
+  const SurrogateResult sur = weighted_clipped_surrogate(lp, lp.detach(), t1(advantage), t1(weight), 0.2);
+  (w[0] * sur.loss).backward();
+  EXPECT_TRUE(torch::allclose(th2.grad(), exact, 1e-4, 1e-5)) << th2.grad() << exact;
+  EXPECT_THROW(margin_surrogate_weight(margin, eps, 1.0, t1({1.f}), t1({1.f}), 0.0), std::invalid_argument);
 }
 
 TEST(SafetyDuals, MultipliersStartProportionalToTheWeights) {

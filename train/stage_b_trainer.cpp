@@ -277,16 +277,24 @@ StageBStats StageBTrainer::iterate(const std::vector<const Scene*>& scenes, uint
     advantage.index_copy_(0, idx, a.squeeze(0));
     for (const int k : pool) divisor[k] = d.flatten()[0].item<double>();
   }
-  // The margin's gradient through l_norm (docs/stage_b.md): l_norm's
-  // gradient is -(1 / sigma) that of sum_t u_t, J's is 1 / Z of it.
-  const double Z = discount_sum(u.discount, T);
+  // The margin's gradient through l_norm (docs/stage_b.md): l_norm is a
+  // token mean, its gradient -(1 / (sigma n)) that of sum_t u_t with n the
+  // group's tokens per rollout; J's is 1 / Z of it.
+  std::vector<float> sigma(S, 1.f), tokens(S, 0.f);
+  for (int s = 0; s < S; ++s)
+    if (normal_of[s] >= 0) {
+      sigma[s] = static_cast<float>(divisor[normal_of[s]]);
+      tokens[s] = mask.narrow(0, int64_t(normal_of[s]) * G, G).sum().item<float>() / G;
+    }
+  const torch::Tensor margin_weight = margin_surrogate_weight(margin_t, c.eps_norm, c.lambda_margin, torch::tensor(sigma),
+                                                              torch::tensor(tokens), discount_sum(u.discount, T));
   std::vector<double> group_weight(K, 0.0);
   std::vector<bool> is_normal(K, false);
   for (int s = 0; s < S; ++s) {
     if (normal_of[s] >= 0 && c.retention) {
       const int k = normal_of[s];
       is_normal[k] = true;
-      group_weight[k] += c.lambda_pg + c.lambda_margin * margin_w[s].item<double>() * divisor[k] / Z;
+      group_weight[k] += c.lambda_pg + margin_weight[s].item<double>();
     }
     if (!robust) continue;
     const bool pooled = c.objective == "adversarial_utility";
