@@ -162,7 +162,8 @@ TEST(RetentionMargin, MarginWeightOnTheTokenMeanSurrogateGivesTheExactGradientOv
 
   torch::Tensor th = theta.clone().requires_grad_();
   const torch::Tensor expected_u = (torch::softmax(th, 0) * t1(u)).sum();
-  const torch::Tensor expected_j = expected_u * double(T) / double(T);  // sum_t E u_t / Z
+  const double Z = T;  // sum_t gamma^t at gamma = 1
+  const torch::Tensor expected_j = double(T) * expected_u / Z;  // J = sum_t E u_t / Z
   (lambda_margin * retention_penalty(expected_j - j_ref, eps)).backward();
   const torch::Tensor exact = th.grad().clone();
   ASSERT_GT(exact.abs().sum().item<double>(), 1e-3);
@@ -187,7 +188,7 @@ TEST(RetentionMargin, MarginWeightOnTheTokenMeanSurrogateGivesTheExactGradientOv
   const torch::Tensor lp = torch::stack(token_logp);
   const torch::Tensor margin = t1({static_cast<float>(b - j_ref)});
   const torch::Tensor w = margin_surrogate_weight(margin, eps, lambda_margin, t1({static_cast<float>(sigma)}),
-                                                  t1({static_cast<float>(T)}), /*discount_sum=*/T);
+                                                  t1({static_cast<float>(T)}), Z);
   const SurrogateResult sur = weighted_clipped_surrogate(lp, lp.detach(), t1(advantage), t1(weight), 0.2);
   (w[0] * sur.loss).backward();
   EXPECT_TRUE(torch::allclose(th2.grad(), exact, 1e-4, 1e-5)) << th2.grad() << exact;
